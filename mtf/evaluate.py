@@ -1,0 +1,165 @@
+"""Dispatch of OTF evaluation: closed forms first, then the series or quadrature.
+
+"Model only what a scene needs": a vibration of zero amplitude is dropped, a
+vibration of zero frequency is a static offset (a pure phase factor), pure
+drift is the closed form ``E(-2 pi d)`` (a sinc with its linear phase) and
+``f = 0`` gives 1 exactly. What is left goes to the Bessel series or to
+Gauss–Legendre, per frequency, by cost.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy import special
+
+from . import quadrature, series
+from .model import Motion, OTFInfo
+
+_METHODS = ("auto", "series", "quadrature")
+# relative cost of one series term vs one quadrature node (numpy complex exp)
+_QUAD_NODE_COST = 6.0
+
+
+def exposure_average(b: np.ndarray) -> np.ndarray:
+    """``E(b) = (e^{ib} - 1)/(ib) = e^{ib/2} sin(b/2)/(b/2)``, finite at b = 0 (E(0) = 1)."""
+    b = np.asarray(b, dtype=float)
+    half = 0.5 * b
+    return np.exp(1j * half) * np.sinc(half / math.pi)
+
+
+def drift_otf(d: np.ndarray) -> np.ndarray:
+    """Closed-form OTF of pure drift given ``d = (f.u) v te`` cycles: ``e^{-i pi d} sinc(d)``.
+
+    Computed with the phase reduced exactly (``d mod 2``) so it holds for any d.
+    """
+    d = np.asarray(d, dtype=float)
+    r = d - 2.0 * np.round(0.5 * d)
+    return np.exp(-1j * math.pi * r) * np.sinc(d)
+
+
+def _components(motion: Motion, fx: np.ndarray, fy: np.ndarray):
+    """Projected quantities: d (drift cycles), offsets phase, active vibrations."""
+    te = motion.exposure
+    if motion.linear is not None and motion.linear.velocity != 0.0:
+        a = motion.linear.angle
+        fpar = fx if a == 0.0 else fx * math.cos(a) + fy * math.sin(a)
+        v = motion.linear.velocity
+    else:
+        fpar = np.zeros_like(fx)
+        v = 0.0
+    static = np.zeros_like(fx)  # static offsets: phase -2 pi f.u D cos(phi)
+    active = []
+    for vib in motion.vibrations:
+        if vib.amplitude == 0.0:
+            continue
+        q = fx if vib.angle == 0.0 else fx * math.cos(vib.angle) + fy * math.sin(vib.angle)
+        if vib.frequency == 0.0:
+            static = static + q * (vib.amplitude * math.cos(vib.phase))
+            continue
+        active.append((vib, q))
+    return fpar, v, te, static, active
+
+
+def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, method: str):
+    """OTF of the deterministic motion (no jitter) on broadcast arrays fx, fy."""
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+    series._check_tol(tol)
+    shape = fx.shape
+    fx = fx.ravel()
+    fy = fy.ravel()
+    fpar, v, te, static, active = _components(motion, fx, fy)
+    n_f = fx.size
+    K = len(active)
+    out = np.empty(n_f, dtype=complex)
+    meth = np.full(n_f, "closed", dtype="<U10")
+    orders = np.zeros((max(K, 1), n_f), dtype=np.int64)
+    bounds = np.zeros(n_f)
+
+    d = fpar * (v * te)
+    if K == 0:
+        out[:] = drift_otf(d)
+    else:
+        z = np.stack([2 * math.pi * q * vib.amplitude for vib, q in active])
+        nu = np.array([vib.frequency for vib, _ in active])
+        phi = np.array([vib.phase for vib, _ in active])
+        zero = np.all(z == 0.0, axis=0)  # frequencies where every vibration vanishes
+        out[zero] = drift_otf(d[zero])
+        rest = np.nonzero(~zero)[0]
+        if rest.size:
+            use_series = _choose(method, d[rest], z[:, rest], nu * te, tol)
+            s_idx = rest[use_series]
+            q_idx = rest[~use_series]
+            if s_idx.size:
+                vals, ords, bnd = series.otf_series(
+                    fpar[s_idx], v, te, z[:, s_idx], nu, phi, tol=tol
+                )
+                out[s_idx] = vals
+                orders[:K, s_idx] = ords
+                bounds[s_idx] = bnd
+                meth[s_idx] = "series"
+            if q_idx.size:
+                vals, bnd = quadrature.gauss_legendre_otf(
+                    d[q_idx], z[:, q_idx], nu * te, phi, tol=tol
+                )
+                out[q_idx] = vals
+                bounds[q_idx] = bnd
+                meth[q_idx] = "quadrature"
+    if np.any(static != 0.0):
+        r = static - np.round(static)
+        out *= np.exp(-2j * math.pi * r)
+    return out.reshape(shape), OTFInfo(
+        meth.reshape(shape), orders.reshape((orders.shape[0], *shape)), bounds.reshape(shape)
+    )
+
+
+def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
+    """True where the series is used.
+
+    Cost models, in units of one series term (one numba loop iteration):
+    the series costs ``prod_k (2 N_k + 1) + sum_k M_k`` with
+    ``N ~ |z| + 3 |z|^(1/3) log10(1/tol)^(2/3)``; Gauss–Legendre needs about
+    ``pi (|d| + sum_k |z_k| c_k) + log(1/tol)/2`` nodes (half the exposure
+    times the largest phase rate, plus the exponential convergence margin),
+    each costing ``_QUAD_NODE_COST`` terms. Many vibration cycles favour the
+    series; several vibrations with a fraction of a cycle each favour quadrature.
+    """
+    if method == "series":
+        return np.ones(d.shape, dtype=bool)
+    if method == "quadrature":
+        return np.zeros(d.shape, dtype=bool)
+    az = np.abs(z)
+    n_est = az + 3.0 * np.cbrt(az) * (math.log10(1.0 / tol)) ** (2.0 / 3.0) + 4.0
+    series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
+    nodes = math.pi * (np.abs(d) + np.sum(az * np.abs(c)[:, None], axis=0))
+    nodes = nodes + 0.5 * math.log(1.0 / tol) + 4.0
+    return series_cost <= _QUAD_NODE_COST * nodes
+
+
+def expected_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    fpar, v, te, static, active = _components(motion, fx, fy)
+    out = drift_otf(fpar * (v * te))
+    for vib, q in active:
+        out = out * special.j0(2 * math.pi * q * vib.amplitude)
+    for vib in motion.vibrations:
+        if vib.frequency == 0.0 and vib.amplitude > 0.0:
+            q = fx * math.cos(vib.angle) + fy * math.sin(vib.angle)
+            out = out * special.j0(2 * math.pi * q * vib.amplitude)
+    return out
+
+
+def second_moment(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float) -> np.ndarray:
+    shape = fx.shape
+    fx = fx.ravel()
+    fy = fy.ravel()
+    fpar, v, te, _, active = _components(motion, fx, fy)
+    # static offsets with random phase: |H|^2 is unchanged by a pure phase factor
+    d = fpar * (v * te)
+    if not active:
+        return (np.abs(drift_otf(d)) ** 2).reshape(shape)
+    z = np.stack([2 * math.pi * q * vib.amplitude for vib, q in active])
+    nu = np.array([vib.frequency for vib, _ in active])
+    out = series.second_moment_series(fpar, v, te, z, nu, tol=tol)
+    return np.clip(out, 0.0, 1.0).reshape(shape)

@@ -1,0 +1,569 @@
+r"""Jacobi–Anger Bessel series of the dynamic OTF, with rigorous truncation.
+
+Derivation (complex form of the paper's eq. 9–14)
+-------------------------------------------------
+For ``r(t) = v t u_lin + sum_k D_k cos(2 pi nu_k t + phi_k) u_k`` and a
+spatial frequency f, write ``d = (f.u_lin) v te`` (cycles of drift phase over
+the exposure), ``z_k = 2 pi (f.u_k) D_k`` and ``c_k = nu_k te`` (vibration
+cycles per exposure). Jacobi–Anger, ``exp(-i z cos th) = sum_n (-i)^n J_n(z) e^{i n th}``,
+turns the exposure average into
+
+.. math::
+
+    H = \sum_{n_1..n_K} \prod_k (-i)^{n_k} J_{n_k}(z_k) e^{i n_k \phi_k}
+        \; E\big(2\pi(\textstyle\sum_k n_k c_k - d)\big),
+    \qquad E(b) = \frac{e^{ib}-1}{ib} = e^{ib/2}\frac{\sin(b/2)}{b/2},
+
+which is finite everywhere (``E(0) = 1``): there is no 0/0 at resonance,
+unlike the paper's eq. 14, and it needs no ``1/te`` fix (eq. 14 as printed
+lacks it on A–D).
+
+Truncation (rigorous)
+---------------------
+Kapteyn's inequality ``|J_n(n x)| <= x^n exp(n s)/(1+s)^n``, ``s = sqrt(1-x^2)``,
+``0 < x <= 1`` (Watson, *Bessel Functions*, §8.7), gives for ``n >= |z|``
+``|J_n(z)| <= K(n, z) = exp(-n (arccosh(n/|z|) - s))`` which is within a
+factor ``sqrt(2 pi n s)`` of the truth, and ``K(n+1)/K(n) <= q(n) =
+exp(-arccosh(n/|z|))``. Hence, for ``m = N + 1 > |z|``,
+
+``T(N, z) = sum_{|n|>N} |J_n(z)| <= 2 K(m, z) / (1 - q(m))``.
+
+Since ``|E| <= 1``, truncating one vibration at ``|n| <= N`` errs by at most
+``T(N, z)``; with K vibrations the error is at most
+``sum_k T_k prod_{j != k} (sqrt(2 N_j + 1) + T_j)`` (Cauchy–Schwarz with
+``sum J_n^2 = 1``). The order is the smallest N meeting ``tol`` for each
+frequency: ``N ~ |z| + O(|z|^{1/3} log(1/tol)^{2/3})``, e.g. 1058 for
+``|z| = 1000`` at 1e-12, where the paper's crude ``(|z|/2)^n / n!`` needs
+about 1400 and its fixed order 40 fails once ``|z| > ~40``.
+
+Evaluation
+----------
+``J_0..J_M`` come from Miller's backward recurrence normalised by
+``J_0 + 2 sum J_2k = 1`` (M from the same bound at 1e-20), one pass per
+frequency, no calls to ``scipy.special.jv``. Phases ``n c - d`` are carried in
+double-double arithmetic so the exponential and the resonance denominator
+stay accurate when the exposure spans 1e4 vibration cycles; ``E`` near
+``b = 0`` uses ``sin b / b`` and ``2 sin^2(b/2) / b`` (no cancellation).
+Accuracy: absolute error <= tol + ~1e-15 * (number of terms)^(1/2) on every
+test case (mpmath reference, ``tests/test_series.py``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+__all__ = [
+    "bessel_bound",
+    "miller_bessel",
+    "otf_series",
+    "second_moment_series",
+    "tail_bound",
+    "truncation_order",
+]
+
+_TWO_PI = 2.0 * math.pi
+_MILLER_TOL = 1e-20
+_SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitter
+
+
+# --------------------------------------------------------------- bounds
+@nb.njit(cache=True)
+def _log_kapteyn(n, x):
+    """log of Kapteyn's bound on |J_n(x)| (x >= 0, integer n >= 0); 0 where n <= x."""
+    if x == 0.0:
+        return 0.0 if n == 0 else -np.inf
+    if n <= x:
+        return 0.0
+    r = x / n
+    s = math.sqrt((1.0 - r) * (1.0 + r))
+    return n * (math.log(r) + s - math.log1p(s))
+
+
+@nb.njit(cache=True)
+def _tail(N, x):
+    """Bound on sum_{|n|>N} |J_n(x)|, x >= 0."""
+    if x == 0.0:
+        return 0.0
+    m = N + 1.0
+    if m <= x:
+        return np.inf
+    q = x / (m + math.sqrt((m - x) * (m + x)))
+    return 2.0 * math.exp(_log_kapteyn(m, x)) / (1.0 - q)
+
+
+@nb.njit(cache=True)
+def _tail_sq(N, x):
+    """Bound on sum_{|n|>N} J_n(x)^2, x >= 0."""
+    if x == 0.0:
+        return 0.0
+    m = N + 1.0
+    if m <= x:
+        return np.inf
+    q = x / (m + math.sqrt((m - x) * (m + x)))
+    return 2.0 * math.exp(2.0 * _log_kapteyn(m, x)) / (1.0 - q * q)
+
+
+@nb.njit(cache=True)
+def _order(x, tau):
+    """Smallest N >= 0 with _tail(N, x) <= tau (x >= 0)."""
+    if x == 0.0:
+        return 0
+    lo = int(math.floor(x))  # _tail(lo - 1) is inf, so the answer is >= lo
+    if _tail(lo, x) <= tau:
+        # small x: step down is impossible below floor(x); answer is lo or less
+        while lo > 0 and _tail(lo - 1, x) <= tau:
+            lo -= 1
+        return lo
+    step = 1
+    hi = lo + step
+    while _tail(hi, x) > tau:
+        lo = hi
+        step *= 2
+        hi = lo + step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if _tail(mid, x) <= tau:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+@nb.njit(cache=True)
+def _zmax_table(nmax, tau):
+    """zmax[N] = a z such that _tail(N, z') <= tau for all 0 <= z' <= z (bisection, conservative)."""
+    out = np.empty(nmax + 1)
+    for N in range(nmax + 1):
+        lo = 0.0
+        hi = N + 1.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if _tail(N, mid) <= tau:
+                lo = mid
+            else:
+                hi = mid
+        out[N] = lo
+    # enforce monotonicity (bisection rounding)
+    for N in range(1, nmax + 1):
+        if out[N] < out[N - 1]:
+            out[N] = out[N - 1]
+    return out
+
+
+@nb.njit(cache=True)
+def _lookup(table, x):
+    """First N with table[N] >= x (table non-decreasing); len(table) if none."""
+    lo = 0
+    hi = table.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if table[mid] >= x:
+            hi = mid
+        else:
+            lo = mid + 1
+    return lo
+
+
+def bessel_bound(n: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
+    """Kapteyn's rigorous bound on ``|J_n(z)|`` (1 where ``|n| <= |z|``).
+
+    Valid for integer n and real z; within a factor ``~sqrt(2 pi n)`` of the truth.
+    """
+    n = np.abs(np.asarray(n, dtype=float))
+    z = np.abs(np.asarray(z, dtype=float))
+    n, z = np.broadcast_arrays(n, z)
+    out = np.empty(n.shape)
+    for idx in np.ndindex(n.shape):
+        out[idx] = math.exp(_log_kapteyn(n[idx], z[idx]))
+    return out
+
+
+def tail_bound(N: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
+    """Rigorous bound on ``sum_{|n| > N} |J_n(z)|`` (inf where ``N + 1 <= |z|``)."""
+    N = np.asarray(N, dtype=float)
+    z = np.abs(np.asarray(z, dtype=float))
+    N, z = np.broadcast_arrays(N, z)
+    out = np.empty(N.shape)
+    for idx in np.ndindex(N.shape):
+        out[idx] = _tail(N[idx], z[idx])
+    return out
+
+
+def truncation_order(z: np.ndarray | float, tol: float = 1e-12) -> np.ndarray:
+    """Smallest order N with ``tail_bound(N, z) <= tol`` (per element of z)."""
+    _check_tol(tol)
+    z = np.abs(np.asarray(z, dtype=float))
+    out = np.empty(z.shape, dtype=np.int64)
+    for idx in np.ndindex(z.shape):
+        out[idx] = _order(z[idx], tol)
+    return out
+
+
+def _check_tol(tol: float) -> None:
+    if not (isinstance(tol, (int, float)) and 1e-15 <= tol < 1):
+        raise ValueError(f"tol must be a number in [1e-15, 1), got {tol!r}")
+
+
+# -------------------------------------------------------- double-double
+@nb.njit(cache=True, inline="always")
+def _two_sum(a, b):
+    s = a + b
+    bb = s - a
+    return s, (a - (s - bb)) + (b - bb)
+
+
+@nb.njit(cache=True, inline="always")
+def _two_prod(a, b):
+    p = a * b
+    t = _SPLIT * a
+    ah = t - (t - a)
+    al = a - ah
+    t = _SPLIT * b
+    bh = t - (t - b)
+    bl = b - bh
+    return p, ((ah * bh - p) + ah * bl + al * bh) + al * bl
+
+
+@nb.njit(cache=True, inline="always")
+def _dd_prod3(a, b, c):
+    """a*b*c as a double-double (hi, lo), error ~1e-32 relative."""
+    p, e = _two_prod(a, b)
+    q, e2 = _two_prod(p, c)
+    return _two_sum(q, e2 + e * c)
+
+
+@nb.njit(cache=True, inline="always")
+def _frac(hi, lo):
+    """(hi + lo) minus the nearest integer, as one double in [-0.5, 0.5]."""
+    return (hi - math.floor(hi + 0.5)) + lo
+
+
+# --------------------------------------------------------------- Bessel
+@nb.njit(cache=True)
+def _miller(x, M, out):
+    """out[0..M] = J_0..J_M(x) for x >= 0 by Miller's backward recurrence."""
+    for n in range(M + 1):
+        out[n] = 0.0
+    if x < 1e-8:
+        out[0] = 1.0 - 0.25 * x * x
+        if M >= 1:
+            out[1] = 0.5 * x
+        if M >= 2:
+            out[2] = 0.125 * x * x
+        return
+    jp = 0.0
+    j = 1e-30
+    out[M] = j
+    for n in range(M, 0, -1):
+        jm = (2.0 * n / x) * j - jp
+        jp = j
+        j = jm
+        out[n - 1] = j
+        if abs(j) > 1e250:
+            for k in range(n - 1, M + 1):
+                out[k] *= 1e-250
+            j *= 1e-250
+            jp *= 1e-250
+    s = out[0]
+    for k in range(2, M + 1, 2):
+        s += 2.0 * out[k]
+    inv = 1.0 / s
+    for k in range(M + 1):
+        out[k] *= inv
+
+
+def miller_bessel(x: float, nmax: int) -> np.ndarray:
+    """``J_0(x) .. J_nmax(x)`` for real x by Miller's algorithm (abs. error ~1e-16)."""
+    ax = abs(float(x))
+    M = max(_order(ax, _MILLER_TOL), nmax) + 2
+    out = np.empty(M + 1)
+    _miller(ax, M, out)
+    res = out[: nmax + 1].copy()
+    if x < 0:
+        res[1::2] *= -1
+    return res
+
+
+@nb.njit(cache=True, inline="always")
+def _E(b, cr, ci):
+    """E(b) = (e^{ib} - 1)/(ib) given e^{ib} = cr + i ci (accurate) and b (accurate)."""
+    if abs(b) >= 0.5:
+        return ci / b, (1.0 - cr) / b
+    if b == 0.0:
+        return 1.0, 0.0
+    h = math.sin(0.5 * b)
+    return math.sin(b) / b, 2.0 * h * h / b
+
+
+# ----------------------------------------------------- one-vibration kernel
+@nb.njit(cache=True)
+def _unit_phasors(c_hi, c_lo, nmax):
+    """e^{2 pi i n c} for n = 0..nmax with n*c reduced exactly (double-double)."""
+    ur = np.empty(nmax + 1)
+    ui = np.empty(nmax + 1)
+    for n in range(nmax + 1):
+        p, e = _two_prod(float(n), c_hi)
+        r = _frac(p, e + n * c_lo)
+        ur[n] = math.cos(_TWO_PI * r)
+        ui[n] = math.sin(_TWO_PI * r)
+    return ur, ui
+
+
+@nb.njit(cache=True, parallel=True)
+def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
+    n_f = fpar.shape[0]
+    zabs_max = 0.0
+    for i in range(n_f):
+        zabs_max = max(zabs_max, abs(zarr[i]))
+    nmax = _order(zabs_max, tol)
+    mmax = max(_order(zabs_max, _MILLER_TOL), nmax) + 2
+    ztab = _zmax_table(nmax, tol)
+    mtab = _zmax_table(mmax, _MILLER_TOL)
+    c_hi, c_lo = _two_prod(nu, te)
+    ur, ui = _unit_phasors(c_hi, c_lo, nmax)
+    # w_pos[n] = (-i)^n e^{i n phi}, w_neg[n] = (-i)^n e^{-i n phi}
+    wpr = np.empty(nmax + 1)
+    wpi = np.empty(nmax + 1)
+    wnr = np.empty(nmax + 1)
+    wni = np.empty(nmax + 1)
+    for n in range(nmax + 1):
+        a = n * (phi - 0.5 * math.pi)
+        b = n * (-phi - 0.5 * math.pi)
+        wpr[n] = math.cos(a)
+        wpi[n] = math.sin(a)
+        wnr[n] = math.cos(b)
+        wni[n] = math.sin(b)
+    chunk = 256
+    n_chunks = (n_f + chunk - 1) // chunk
+    for ch in nb.prange(n_chunks):
+        J = np.empty(mmax + 1)
+        for i in range(ch * chunk, min(n_f, (ch + 1) * chunk)):
+            z = zarr[i]
+            x = abs(z)
+            neg = z < 0.0
+            N = _lookup(ztab, x)
+            M = max(_lookup(mtab, x), N) + 2
+            _miller(x, M, J)
+            d_hi, d_lo = _dd_prod3(fpar[i], v, te)
+            r = _frac(d_hi, d_lo)
+            edr = math.cos(_TWO_PI * r)
+            edi = -math.sin(_TWO_PI * r)
+            # n = 0
+            b = -_TWO_PI * (d_hi + d_lo)
+            er, ei = _E(b, edr, edi)
+            sr = J[0] * er
+            si = J[0] * ei
+            pp_hi, pp_lo = -d_hi, -d_lo  # n c - d, n >= 0
+            pm_hi, pm_lo = -d_hi, -d_lo  # -n c - d
+            sgn = 1.0
+            for n in range(1, N + 1):
+                pp_hi, t = _two_sum(pp_hi, c_hi)
+                pp_lo += t + c_lo
+                pm_hi, t = _two_sum(pm_hi, -c_hi)
+                pm_lo += t - c_lo
+                if neg:
+                    sgn = -sgn
+                jn = sgn * J[n]
+                # e^{2 pi i (n c - d)} = u_n e_d ; e^{2 pi i (-n c - d)} = conj(u_n) e_d
+                cr = ur[n] * edr - ui[n] * edi
+                ci = ur[n] * edi + ui[n] * edr
+                e1r, e1i = _E(_TWO_PI * (pp_hi + pp_lo), cr, ci)
+                cr = ur[n] * edr + ui[n] * edi
+                ci = ur[n] * edi - ui[n] * edr
+                e2r, e2i = _E(_TWO_PI * (pm_hi + pm_lo), cr, ci)
+                sr += jn * (wpr[n] * e1r - wpi[n] * e1i + wnr[n] * e2r - wni[n] * e2i)
+                si += jn * (wpr[n] * e1i + wpi[n] * e1r + wnr[n] * e2i + wni[n] * e2r)
+            out_re[i] = sr
+            out_im[i] = si
+            orders[0, i] = N
+            bounds[i] = _tail(N, x)
+
+
+# --------------------------------------------------- several vibrations
+@nb.njit(cache=True)
+def _orders_multi(xs, tol, squared):
+    """Orders N_k for the multi-index series of |z_k| = xs[k] and their joint error bound."""
+    K = xs.shape[0]
+    N = np.zeros(K, dtype=np.int64)
+    tau = np.empty(K)
+    for k in range(K):
+        tau[k] = math.sqrt(2.0 * tol / K) if squared else tol / K
+    bound = np.inf
+    for _ in range(200):
+        for k in range(K):
+            N[k] = _order(xs[k], tau[k])
+        if squared:
+            bound = 0.0
+            for k in range(K):
+                bound += _tail_sq(N[k], xs[k])
+        else:
+            bound = 0.0
+            for k in range(K):
+                term = _tail(N[k], xs[k])
+                for j in range(K):
+                    if j != k:
+                        term *= math.sqrt(2.0 * N[j] + 1.0) + _tail(N[j], xs[j])
+                bound += term
+        if bound <= tol:
+            break
+        for k in range(K):
+            tau[k] *= 0.5 * tol / bound if bound < np.inf else 0.5
+    return N, bound
+
+
+@nb.njit(cache=True, parallel=True)
+def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orders, bounds):
+    """General K-vibration sum (odometer over the index box).
+
+    squared=False: the OTF. squared=True: E|H|^2 over random phases,
+    sum prod J_nk^2 |E|^2 (out_im unused).
+    """
+    K, n_f = zarr.shape
+    c_hi = np.empty(K)
+    c_lo = np.empty(K)
+    for k in range(K):
+        c_hi[k], c_lo[k] = _two_prod(nu[k], te)
+    chunk = 64
+    n_chunks = (n_f + chunk - 1) // chunk
+    for ch in nb.prange(n_chunks):
+        xs = np.empty(K)
+        idx = np.zeros(K, dtype=np.int64)
+        for i in range(ch * chunk, min(n_f, (ch + 1) * chunk)):
+            for k in range(K):
+                xs[k] = abs(zarr[k, i])
+            N, bound = _orders_multi(xs, tol, squared)
+            Mx = 0
+            for k in range(K):
+                Mk = max(_order(xs[k], _MILLER_TOL), N[k]) + 2
+                Mx = max(Mx, Mk)
+            J = np.zeros((K, Mx + 1))
+            for k in range(K):
+                Mk = max(_order(xs[k], _MILLER_TOL), N[k]) + 2
+                _miller(xs[k], Mk, J[k])
+            d_hi, d_lo = _dd_prod3(fpar[i], v, te)
+            for k in range(K):
+                idx[k] = -N[k]
+            sr = 0.0
+            si = 0.0
+            done = False
+            while not done:
+                # coefficient prod_k (-i)^n J_|n| (sign) e^{i n phi}, phase sum n c - d
+                mag = 1.0
+                ang = 0.0
+                p_hi = -d_hi
+                p_lo = -d_lo
+                for k in range(K):
+                    n = idx[k]
+                    an = abs(n)
+                    jv = J[k, an]
+                    if zarr[k, i] < 0.0 and an % 2 == 1:
+                        jv = -jv
+                    if n < 0 and an % 2 == 1:
+                        jv = -jv  # J_{-n} = (-1)^n J_n
+                    mag *= jv
+                    ang += n * (phi[k] - 0.5 * math.pi)
+                    p, e = _two_prod(float(n), c_hi[k])
+                    p_hi, t = _two_sum(p_hi, p)
+                    p_lo += t + e + n * c_lo[k]
+                if mag != 0.0:
+                    b = _TWO_PI * (p_hi + p_lo)
+                    r = _frac(p_hi, p_lo)
+                    if squared:
+                        # |E(b)|^2 = (sin(b/2)/(b/2))^2 = (sin(pi P)/(pi P))^2
+                        if b == 0.0:
+                            e2 = 1.0
+                        else:
+                            s = math.sin(math.pi * r) / (0.5 * b)
+                            e2 = s * s
+                        sr += mag * mag * e2
+                    else:
+                        er, ei = _E(b, math.cos(_TWO_PI * r), math.sin(_TWO_PI * r))
+                        cr = mag * math.cos(ang)
+                        cim = mag * math.sin(ang)
+                        sr += cr * er - cim * ei
+                        si += cr * ei + cim * er
+                # advance odometer
+                k = 0
+                while True:
+                    if k == K:
+                        done = True
+                        break
+                    idx[k] += 1
+                    if idx[k] <= N[k]:
+                        break
+                    idx[k] = -N[k]
+                    k += 1
+            out_re[i] = sr
+            out_im[i] = si
+            for k in range(K):
+                orders[k, i] = N[k]
+            bounds[i] = bound
+
+
+def _prepare(fpar, v, te, z, nu, phi):
+    fpar = np.ascontiguousarray(fpar, dtype=np.float64).ravel()
+    z = np.ascontiguousarray(np.atleast_2d(z), dtype=np.float64).reshape(len(nu), -1)
+    return fpar, float(v), float(te), z, np.asarray(nu, float), np.asarray(phi, float)
+
+
+def otf_series(
+    fpar: np.ndarray,
+    v: float,
+    te: float,
+    z: np.ndarray,
+    nu: np.ndarray,
+    phi: np.ndarray,
+    tol: float = 1e-12,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evaluate the series for flat arrays of frequencies.
+
+    Parameters
+    ----------
+    fpar : (n,) drift-projected frequencies ``f.u_lin`` (cycles/pixel).
+    v, te : drift velocity (px/s) and exposure (s); ``d = fpar * v * te``.
+    z : (K, n) ``2 pi (f.u_k) D_k`` for each vibration (K >= 1).
+    nu, phi : (K,) vibration frequencies (Hz) and phases (rad).
+    tol : absolute truncation tolerance.
+
+    Returns
+    -------
+    values : (n,) complex128; orders : (K, n) int; bounds : (n,) error bounds.
+    """
+    _check_tol(tol)
+    fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, phi)
+    K, n_f = z.shape
+    re = np.empty(n_f)
+    im = np.empty(n_f)
+    orders = np.zeros((K, n_f), dtype=np.int64)
+    bounds = np.empty(n_f)
+    if n_f == 0:
+        return re + 1j * im, orders, bounds
+    if K == 1:
+        _series1(fpar, v, te, z[0], nu[0], phi[0], tol, re, im, orders, bounds)
+    else:
+        _series_multi(fpar, v, te, z, nu, phi, tol, False, re, im, orders, bounds)
+    return re + 1j * im, orders, bounds
+
+
+def second_moment_series(
+    fpar: np.ndarray,
+    v: float,
+    te: float,
+    z: np.ndarray,
+    nu: np.ndarray,
+    tol: float = 1e-12,
+) -> np.ndarray:
+    """``E|H|^2`` over uniform random phases (see :meth:`mtf.Motion.otf_second_moment`)."""
+    _check_tol(tol)
+    fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, np.zeros(len(nu)))
+    K, n_f = z.shape
+    re = np.empty(n_f)
+    im = np.empty(n_f)
+    orders = np.zeros((K, n_f), dtype=np.int64)
+    bounds = np.empty(n_f)
+    if n_f:
+        _series_multi(fpar, v, te, z, nu, phi, tol, True, re, im, orders, bounds)
+    return re

@@ -9,9 +9,12 @@ frequencies. Rows of a frame are y, columns x.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 from scipy import fft as sfft
+
+from . import series as series_mod
 
 __all__ = ["fft_frequencies", "otf_grid", "psf", "psf_shape"]
 
@@ -35,15 +38,106 @@ def fft_frequencies(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     """OTF of ``model`` on the rfft2 grid of a frame of ``shape`` (complex128, ``(H, W//2+1)``).
 
-    Accuracy: absolute error <= tol at every grid point (same guarantee as
-    :meth:`mtf.Motion.otf`).
+    ``model`` is a :class:`mtf.Motion`, a :class:`mtf.Trajectory` or anything
+    with ``otf(fx, fy, tol=...)`` (and ``extent()`` for the fast path).
+
+    Method: the motion's PSF lives in a small box (:meth:`mtf.Motion.extent`),
+    so its OTF is band-limited in the sense of Shannon and is fixed by exact
+    samples on a coarse lattice of spacing ``1/P`` (P a little larger than the
+    box). With a window ``W`` that is 1 on the box and 0 on every periodic
+    copy (a box convolved with a Kaiser–Bessel bump), the identity
+    ``H0(f) = (1/P) sum_k H0(k/P) W^(f - k/P)`` holds exactly; truncated to
+    the few coarse samples around the frame's band it is a real matrix
+    applied along each axis (two BLAS products). Coarse samples are exact
+    (:meth:`mtf.Motion.otf` at tol/10) and the window truncation is bounded
+    by ``~2 beta e^-beta`` with ``beta = ln(1/tol) + 4``, so every grid value is
+    within tol of the direct evaluation (checked in ``tests/test_grid.py``).
+    Small frames, or models without ``extent``, are evaluated directly.
+    Gaussian jitter is applied afterwards in closed form.
     """
-    fy, fx = fft_frequencies(shape)
-    fast = getattr(model, "_otf_on_grid", None)
-    if fast is not None:
-        return fast(fx, fy, tol=tol)
+    series_mod._check_tol(tol)
+    h, w = _check_shape(shape)
+    fy, fx = fft_frequencies((h, w))
+    if hasattr(model, "extent"):
+        out = _interpolated(model, fy[:, 0], fx[0], tol)
+        if out is not None:
+            return out
     fx_b, fy_b = np.broadcast_arrays(fx, fy)
     return np.asarray(model.otf(fx_b, fy_b, tol=tol), dtype=complex)
+
+
+def _kb_window_ft(xi: np.ndarray, b: float, delta: float, beta: float) -> np.ndarray:
+    """FT of box[-b, b] convolved with the unit-mass Kaiser–Bessel bump of half-width delta."""
+    xi = np.asarray(xi, dtype=float)
+    box = 2.0 * b * np.sinc(2.0 * b * xi)
+    u2 = (2.0 * math.pi * delta * xi) ** 2
+    arg = beta * beta - u2
+    r = np.sqrt(np.abs(arg))
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        inside = np.where(r > 1e-8, np.sinh(np.minimum(r, 700.0)) / r, 1.0)
+        outside = np.where(r > 1e-8, np.sin(r) / r, 1.0)
+    kb = np.where(arg >= 0, inside, outside) * (beta / math.sinh(beta))
+    return box * kb
+
+
+def _axis_plan(a: float, fmin: float, fmax: float, beta: float):
+    """Coarse lattice for one axis: period P, indices k, and the window parameters."""
+    delta = max(2.0, math.sqrt(beta * max(a, 1e-3) / math.pi))
+    period = 2.0 * a + 2.0 * delta
+    cutoff = beta / (2.0 * math.pi * delta)
+    k0 = math.floor((fmin - cutoff) * period) - 2
+    k1 = math.ceil((fmax + cutoff) * period) + 2
+    k = np.arange(k0, k1 + 1)
+    return period, k, a + delta, delta
+
+
+def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarray | None:
+    x0, x1, y0, y1 = model.extent()
+    cx, ax = 0.5 * (x0 + x1), 0.5 * (x1 - x0) + 1e-9
+    cy, ay = 0.5 * (y0 + y1), 0.5 * (y1 - y0) + 1e-9
+    beta = math.log(1.0 / tol) + 4.0
+    jitter = getattr(model, "jitter", None)
+    core = replace(model, jitter=None) if jitter is not None else model
+    px, kx, bx, dx = _axis_plan(ax, float(fx.min()), float(fx.max()), beta)
+    flat_y = ay < 1e-6  # no motion along y: H0 does not depend on fy
+    if flat_y:
+        py, ky, by, dy = 1.0, np.zeros(1), 0.0, 1.0
+    else:
+        py, ky, by, dy = _axis_plan(ay, float(fy.min()), float(fy.max()), beta)
+    if kx.size * ky.size * 2 > fx.size * fy.size:
+        return None
+    cfx = kx / px
+    cfy = ky / py
+    gfx, gfy = np.meshgrid(cfx, cfy)
+    coarse = np.asarray(core.otf(gfx, gfy, tol=max(tol / 10.0, 1e-15)), dtype=complex)
+    # recentre the box on the origin (exact phase, reduced in cycles)
+    ph = gfx * cx + gfy * cy
+    coarse *= np.exp(2j * math.pi * (ph - np.round(ph)))
+    bxm = _kb_window_ft(fx[None, :] - cfx[:, None], bx, dx, beta) / px  # (nkx, W')
+    ph = fx * cx
+    bxm = bxm * np.exp(-2j * math.pi * (ph - np.round(ph)))[None, :]
+    if jitter is not None and jitter.angle is None:
+        bxm = bxm * np.exp(-2.0 * math.pi**2 * jitter.sigma**2 * fx**2)[None, :]
+    t = coarse @ bxm  # (nky, W') complex
+    if flat_y:
+        out = np.repeat(t, fy.size, axis=0)
+    else:
+        bym = _kb_window_ft(fy[:, None] - cfy[None, :], by, dy, beta) / py  # (H, nky) real
+        out = np.empty((fy.size, fx.size), dtype=complex)
+        out.real = bym @ t.real
+        out.imag = bym @ t.imag
+    rowph = fy * cy
+    row = np.exp(-2j * math.pi * (rowph - np.round(rowph)))
+    if jitter is not None:
+        if jitter.angle is None:
+            row = row * np.exp(-2.0 * math.pi**2 * jitter.sigma**2 * fy**2)
+            out *= row[:, None]
+        else:
+            out *= row[:, None]
+            out *= jitter.otf(fx[None, :], fy[:, None])
+    else:
+        out *= row[:, None]
+    return out
 
 
 def psf_shape(model, margin: int = 2) -> tuple[int, int]:

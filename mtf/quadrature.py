@@ -7,9 +7,9 @@ half-width h mapped to [-1, 1] it is bounded on the Bernstein ellipse
 ``E_rho`` (imaginary half-axis ``sigma = (rho - 1/rho)/2``) by
 ``M(rho) = exp(2 pi |d| h sigma + sum_k |z_k| sinh(2 pi c_k h sigma))``
 (``|Im cos(x+iy)| <= sinh|y|``), so n-point Gauss–Legendre on each of P
-panels errs by at most ``(1/2) (64/15) M(rho) rho^{-2n} / (rho^2 - 1)``
-(Trefethen, SIAM Review 50, 2008, Thm 4.5, summed over panels of total
-length 1). For each frequency the panel count P (a power of two) and n are
+panels errs by at most ``(1/2) (64/15) M(rho) rho^{-2(n-1)} / (rho^2 - 1)``
+(Trefethen, SIAM Review 50, 2008, Thm 4.5, whose ``I_n`` has n + 1 nodes;
+summed over panels of total length 1). For each frequency the panel count P (a power of two) and n are
 chosen to minimise ``P n`` subject to that bound <= tol, minimised over a
 grid of rho.
 
@@ -63,9 +63,9 @@ def quadrature_plan(
             for k in range(z.shape[0]):
                 sh = np.sinh(np.minimum(2 * math.pi * c[k] * h * sig, 700.0))
                 logm = logm + z[k][:, None] * sh[None, :]
-        # n >= (log(32/15 / (rho^2-1)) + logM - log tol) / (2 log rho)
+        # n - 1 >= (log(32/15 / (rho^2-1)) + logM - log tol) / (2 log rho)
         num = math.log(32.0 / 15.0) - np.log(_RHO**2 - 1.0)[None, :] + logm - math.log(tol)
-        n_req = np.maximum(np.ceil(num / (2 * log_rho[None, :])), 2.0)
+        n_req = np.maximum(np.ceil(num / (2 * log_rho[None, :])) + 1.0, 2.0)
         n_req[~np.isfinite(n_req)] = np.inf
         j = np.argmin(n_req, axis=1)
         n_best = n_req[np.arange(m), j]
@@ -82,7 +82,7 @@ def quadrature_plan(
                 math.log(32.0 / 15.0)
                 - np.log(rho**2 - 1.0)
                 + logm[better, jj]
-                - 2 * nb_ * np.log(rho)
+                - 2 * (nb_ - 1) * np.log(rho)
             )
         # more panels cannot help once a single panel's n is at its minimum
         if np.all(n_best <= 8) and np.all(~better):

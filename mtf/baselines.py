@@ -89,7 +89,9 @@ def former_motion(motion: Motion) -> Motion:
         s = -2.0 * math.pi * vib.frequency * vib.amplitude * math.sin(vib.phase)
         vx += s * math.cos(vib.angle)
         vy += s * math.sin(vib.angle)
-    return Motion(motion.exposure, Linear(math.hypot(vx, vy), math.atan2(vy, vx)), (), motion.jitter)
+    return Motion(
+        motion.exposure, Linear(math.hypot(vx, vy), math.atan2(vy, vx)), (), motion.jitter
+    )
 
 
 def product_otf(motion: Motion, fx, fy=None, *, tol: float = 1e-12) -> np.ndarray:

@@ -139,7 +139,7 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
 
 
 def expected_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
-    fpar, v, te, static, active = _components(motion, fx, fy)
+    fpar, v, te, _static, active = _components(motion, fx, fy)
     out = drift_otf(fpar * (v * te))
     for vib, q in active:
         out = out * special.j0(2 * math.pi * q * vib.amplitude)

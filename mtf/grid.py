@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numba as nb
 import numpy as np
 from scipy import fft as sfft
 
@@ -30,7 +31,7 @@ def _check_shape(shape) -> tuple[int, int]:
 
 
 def fft_frequencies(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """``(fy, fx)`` of the ``scipy.fft.rfft2`` grid: ``fftfreq(H)[:, None]``, ``rfftfreq(W)[None, :]``."""
+    """``(fy, fx)`` of the rfft2 grid: ``fftfreq(H)[:, None]``, ``rfftfreq(W)[None, :]``."""
     h, w = _check_shape(shape)
     return sfft.fftfreq(h)[:, None], sfft.rfftfreq(w)[None, :]
 
@@ -66,18 +67,34 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     return np.asarray(model.otf(fx_b, fy_b, tol=tol), dtype=complex)
 
 
+@nb.njit(cache=True)
+def _kb_window_ft_kernel(xi, b, delta, beta, out):
+    norm = beta / math.sinh(beta)
+    for i in range(xi.size):
+        x = xi.flat[i]
+        u = 2.0 * math.pi * b * x
+        box = 2.0 * b if u == 0.0 else math.sin(u) / (math.pi * x)
+        arg = beta * beta - (2.0 * math.pi * delta * x) ** 2
+        r = math.sqrt(abs(arg))
+        if r < 1e-8:
+            kb = 1.0
+        elif arg >= 0.0:
+            kb = math.sinh(r) / r
+        else:
+            kb = math.sin(r) / r
+        out.flat[i] = box * kb * norm
+
+
 def _kb_window_ft(xi: np.ndarray, b: float, delta: float, beta: float) -> np.ndarray:
-    """FT of box[-b, b] convolved with the unit-mass Kaiser–Bessel bump of half-width delta."""
-    xi = np.asarray(xi, dtype=float)
-    box = 2.0 * b * np.sinc(2.0 * b * xi)
-    u2 = (2.0 * math.pi * delta * xi) ** 2
-    arg = beta * beta - u2
-    r = np.sqrt(np.abs(arg))
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        inside = np.where(r > 1e-8, np.sinh(np.minimum(r, 700.0)) / r, 1.0)
-        outside = np.where(r > 1e-8, np.sin(r) / r, 1.0)
-    kb = np.where(arg >= 0, inside, outside) * (beta / math.sinh(beta))
-    return box * kb
+    """FT of box[-b, b] convolved with the unit-mass Kaiser–Bessel bump of half-width delta.
+
+    ``sin(2 pi b xi)/(pi xi) * KB^(xi)/KB^(0)`` with
+    ``KB^(xi) ~ sinh(sqrt(beta^2 - (2 pi delta xi)^2)) / sqrt(...)``.
+    """
+    xi = np.ascontiguousarray(xi, dtype=np.float64)
+    out = np.empty_like(xi)
+    _kb_window_ft_kernel(xi, float(b), float(delta), float(beta), out)
+    return out
 
 
 def _axis_plan(a: float, fmin: float, fmax: float, beta: float):
@@ -123,20 +140,16 @@ def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarr
         out = np.repeat(t, fy.size, axis=0)
     else:
         bym = _kb_window_ft(fy[:, None] - cfy[None, :], by, dy, beta) / py  # (H, nky) real
-        out = np.empty((fy.size, fx.size), dtype=complex)
-        out.real = bym @ t.real
-        out.imag = bym @ t.imag
+        # real matrix times interleaved (re, im) columns: the product is the complex result
+        t = np.ascontiguousarray(t)
+        out = (bym @ t.view(np.float64)).view(np.complex128)
     rowph = fy * cy
     row = np.exp(-2j * math.pi * (rowph - np.round(rowph)))
-    if jitter is not None:
-        if jitter.angle is None:
-            row = row * np.exp(-2.0 * math.pi**2 * jitter.sigma**2 * fy**2)
-            out *= row[:, None]
-        else:
-            out *= row[:, None]
-            out *= jitter.otf(fx[None, :], fy[:, None])
-    else:
-        out *= row[:, None]
+    if jitter is not None and jitter.angle is None:
+        row = row * np.exp(-2.0 * math.pi**2 * jitter.sigma**2 * fy**2)
+    np.multiply(out, row[:, None], out=out)
+    if jitter is not None and jitter.angle is not None:
+        out *= jitter.otf(fx[None, :], fy[:, None])
     return out
 
 

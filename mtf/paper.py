@@ -116,13 +116,19 @@ def write_all(outdir: str | Path = "samples/paper") -> list[Path]:
     f, curves = figure2()
     p = out / "figure2.csv"
     _write_csv(
-        p, ["f_cyc_px"] + [f"te_over_T_{r:g}" for r in curves], np.column_stack([f, *curves.values()])
+        p,
+        ["f_cyc_px"] + [f"te_over_T_{r:g}" for r in curves],
+        np.column_stack([f, *curves.values()]),
     )
     written.append(p)
     fig, ax = plt.subplots(figsize=(6, 4))
     for r, c in curves.items():
         ax.plot(f, c, label=f"te/T = {r:g}")
-    ax.set(xlabel="spatial frequency (cycles/pixel)", ylabel="MTF", title="Figure 2: drift 2 px + D = 1 px")
+    ax.set(
+        xlabel="spatial frequency (cycles/pixel)",
+        ylabel="MTF",
+        title="Figure 2: drift 2 px + D = 1 px",
+    )
     ax.legend()
     ax.grid(alpha=0.3)
     p = out / "figure2.png"
@@ -133,7 +139,10 @@ def write_all(outdir: str | Path = "samples/paper") -> list[Path]:
     blur, amp, maps = figure3()
     p = out / "figure3.csv"
     rows = [
-        [r, b, a, maps[r][i, j]] for r in maps for i, a in enumerate(amp) for j, b in enumerate(blur)
+        [r, b, a, maps[r][i, j]]
+        for r in maps
+        for i, a in enumerate(amp)
+        for j, b in enumerate(blur)
     ]
     _write_csv(p, ["te_over_T", "drift_blur_px", "amplitude_px", "mtf_nyquist"], rows)
     written.append(p)
@@ -161,7 +170,12 @@ def write_all(outdir: str | Path = "samples/paper") -> list[Path]:
     for ax, te in zip(axes, EXPOSURES_TABLE1, strict=True):
         m = Motion(te, Linear(12.0), [Vibration(8.0, 1.0)])
         ax.plot(ff, m.mtf(ff), label="exact")
-        ax.plot(TABLE1_FREQUENCIES, simulation.simulate_mtf(m, TABLE1_FREQUENCIES), ".", label="simulation")
+        ax.plot(
+            TABLE1_FREQUENCIES,
+            simulation.simulate_mtf(m, TABLE1_FREQUENCIES),
+            ".",
+            label="simulation",
+        )
         ax.plot(ff, np.abs(baselines.former_method_otf(m, ff)), "--", label="former method")
         ax.set(title=f"te = {te:g} s", xlabel="cycles/pixel")
     axes[0].set_ylabel("MTF")

@@ -9,7 +9,8 @@ half-width h mapped to [-1, 1] it is bounded on the Bernstein ellipse
 (``|Im cos(x+iy)| <= sinh|y|``), so n-point Gauss–Legendre on each of P
 panels errs by at most ``(1/2) (64/15) M(rho) rho^{-2(n-1)} / (rho^2 - 1)``
 (Trefethen, SIAM Review 50, 2008, Thm 4.5, whose ``I_n`` has n + 1 nodes;
-summed over panels of total length 1). For each frequency the panel count P (a power of two) and n are
+summed over panels of total length 1). For each frequency the panel count P
+(a power of two) and n are
 chosen to minimise ``P n`` subject to that bound <= tol, minimised over a
 grid of rho.
 

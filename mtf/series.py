@@ -111,7 +111,7 @@ def _order(x, tau):
     """Smallest N >= 0 with _tail(N, x) <= tau (x >= 0)."""
     if x == 0.0:
         return 0
-    lo = int(math.floor(x))  # _tail(lo - 1) is inf, so the answer is >= lo
+    lo = math.floor(x)  # _tail(lo - 1) is inf, so the answer is >= lo
     if _tail(lo, x) <= tau:
         # small x: step down is impossible below floor(x); answer is lo or less
         while lo > 0 and _tail(lo - 1, x) <= tau:
@@ -134,7 +134,7 @@ def _order(x, tau):
 
 @nb.njit(cache=True)
 def _zmax_table(nmax, tau):
-    """zmax[N] = a z such that _tail(N, z') <= tau for all 0 <= z' <= z (bisection, conservative)."""
+    """zmax[N]: _tail(N, z') <= tau for all 0 <= z' <= zmax[N] (bisection, conservative)."""
     out = np.empty(nmax + 1)
     for N in range(nmax + 1):
         lo = 0.0

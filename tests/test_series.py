@@ -81,14 +81,38 @@ def test_mpmath_series_reference_agrees_with_integral():
 
 
 ANGLED = [
-    ("drift 30 deg + vibration across", (0.21, -0.33), 1.0, 12.0, math.radians(30),
-     [(8.0, 1.0, 0.3, math.radians(120))]),
-    ("two vibrations, slow and fast", (0.4, 0.1), 1.0, 3.0, 0.0,
-     [(2.0, 0.3, 0.0, 0.0), (1.0, 37.0, 1.0, math.radians(90))]),
-    ("two vibrations same axis near resonance", (0.25, 0.0), 1.0, 12.0, 0.0,
-     [(3.0, 1.0, 0.0, 0.0), (2.0, 2.0, 0.5, 0.0)]),
-    ("three vibrations", (-0.3, 0.2), 0.5, 4.0, 1.0,
-     [(1.5, 0.4, 0.0, 0.2), (1.0, 3.0, 1.0, 2.0), (0.5, 11.0, 2.0, 1.0)]),
+    (
+        "drift 30 deg + vibration across",
+        (0.21, -0.33),
+        1.0,
+        12.0,
+        math.radians(30),
+        [(8.0, 1.0, 0.3, math.radians(120))],
+    ),
+    (
+        "two vibrations, slow and fast",
+        (0.4, 0.1),
+        1.0,
+        3.0,
+        0.0,
+        [(2.0, 0.3, 0.0, 0.0), (1.0, 37.0, 1.0, math.radians(90))],
+    ),
+    (
+        "two vibrations same axis near resonance",
+        (0.25, 0.0),
+        1.0,
+        12.0,
+        0.0,
+        [(3.0, 1.0, 0.0, 0.0), (2.0, 2.0, 0.5, 0.0)],
+    ),
+    (
+        "three vibrations",
+        (-0.3, 0.2),
+        0.5,
+        4.0,
+        1.0,
+        [(1.5, 0.4, 0.0, 0.2), (1.0, 3.0, 1.0, 2.0), (0.5, 11.0, 2.0, 1.0)],
+    ),
 ]
 
 
@@ -113,7 +137,7 @@ def test_array_of_frequencies_is_never_nan_and_meets_tol():
 
 def test_info_reports_order_and_bound():
     m = _motion(1.0, 12.0, 8.0, 1.0, 0.0)
-    h, info = m.otf(np.array([0.0, 0.1, 0.5]), info=True, method="series")
+    _h, info = m.otf(np.array([0.0, 0.1, 0.5]), info=True, method="series")
     assert list(info.method) == ["closed", "series", "series"]
     z = 2 * math.pi * 0.5 * 8.0
     n = info.orders[0, 2]
@@ -168,7 +192,9 @@ def test_auto_picks_series_for_many_cycles_and_quadrature_for_several_slow_vibra
     )
     h, info = slow3.otf(0.4, 0.1, info=True)
     assert info.method == "quadrature"
-    ref = otf_quad(0.4, 0.1, 1.0, 1.0, 0.0, [(20.0, 0.05, 0, 0), (15.0, 0.07, 1, 1), (10.0, 0.1, 2, 2)])
+    ref = otf_quad(
+        0.4, 0.1, 1.0, 1.0, 0.0, [(20.0, 0.05, 0, 0), (15.0, 0.07, 1, 1), (10.0, 0.1, 2, 2)]
+    )
     assert abs(h - ref) <= TOL
 
 

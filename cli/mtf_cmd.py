@@ -1,0 +1,199 @@
+"""``dynmtf mtf``: MTF/PTF curves of a scene, with the paper's baselines, as CSV/JSON + PNG."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import click
+import numpy as np
+
+from .options import scene_options
+
+
+def _curves(model, f: np.ndarray, direction: float, random_phase: bool) -> dict[str, np.ndarray]:
+    from mtf import Motion
+    from mtf import baselines as bl
+
+    fx, fy = f * math.cos(direction), f * math.sin(direction)
+    out: dict[str, np.ndarray] = {}
+    if random_phase and isinstance(model, Motion):
+        h = model.expected_otf(fx, fy)
+        out["mtf"] = np.abs(h)
+        out["ptf_rad"] = np.angle(h)
+        out["rms_mtf_random_phase"] = np.sqrt(model.otf_second_moment(fx, fy))
+    else:
+        h = model.otf(fx, fy)
+        out["mtf"] = np.abs(h)
+        out["ptf_rad"] = np.angle(h)
+    motion = getattr(model, "motion", model)
+    if isinstance(motion, Motion) and not random_phase:
+        out["former_method"] = np.abs(bl.former_method_otf(motion, fx, fy))
+        if motion.vibrations and motion.linear is not None:
+            out["product_of_separate"] = np.abs(bl.product_otf(motion, fx, fy))
+        one_axis = (
+            len(motion.vibrations) == 1
+            and motion.linear is not None
+            and motion.vibrations[0].angle == motion.linear.angle == direction
+            and motion.vibrations[0].phase == 0.0
+        )
+        if one_axis:
+            v = motion.vibrations[0]
+            out["paper_eq14_N20"] = bl.paper_eq14(
+                f, motion.linear.velocity, v.amplitude, v.frequency, motion.exposure
+            )
+            out["j0_eq28"] = bl.j0_mtf(f, v.amplitude)
+    return out
+
+
+def _atomic_write(path: Path, write) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        write(Path(tmp))
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, axp) = plt.subplots(1, 2, figsize=(11, 4))
+    ax.plot(f, curves["mtf"], "k", lw=2, label="exact (dynmtf)")
+    styles = {
+        "former_method": "--",
+        "product_of_separate": ":",
+        "paper_eq14_N20": "-.",
+        "j0_eq28": (0, (1, 3)),
+        "rms_mtf_random_phase": "--",
+    }
+    for name, style in styles.items():
+        if name in curves:
+            ax.plot(f, curves[name], linestyle=style, label=name.replace("_", " "))
+    ax.set(xlabel="spatial frequency (cycles/pixel)", ylabel="MTF", ylim=(0, 1.05), title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    axp.plot(f, curves["ptf_rad"], "k")
+    axp.set(xlabel="spatial frequency (cycles/pixel)", ylabel="PTF (rad)", title="phase")
+    axp.grid(alpha=0.3)
+
+    def save(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+
+    try:
+        _atomic_write(path, save)
+    finally:
+        plt.close(fig)
+
+
+@click.command()
+@scene_options
+@click.option(
+    "-o",
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("dynmtf-mtf"),
+    show_default=True,
+    help="Output folder.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "json"]),
+    default="csv",
+    show_default=True,
+    help="Table format.",
+)
+@click.option(
+    "--fmax", type=float, default=0.5, show_default=True, help="Highest frequency, cycles/pixel."
+)
+@click.option("--points", type=click.IntRange(2, 1_000_000), default=256, show_default=True)
+@click.option(
+    "--direction",
+    type=float,
+    default=None,
+    help="Direction of the frequency cut, degrees (default: the drift's).",
+)
+@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+def mtf(
+    scene_source,
+    out_dir: Path,
+    fmt: str,
+    fmax: float,
+    points: int,
+    direction: float | None,
+    overwrite: bool,
+) -> None:
+    """MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.
+
+    Without a scene the paper's scene is used (drift 12 px/s + vibration 8 px at
+    1 Hz, te = 1 s). Writes OUT_DIR/mtf.csv (or .json) and OUT_DIR/mtf.png.
+
+    \b
+    Examples:
+      dynmtf mtf
+      dynmtf mtf --scene samples/scenes/paper.toml -o out/
+      dynmtf mtf --exposure 2 --velocity 12 --vibration 8,1 --format json
+      dynmtf mtf --trajectory path.csv --fmax 0.25
+    """
+    if not (math.isfinite(fmax) and fmax > 0):
+        raise click.BadParameter(f"must be a positive number, got {fmax!r}", param_hint="--fmax")
+    scene = scene_source.for_frame(None)
+    model = scene.model
+    if direction is None:
+        lin = getattr(getattr(model, "motion", model), "linear", None)
+        theta = lin.angle if lin is not None else 0.0
+    else:
+        theta = math.radians(direction)
+    f = np.linspace(0.0, fmax, points)
+    curves = _curves(model, f, theta, scene.random_phase)
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    table = out_dir / f"mtf.{fmt}"
+    png = out_dir / "mtf.png"
+    for p in (table, png):
+        if p.exists() and not overwrite:
+            raise click.UsageError(f"{p} exists; pass --overwrite to replace it")
+
+    columns = {"f_cyc_px": f, **curves}
+    if fmt == "csv":
+
+        def write(tmp: Path) -> None:
+            with tmp.open("w", newline="") as fh:
+                w = csv.writer(fh)
+                w.writerow(columns)
+                for row in zip(*columns.values(), strict=True):
+                    w.writerow([f"{x:.15g}" for x in row])
+    else:
+
+        def write(tmp: Path) -> None:
+            doc = {
+                "scene": scene.provenance(),
+                "direction_rad": theta,
+                "columns": {k: v.tolist() for k, v in columns.items()},
+            }
+            tmp.write_text(json.dumps(doc, indent=1, default=str))
+
+    _atomic_write(table, write)
+    _plot(png, f, curves, title=f"MTF, te = {getattr(model, 'exposure', float('nan')):g} s")
+
+    nyq = float(np.interp(0.5, f, curves["mtf"])) if fmax >= 0.5 else float("nan")
+    below = np.nonzero(curves["mtf"] < 0.5)[0]
+    mtf50 = f"{f[below[0]]:.4f}" if below.size else f"> {fmax:g}"
+    click.echo(f"scene: {'paper (default)' if scene_source.is_default else scene.source}")
+    click.echo(f"MTF at Nyquist: {nyq:.4f}   MTF50: {mtf50} cycles/px")
+    for name in curves:
+        if name not in ("mtf", "ptf_rad"):
+            err = float(np.max(np.abs(curves[name] - curves["mtf"])))
+            click.echo(f"  {name:<24} max |difference| from exact: {err:.3g}")
+    click.echo(f"wrote {table}")
+    click.echo(f"wrote {png}")

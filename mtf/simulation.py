@@ -82,9 +82,21 @@ def simulate_otf(
     reach = 8.0 * width
     grid = np.arange(math.floor((x0 - reach) / step), math.ceil((x1 + reach) / step) + 1) * step
     acc = np.zeros_like(grid)
+    if optics == "airy":
+        # the Airy LSF has no elementary form: tabulate it finely once, interpolate the shifts
+        table_x = np.arange(-reach - step, reach + step, step / 16.0)
+        table = _optics_lsf(table_x, optics, width)
+
+        def lsf(x):
+            return np.interp(x, table_x, table, left=0.0, right=0.0)
+    else:
+
+        def lsf(x):
+            return _optics_lsf(x, optics, width)
+
     for xj in xs:
-        acc += _optics_lsf(grid - xj, optics, width)
-    static = _optics_lsf(grid, optics, width)
+        acc += lsf(grid - xj)
+    static = lsf(grid)
     phase = np.exp(-2j * math.pi * f[..., None] * grid)
     h_acc = phase @ acc / acc.sum()
     h_static = phase @ static / static.sum()

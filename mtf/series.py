@@ -318,10 +318,12 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
     zabs_max = 0.0
     for i in range(n_f):
         zabs_max = max(zabs_max, abs(zarr[i]))
-    nmax = _order(zabs_max, tol)
-    mmax = max(_order(zabs_max, _MILLER_TOL), nmax) + 2
+    # one spare order: a lookup at the largest |z| may land one past a conservative table
+    nmax = _order(zabs_max, tol) + 1
+    mneed = max(_order(zabs_max, _MILLER_TOL) + 1, nmax)
     ztab = _zmax_table(nmax, tol)
-    mtab = _zmax_table(mmax, _MILLER_TOL)
+    mtab = _zmax_table(mneed, _MILLER_TOL)
+    mmax = mneed + 3  # largest M below: max(lookup <= mneed + 1, N <= nmax) + 2
     c_hi, c_lo = _two_prod(nu, te)
     ur, ui = _unit_phasors(c_hi, c_lo, nmax)
     # w_pos[n] = (-i)^n e^{i n phi}, w_neg[n] = (-i)^n e^{-i n phi}
@@ -344,7 +346,7 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
             z = zarr[i]
             x = abs(z)
             neg = z < 0.0
-            N = _lookup(ztab, x)
+            N = min(_lookup(ztab, x), nmax)
             M = max(_lookup(mtab, x), N) + 2
             _miller(x, M, J)
             d_hi, d_lo = _dd_prod3(fpar[i], v, te)

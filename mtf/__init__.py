@@ -13,14 +13,19 @@ from .model import (
     cpp_to_lpmm,
     lpmm_to_cpp,
 )
+from .system import Detector, DiffractionOptics, GaussianOptics, System
 from .trajectory import Trajectory
 
 __all__ = [
+    "Detector",
+    "DiffractionOptics",
+    "GaussianOptics",
     "Jitter",
     "Linear",
     "Motion",
     "OTFInfo",
     "Simplified",
+    "System",
     "Trajectory",
     "Vibration",
     "cpp_to_lpmm",

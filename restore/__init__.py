@@ -1,0 +1,53 @@
+"""dynmtf.restore — restoration of frames blurred by image motion.
+
+``deconvolve(image, model, method="wiener" | "rl", **options)`` restores a frame
+with the motion model of :mod:`mtf` (or an explicit OTF); :func:`simulate`
+makes blurred frames without the inverse crime; :mod:`restore.quality` holds
+the metrics. See ``docs/restore.md``.
+"""
+
+from __future__ import annotations
+
+from . import quality, scenes
+from ._common import otf_for
+from .lucy import estimate_noise, richardson_lucy
+from .simulate import Simulated, simulate
+from .wiener import wiener
+
+__all__ = [
+    "Simulated",
+    "deconvolve",
+    "estimate_noise",
+    "otf_for",
+    "quality",
+    "richardson_lucy",
+    "scenes",
+    "simulate",
+    "wiener",
+]
+
+_METHODS = {"wiener": wiener, "rl": richardson_lucy}
+
+
+def deconvolve(image, model, method: str = "wiener", **options):
+    """Restore a frame blurred by ``model``.
+
+    Parameters
+    ----------
+    image : array_like, (H, W) or (H, W, C), any integer or float dtype
+        NaN/inf and saturated pixels are missing data.
+    model : mtf.Motion, mtf.System, mtf.Trajectory (anything with ``otf_grid``),
+        or an explicit OTF array from :func:`otf_for`.
+    method : {"wiener", "rl"}
+        :func:`restore.wiener.wiener` or :func:`restore.lucy.richardson_lucy`.
+    **options
+        Passed to the method (e.g. ``reg``, ``boundary``, ``iterations``, ``tv``,
+        ``return_info``).
+
+    Returns
+    -------
+    float32 array of the image's shape, in the image's intensity scale (no clipping).
+    """
+    if method not in _METHODS:
+        raise ValueError(f"method must be 'wiener' or 'rl', got {method!r}")
+    return _METHODS[method](image, model, **options)

@@ -1,0 +1,89 @@
+"""Test and demo scenes, float64 in [0, 1], loaded or made offline.
+
+* :func:`moon` — scikit-image's lunar surface (512 x 512), a planetary frame;
+* :func:`mosaic` — a synthetic high-contrast "fields and roads" mosaic:
+  Voronoi fields with crop-row texture, bright roads and dark canals, rendered
+  at any resolution (the hard case for automatic regularisation);
+* :func:`camera` — scikit-image's cameraman (512 x 512), a natural image;
+* :func:`edge` — a slanted step edge (for overshoot / ringing measurements).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["SCENES", "camera", "edge", "get", "moon", "mosaic"]
+
+
+def moon() -> np.ndarray:
+    from skimage import data
+
+    return data.moon().astype(float) / 255.0
+
+
+def camera() -> np.ndarray:
+    from skimage import data
+
+    return data.camera().astype(float) / 255.0
+
+
+def mosaic(shape: tuple[int, int] = (512, 512), *, seed: int = 7, fields: int = 40) -> np.ndarray:
+    """Fields-and-roads mosaic of ``shape`` (float64 in [0.03, 0.97]).
+
+    Features scale with ``min(shape) / 512`` so a larger canvas is the same
+    scene sampled more finely.
+    """
+    from scipy.spatial import cKDTree
+
+    h, w = (int(s) for s in shape)
+    if h < 8 or w < 8:
+        raise ValueError(f"mosaic shape must be at least 8 x 8, got {shape!r}")
+    rng = np.random.default_rng(seed)
+    s = min(h, w) / 512.0
+    pts = rng.uniform(0, 1, (fields, 2)) * [h, w]
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    _, lab = cKDTree(pts).query(np.column_stack([yy.ravel(), xx.ravel()]))
+    lab = lab.reshape(h, w)
+    level = rng.uniform(0.15, 0.75, fields)
+    ang = rng.uniform(0, math.pi, fields)
+    period = rng.uniform(5, 14, fields) * s
+    depth = rng.uniform(0.0, 0.12, fields)
+    phase = (xx * np.cos(ang[lab]) + yy * np.sin(ang[lab])) / period[lab]
+    img = level[lab] + depth[lab] * np.sign(np.sin(2 * math.pi * phase))
+    # roads (bright) and canals (dark): straight lines across the scene
+    for i in range(9):
+        a = rng.uniform(0, math.pi)
+        c = rng.uniform(0.1, 0.9) * np.array([h, w])
+        dist = np.abs((xx - c[1]) * math.sin(a) - (yy - c[0]) * math.cos(a))
+        width = rng.uniform(1.0, 3.0) * s
+        val = 0.97 if i % 3 else 0.03
+        img = np.where(dist < width, val, img)
+    # a few bright buildings
+    for _ in range(12):
+        y0, x0 = rng.uniform(0, 1, 2) * [h, w]
+        sy, sx = rng.uniform(3, 12, 2) * s
+        img[int(y0) : int(y0 + sy), int(x0) : int(x0 + sx)] = 0.9
+    return np.clip(img, 0.03, 0.97)
+
+
+def edge(
+    shape: tuple[int, int] = (256, 256), angle_deg: float = 5.0, low: float = 0.2, high: float = 0.8
+) -> np.ndarray:
+    """Slanted step edge through the centre (``low`` left, ``high`` right)."""
+    h, w = shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    a = math.radians(angle_deg)
+    d = (xx - w / 2) * math.cos(a) + (yy - h / 2) * math.sin(a)
+    return np.where(d > 0, high, low)
+
+
+SCENES = {"moon": moon, "mosaic": mosaic, "camera": camera}
+
+
+def get(name: str) -> np.ndarray:
+    """Scene by name (one of :data:`SCENES`)."""
+    if name not in SCENES:
+        raise ValueError(f"unknown scene {name!r}; choose from {sorted(SCENES)}")
+    return SCENES[name]()

@@ -1,0 +1,130 @@
+"""The model matters, and the peers: same frames, same PSF, side by side."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import fft as sfft
+from skimage import restoration
+
+import mtf
+from mtf.baselines import former_method_otf, product_otf
+from restore import _common, otf_for, quality, richardson_lucy, scenes, simulate, wiener
+
+
+def _grid(model, shape):
+    work = _common.work_shape_for(model, shape, boundary="masked")
+    fy = sfft.fftfreq(work[0])[:, None]
+    fx = sfft.rfftfreq(work[1])[None, :]
+    return np.broadcast_arrays(fx, fy)
+
+
+@pytest.mark.parametrize("te", [1.0, 2.0])
+@pytest.mark.parametrize("scene", ["moon", "camera"])
+def test_exact_model_beats_former_method_and_product(scene, te):
+    """Paper's scene (v = 12 px/s, D = 8 px, 1 Hz), exposures of one and two periods."""
+    model = mtf.Motion(te, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    sim = simulate(scenes.get(scene), model, oversample=2, photons=4000, read_noise=2.0, seed=3)
+    fx, fy = _grid(model, sim.blurred.shape)
+    exact = quality.psnr(sim.sharp, wiener(sim.blurred, otf_for(model, sim.blurred.shape)))
+    former = quality.psnr(sim.sharp, wiener(sim.blurred, former_method_otf(model, fx, fy)))
+    product = quality.psnr(sim.sharp, wiener(sim.blurred, product_otf(model, fx, fy)))
+    assert exact > former + 1.0, (exact, former)
+    assert exact > product + 1.0, (exact, product)
+
+
+@pytest.fixture(scope="module")
+def peer_case():
+    model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    sim = simulate(scenes.camera(), model, oversample=2, photons=4000, read_noise=2.0, seed=5)
+    psf = model.psf()  # the exact band-limited kernel of the model
+    psf_pos = np.clip(psf, 0, None)
+    psf_pos /= psf_pos.sum()  # RL needs a non-negative kernel
+    return model, sim, psf, psf_pos
+
+
+def test_wiener_beats_skimage_wiener_best_balance(peer_case):
+    model, sim, psf, _ = peer_case
+    ours = quality.psnr(sim.sharp, wiener(sim.blurred, model), data_range=1.0)
+    peer = max(
+        quality.psnr(sim.sharp, restoration.wiener(sim.blurred, psf, b, clip=False), data_range=1.0)
+        for b in np.logspace(-4, 1, 16)
+    )
+    assert ours > peer + 0.5, (ours, peer)
+
+
+def test_rl_beats_skimage_rl_best_iterations(peer_case):
+    model, sim, _, psf_pos = peer_case
+    ours = quality.psnr(sim.sharp, richardson_lucy(sim.blurred, model), data_range=1.0)
+    g = np.clip(sim.blurred, 0, None)
+    peer = max(
+        quality.psnr(
+            sim.sharp,
+            restoration.richardson_lucy(g, psf_pos, num_iter=n, clip=False),
+            data_range=1.0,
+        )
+        for n in (1, 2, 3, 5, 8, 12, 20, 30)
+    )
+    assert ours > peer + 0.5, (ours, peer)
+
+
+def test_rl_more_iterations_do_not_destroy(peer_case):
+    model, sim, _, _ = peer_case
+    x, info = richardson_lucy(sim.blurred, model, return_info=True)
+    long = richardson_lucy(sim.blurred, model, iterations=150, stop="none")
+    p_stop = quality.psnr(sim.sharp, x, data_range=1.0)
+    p_long = quality.psnr(sim.sharp, long, data_range=1.0)
+    assert np.all(np.isfinite(long))
+    assert info["iterations"][0] < 150
+    assert p_long > p_stop - 0.5
+    assert p_stop > quality.psnr(sim.sharp, sim.blurred, data_range=1.0) + 3.0
+    # without the TV term, plain RL does degrade with iterations (the check can fail)
+    curve = []
+    richardson_lucy(
+        sim.blurred,
+        model,
+        tv=None,
+        accelerate=False,
+        stop="none",
+        iterations=60,
+        callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z, data_range=1)),
+    )
+    assert curve[-1] < max(curve) - 1.0
+
+
+def test_rl_acceleration_needs_fewer_iterations(peer_case):
+    model, sim, _, _ = peer_case
+    target = []
+
+    def run(acc):
+        curve = []
+        richardson_lucy(
+            sim.blurred,
+            model,
+            accelerate=acc,
+            stop="none",
+            iterations=40,
+            callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z)),
+        )
+        return np.array(curve)
+
+    plain, fast = run(False), run(True)
+    target = plain[-1] - 0.05
+    k_plain = int(np.argmax(plain >= target)) + 1
+    k_fast = int(np.argmax(fast >= target)) + 1
+    assert fast.max() >= target
+    assert k_fast < k_plain, (k_fast, k_plain)
+
+
+def test_unknown_phase_uses_expected_otf():
+    """Frames of random vibration phase: E[H], E|H|^2 beat assuming phase 0."""
+    # short exposure of a slow vibration: the blur depends strongly on the phase
+    base = mtf.Motion(0.2, None, [mtf.Vibration(10.0, 1.0, 0.0)])
+    scene = scenes.moon()
+    gains_u, gains_0 = [], []
+    for seed, phase in enumerate((0.9, 1.6, 2.3)):
+        true = base.with_vibrations([mtf.Vibration(10.0, 1.0, phase)])
+        sim = simulate(scene, true, oversample=2, photons=4000, read_noise=2.0, seed=seed)
+        gains_u.append(quality.psnr(sim.sharp, wiener(sim.blurred, base, unknown_phase=True)))
+        gains_0.append(quality.psnr(sim.sharp, wiener(sim.blurred, base)))
+    assert np.mean(gains_u) > np.mean(gains_0) + 1.0, (gains_u, gains_0)

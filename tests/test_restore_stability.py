@@ -1,0 +1,219 @@
+"""Numerical stability, input handling, the simulation and the metrics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import fft as sfft
+
+import mtf
+from restore import deconvolve, quality, scenes, simulate
+from restore.boundary import smooth_component_spectrum
+
+PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+DRIFT = mtf.Motion(1.0, mtf.Linear(16.0))
+
+
+@pytest.fixture(scope="module")
+def frame():
+    return simulate(scenes.camera(), PAPER, oversample=2, photons=4000, read_noise=2.0, seed=2)
+
+
+@pytest.mark.parametrize("method", ["wiener", "rl"])
+def test_exact_otf_zeros_never_divide(method):
+    # 128-wide periodic frame, drift of 16 px: sinc zeros exactly at fx = 8k/128
+    otf = DRIFT.otf_grid((128, 128))
+    assert np.min(np.abs(otf[0, 1:])) < 1e-12
+    rng = np.random.default_rng(0)
+    src = rng.uniform(0.2, 0.8, (128, 128))
+    img = sfft.irfft2(sfft.rfft2(src) * otf, s=(128, 128))
+    x = (
+        deconvolve(img, otf, method=method, reg=1e-3)
+        if method == "wiener"
+        else deconvolve(img, otf, method=method)
+    )
+    assert x.dtype == np.float32 and np.all(np.isfinite(x))
+    assert quality.psnr(src, x) > quality.psnr(src, img)  # bounded, and better than blurred
+
+
+@pytest.mark.parametrize("method", ["wiener", "rl"])
+def test_constant_frame_stays_constant(method):
+    x = deconvolve(np.full((60, 70), 123.5), PAPER, method=method)
+    assert np.allclose(x, 123.5, rtol=2e-3)
+
+
+@pytest.mark.parametrize("method", ["wiener", "rl"])
+def test_nan_and_saturated_pixels_are_missing_data(frame, method):
+    g = frame.blurred.copy()
+    clean = deconvolve(g, PAPER, method=method)
+    bad = g.copy()
+    bad[40:60, 50:80] = np.nan
+    bad[120:140, 150:170] = 5.0  # saturated at 5.0
+    hole = np.zeros(g.shape, bool)
+    hole[30:70, 30:100] = True
+    hole[110:150, 130:190] = True
+    x = deconvolve(bad, PAPER, method=method, saturation=5.0)
+    assert np.all(np.isfinite(x))
+    p_clean = quality.psnr(frame.sharp[~hole], clean[~hole], data_range=1)
+    p_masked = quality.psnr(frame.sharp[~hole], x[~hole], data_range=1)
+    assert p_masked > p_clean - 1.0
+    # the saturated value taken as data would ruin the neighbourhood
+    naive = deconvolve(bad, PAPER, method=method, saturation=10.0)
+    margin = 1.0 if method == "wiener" else 0.3
+    assert quality.psnr(frame.sharp[~hole], naive[~hole], data_range=1) < p_masked - margin
+
+
+@pytest.mark.parametrize("shape", [(64, 1), (1, 64), (1, 1)])
+@pytest.mark.parametrize("method", ["wiener", "rl"])
+def test_one_pixel_wide_frames(shape, method):
+    rng = np.random.default_rng(1)
+    x = deconvolve(rng.uniform(0.3, 0.6, shape), PAPER, method=method)
+    assert x.shape == shape and np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("method", ["wiener", "rl"])
+def test_integer_and_float64_inputs_keep_their_scale(frame, method):
+    g = np.clip(frame.blurred, 0, 1)
+    ref = deconvolve(g.astype(np.float64), PAPER, method=method, noise_sigma=0.01)
+    for dt, scale in ((np.uint8, 254.0), (np.uint16, 65000.0)):
+        x = deconvolve(
+            np.round(g * scale).astype(dt), PAPER, method=method, noise_sigma=0.01 * scale
+        )
+        assert x.dtype == np.float32
+        assert np.all(np.isfinite(x))
+        assert quality.psnr(ref, x / scale, data_range=1.0) > 30  # same result, own scale
+
+
+def test_color_frames_are_restored_per_channel(frame):
+    g = np.stack([frame.blurred, 0.5 * frame.blurred], axis=-1)
+    x = deconvolve(g, PAPER)
+    assert x.shape == g.shape
+    x0 = deconvolve(frame.blurred, PAPER)
+    assert np.allclose(x[..., 0], x0, atol=1e-4)
+    assert np.allclose(x[..., 1], 0.5 * x0, atol=1e-3)
+
+
+def test_no_silent_clip(frame):
+    x = deconvolve(frame.blurred * 1000.0 - 300.0, PAPER)
+    assert x.max() > 600 and x.min() < -200
+
+
+@pytest.mark.parametrize(
+    ("image", "model", "kw", "match"),
+    [
+        (np.zeros((0, 5)), PAPER, {}, "empty"),
+        (np.zeros(5), PAPER, {}, "shape"),
+        (np.zeros((2, 3, 4, 5)), PAPER, {}, "shape"),
+        (np.full((8, 8), np.nan), PAPER, {}, "no valid pixel"),
+        (np.zeros((8, 8)), np.full((8, 5), np.nan), {}, "non-finite"),
+        (np.zeros((8, 8)), np.full((8, 5), 3.0), {}, "<= 1"),
+        (np.zeros((8, 8)), "motion", {}, "model"),
+        (np.zeros((8, 8)), PAPER, {"method": "fft"}, "method"),
+        (np.zeros((8, 8)), PAPER, {"reg": 0.0}, "reg"),
+        (np.zeros((8, 8)), PAPER, {"reg": float("nan")}, "reg"),
+        (np.zeros((8, 8)), PAPER, {"boundary": "zero"}, "boundary"),
+        (np.zeros((8, 8)), PAPER, {"method": "rl", "iterations": 0}, "iterations"),
+        (np.array([["a"]]), PAPER, {}, "numeric"),
+    ],
+)
+def test_clear_errors(image, model, kw, match):
+    with pytest.raises(ValueError, match=match):
+        deconvolve(image, model, **kw)
+
+
+# ------------------------------------------------------------------ simulation
+def test_simulate_is_deterministic_and_noise_is_poisson_gaussian():
+    scene = scenes.moon()
+    a = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=4)
+    b = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=4)
+    c = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=5)
+    assert np.array_equal(a.blurred, b.blurred)
+    assert not np.array_equal(a.blurred, c.blurred)
+    clean = simulate(scene, PAPER, photons=None, seed=4).blurred
+    resid = a.blurred - clean
+    expected = np.mean(np.maximum(clean, 0) / 1000 + (3.0 / 1000) ** 2)
+    assert abs(resid.var() / expected - 1) < 0.05
+    assert abs(a.noise_sigma**2 / expected - 1) < 0.01
+
+
+def test_simulate_is_not_the_periodic_otf_multiply():
+    """Noise-free frame vs the circular OTF product of the sharp frame: edges differ."""
+    sim = simulate(scenes.camera(), DRIFT, photons=None, seed=0)
+    h, w = sim.sharp.shape
+    circ = sfft.irfft2(sfft.rfft2(sim.sharp) * DRIFT.otf_grid((h, w)), s=(h, w))
+    err = np.abs(circ - sim.blurred)
+    interior = err[:, 24:-24].mean()
+    border = err[:, :16].mean()
+    assert interior < 0.02  # the same physics inside the frame...
+    assert border > 5 * interior  # ...but not periodic at the edges
+    assert interior > 1e-4  # and not the same discrete model either
+
+
+def test_simulate_blur_matches_the_model_otf():
+    """Independent check of the simulation: its blur, measured from frames, is the model's."""
+    rng = np.random.default_rng(9)
+    scene = rng.uniform(0, 1, (1024, 1024))
+    sim = simulate(scene, PAPER, oversample=2, photons=None)
+    g, f = sim.blurred, sim.sharp
+    win = np.outer(np.hanning(g.shape[0]), np.hanning(g.shape[1]))
+    cross = sfft.rfft2(g * win) * np.conj(sfft.rfft2(f * win))
+    power = np.abs(sfft.rfft2(f * win)) ** 2
+    fy = sfft.fftfreq(g.shape[0])[:, None]
+    fx = sfft.rfftfreq(g.shape[1])[None, :]
+    sel = (np.abs(fy) < 0.01) & (fx > 0.01) & (fx < 0.2)  # along the motion, low frequency
+    fxx = np.broadcast_to(fx, sel.shape)[sel]
+    h_model = np.abs(PAPER.otf(fxx, 0 * fxx))
+    h_meas = np.abs(cross[sel]) / power[sel]
+    assert np.median(np.abs(h_meas - h_model)) < 0.05
+
+
+def test_simulate_errors():
+    with pytest.raises(ValueError, match="scene"):
+        simulate(np.zeros(5), PAPER)
+    with pytest.raises(ValueError, match="oversample"):
+        simulate(np.zeros((64, 64)), PAPER, oversample=1.5)
+    with pytest.raises(ValueError, match="smaller"):
+        simulate(np.zeros((20, 20)), PAPER)
+    with pytest.raises(ValueError, match="photons"):
+        simulate(np.zeros((200, 200)), PAPER, photons=-1)
+
+
+# -------------------------------------------------------------------- metrics
+def test_metrics_against_closed_forms():
+    rng = np.random.default_rng(3)
+    ref = rng.uniform(0, 1, (64, 64))
+    ref[0, 0], ref[-1, -1] = 0.0, 1.0
+    noisy = ref + 0.1
+    assert quality.psnr(ref, noisy) == pytest.approx(20.0)
+    assert quality.isnr(ref, ref + 0.2, ref + 0.1) == pytest.approx(10 * math.log10(4))
+    err = ref.copy()
+    err[:4] += 0.1
+    inner, border = quality.border_interior_psnr(ref, err, 4)
+    assert math.isinf(inner) or inner > 200
+    frac = (64 * 4) / (64 * 64 - 56 * 56)
+    assert border == pytest.approx(20 - 10 * math.log10(frac))
+    assert quality.ssim(ref, ref) == pytest.approx(1.0)
+    assert quality.ssim(ref, noisy * 0 + 0.5) < 0.2
+    assert quality.overshoot([0.2, 0.2, 0.9, 0.8, 0.8], 0.2, 0.8) == pytest.approx(0.1 / 0.6)
+    assert quality.noise_gain(np.ones((8, 8))) == pytest.approx(1.0)
+    m = quality.mtf_nyquist(DRIFT)["before"]
+    assert m[0] == pytest.approx(abs(np.sinc(0.5 * 16.0)), abs=1e-12)
+    assert m[1] == pytest.approx(1.0)
+    step = scenes.edge((64, 64))
+    assert quality.edge_ringing(step, step) == 0.0
+    assert quality.edge_ringing(step, step + 0.06) == pytest.approx(0.1)
+
+
+def test_periodic_plus_smooth_component():
+    """Moisan: p = u - s has the interior Laplacian of u and s solves Lap(s) = boundary jumps."""
+    rng = np.random.default_rng(0)
+    u = rng.uniform(0, 1, (20, 26)) + np.linspace(0, 3, 26)[None, :]
+    s = sfft.irfft2(smooth_component_spectrum(u), s=u.shape)
+    p = u - s
+    lap = np.roll(p, 1, 0) + np.roll(p, -1, 0) + np.roll(p, 1, 1) + np.roll(p, -1, 1) - 4 * p
+    lap_u = u[:-2, 1:-1] + u[2:, 1:-1] + u[1:-1, :-2] + u[1:-1, 2:] - 4 * u[1:-1, 1:-1]
+    assert np.allclose(lap[1:-1, 1:-1], lap_u, atol=1e-4)
+    # the periodic component has no large wrap-around jump left
+    assert np.abs(p[:, 0] - p[:, -1]).mean() < 0.3 * np.abs(u[:, 0] - u[:, -1]).mean()

@@ -23,13 +23,12 @@ Errata of the paper (Xu et al., Sensors 2019) handled here
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 from scipy import special
 
 from .evaluate import drift_otf
-from .model import Linear, Motion, _broadcast
+from .model import Motion, _broadcast
 
 __all__ = [
     "former_method_otf",
@@ -59,6 +58,19 @@ def j0_mtf(f, amplitude: float) -> np.ndarray:
     return np.abs(special.j0(2.0 * math.pi * np.asarray(f, dtype=float) * amplitude))
 
 
+def _start_velocity(motion: Motion) -> tuple[float, float]:
+    """Image velocity (vx, vy) at the start of the exposure, px/s."""
+    vx = vy = 0.0
+    if motion.linear is not None:
+        vx += motion.linear.velocity * math.cos(motion.linear.angle)
+        vy += motion.linear.velocity * math.sin(motion.linear.angle)
+    for vib in motion.vibrations:
+        s = -2.0 * math.pi * vib.frequency * vib.amplitude * math.sin(vib.phase)
+        vx += s * math.cos(vib.angle)
+        vy += s * math.sin(vib.angle)
+    return vx, vy
+
+
 def former_method_otf(motion: Motion, fx, fy=None) -> np.ndarray:
     """The "former method" (the paper's ref. [17]): the motion taken as uniform.
 
@@ -68,30 +80,8 @@ def former_method_otf(motion: Motion, fx, fy=None) -> np.ndarray:
     that of the drift ``r'(0) t`` (a sinc with its linear phase).
     """
     fx, fy = _broadcast(fx, fy)
-    vx = vy = 0.0
-    if motion.linear is not None:
-        vx += motion.linear.velocity * math.cos(motion.linear.angle)
-        vy += motion.linear.velocity * math.sin(motion.linear.angle)
-    for vib in motion.vibrations:
-        s = -2.0 * math.pi * vib.frequency * vib.amplitude * math.sin(vib.phase)
-        vx += s * math.cos(vib.angle)
-        vy += s * math.sin(vib.angle)
+    vx, vy = _start_velocity(motion)
     return drift_otf((fx * vx + fy * vy) * motion.exposure)
-
-
-def former_motion(motion: Motion) -> Motion:
-    """The uniform-velocity :class:`Motion` the former method assumes (for ``otf_grid``)."""
-    vx = vy = 0.0
-    if motion.linear is not None:
-        vx += motion.linear.velocity * math.cos(motion.linear.angle)
-        vy += motion.linear.velocity * math.sin(motion.linear.angle)
-    for vib in motion.vibrations:
-        s = -2.0 * math.pi * vib.frequency * vib.amplitude * math.sin(vib.phase)
-        vx += s * math.cos(vib.angle)
-        vy += s * math.sin(vib.angle)
-    return Motion(
-        motion.exposure, Linear(math.hypot(vx, vy), math.atan2(vy, vx)), (), motion.jitter
-    )
 
 
 def product_otf(motion: Motion, fx, fy=None, *, tol: float = 1e-12) -> np.ndarray:
@@ -109,25 +99,6 @@ def product_otf(motion: Motion, fx, fy=None, *, tol: float = 1e-12) -> np.ndarra
     if motion.jitter is not None:
         out = out * motion.jitter.otf(fx, fy)
     return out
-
-
-class ProductModel:
-    """A model object (``otf``, ``otf_grid``, ``extent``) for :func:`product_otf`."""
-
-    def __init__(self, motion: Motion) -> None:
-        self.motion = motion
-        self.jitter = None
-
-    def otf(self, fx, fy=None, *, tol: float = 1e-12, **_) -> np.ndarray:
-        return product_otf(self.motion, fx, fy, tol=tol)
-
-    def otf_grid(self, shape, *, tol: float = 1e-9) -> np.ndarray:
-        from .grid import otf_grid
-
-        return otf_grid(self, shape, tol=tol)
-
-    def extent(self):
-        return self.motion.extent()
 
 
 def _sin_over(y, te):
@@ -209,8 +180,3 @@ def paper_eq14(
         re = np.where(at0, 1.0, re)
         im = np.where(at0, 0.0, im)
     return np.sqrt(re * re + im * im)
-
-
-def with_zero_phase(motion: Motion) -> Motion:
-    """The same motion with every vibration phase set to 0 (the paper's convention)."""
-    return motion.with_vibrations(replace(v, phase=0.0) for v in motion.vibrations)

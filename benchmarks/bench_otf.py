@@ -11,7 +11,8 @@ Peers, all at the same accuracy target (1e-12) on the paper's scene
   numpy, nodes from the rigorous Bernstein-ellipse bound;
 * scipy.special.jv series: the straightforward sum of 2N+1 terms with
   ``jv(n, z)`` for every (order, frequency) pair, N = 60 (enough for 1e-12
-  at 2 pi f D <= 25), timed on a tenth of the frequencies and scaled.
+  at 2 pi f D <= 25), timed on a tenth of the frequencies (a hundredth with
+  --quick) and scaled.
 
 Errors are max |H - H_ref| on 200 random frequencies, H_ref from mpmath
 (30 digits, direct integral). Times are medians of repeats. Also: the OTF
@@ -88,7 +89,7 @@ def run(quick: bool = False) -> list[dict]:
     n = 10**5 if quick else 10**6
     rng = np.random.default_rng(0)
     f = rng.uniform(-0.5, 0.5, n)
-    probe = rng.choice(n, 200, replace=False)
+    probe = rng.choice(n, 50 if quick else 200, replace=False)
     ref = _reference(f[probe])
     rows = []
 
@@ -126,17 +127,17 @@ def run(quick: bool = False) -> list[dict]:
             }
         )
     t_gl = rows[-1]["seconds"]
-    sub = f[: n // 10]
-    t, h = _median_time(lambda: jv_series(sub), 1)
-    sub_probe = probe[probe < n // 10]
-    err = float(np.max(np.abs(h[sub_probe] - ref[np.isin(probe, sub_probe)])))
+    sub = f[: n // (100 if quick else 10)]
+    t, _ = _median_time(lambda: jv_series(sub), 1)
+    err = float(np.max(np.abs(jv_series(f[probe]) - ref)))
+    scale = n // sub.size
     rows.append(
         {
             "method": "scipy.special.jv series (N=60)",
             "n": n,
-            "seconds": 10 * t,
+            "seconds": scale * t,
             "max_error": err,
-            "note": f"timed on {n // 10} frequencies, x10",
+            "note": f"timed on {sub.size} frequencies, x{scale}",
         }
     )
     t_jv = rows[-1]["seconds"]
@@ -182,11 +183,11 @@ def run(quick: bool = False) -> list[dict]:
     )
     print(
         f"\nOTF grid {side}x{side}, angled drift + vibration, tol 1e-9: {t_grid:.3f} s; "
-        f"one Wiener pass: {t_pass:.3f} s; ratio {t_grid / t_pass:.2f} (target <= 1)"
+        f"one Wiener pass: {t_pass:.3f} s; ratio {t_grid / t_pass:.2f} (target <= 1 at 4096^2)"
     )
 
     warm = statistics.median(first_call_seconds(False) for _ in range(3))
-    cold = first_call_seconds(True)
+    cold = float("nan") if quick else first_call_seconds(True)
     rows.append(
         {
             "method": "first call, fresh process (warm cache)",

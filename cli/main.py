@@ -9,6 +9,11 @@ import click
 # command name -> "module:attribute"
 COMMANDS = {
     "mtf": "cli.mtf_cmd:mtf",
+    "restore": "cli.restore_cmd:restore",
+    "psf": "cli.psf_cmd:psf",
+    "simulate": "cli.simulate_cmd:simulate",
+    "evaluate": "cli.evaluate_cmd:evaluate",
+    "bench": "cli.bench_cmd:bench",
 }
 
 
@@ -39,3 +44,7 @@ def main() -> None:
 
     Exit codes: 0 ok, 1 some inputs failed, 2 usage error.
     """
+
+
+if __name__ == "__main__":
+    main()

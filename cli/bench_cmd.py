@@ -1,0 +1,155 @@
+"""``dynmtf bench``: speed against error of the OTF and restoration methods, with their peers."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import io
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from .mtf_cmd import _atomic_write
+
+SUITES = ("otf", "restore")
+
+
+def bench_dir() -> Path:
+    """The repository's ``benchmarks/`` folder (next to the ``cli`` package)."""
+    return Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def load_suite(name: str, where: Path):
+    """Import ``benchmarks/bench_<name>.py`` as a module (or None if absent)."""
+    path = where / f"bench_{name}.py"
+    if not path.is_file():
+        return None
+    spec = importlib.util.spec_from_file_location(f"dynmtf_bench_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.path.insert(0, str(where.parent))
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(where.parent))
+    return mod
+
+
+def run_suite(mod, quick: bool) -> tuple[list[dict], str]:
+    """Rows from ``mod.run(quick)``; a module with only ``main(argv)`` is run for its text."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        if hasattr(mod, "run"):
+            rows = list(mod.run(quick=quick))
+        else:
+            mod.main(["--quick"] if quick else [])
+            rows = []
+    return rows, buf.getvalue()
+
+
+def _plot(path: Path, results: dict[str, list[dict]]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    panels = [(k, v) for k, v in results.items() if v]
+    fig, axes = plt.subplots(1, max(1, len(panels)), figsize=(6 * max(1, len(panels)), 4.5),
+                             squeeze=False)
+    for ax, (name, rows) in zip(axes[0], panels, strict=False):
+        ykey = "max_error" if any("max_error" in r for r in rows) else "psnr"
+        for r in rows:
+            x, y = r.get("seconds"), r.get(ykey)
+            if x is None or y is None or not (x > 0) or not math.isfinite(float(y)):
+                continue
+            ax.scatter([x], [max(float(y), 1e-17) if ykey == "max_error" else y], s=30)
+            ax.annotate(str(r.get("method", "?")), (x, y), fontsize=7,
+                        xytext=(3, 3), textcoords="offset points")
+        ax.set_xscale("log")
+        if ykey == "max_error":
+            ax.set_yscale("log")
+        ax.set(xlabel="seconds (this machine)", ylabel=ykey, title=f"{name}: speed vs error")
+        ax.grid(alpha=0.3)
+    if not panels:
+        axes[0][0].text(0.5, 0.5, "no rows", ha="center")
+
+    def save(tmp: Path) -> None:
+        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
+
+    try:
+        _atomic_write(path, save)
+    finally:
+        plt.close(fig)
+
+
+@click.command()
+@click.option("--quick", is_flag=True, help="Small sizes, few repeats (under a minute).")
+@click.option("--suite", "suites", multiple=True, type=click.Choice(SUITES),
+              help="Which benchmarks (repeatable; default all present).")
+@click.option("--bench-dir", type=click.Path(file_okay=False, exists=True, path_type=Path),
+              help="Folder of bench_*.py (default: the repository's benchmarks/).")
+@click.option("-o", "--out-dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("dynmtf-bench"), show_default=True)
+@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite: bool) -> None:
+    """Speed against error of the exact OTF and of the restorations, next to their peers.
+
+    Runs benchmarks/bench_otf.py (dynmtf series vs Gauss-Legendre vs the
+    scipy.special.jv series, against mpmath) and benchmarks/bench_restore.py
+    (Wiener and accelerated RL vs scikit-image), and writes OUT_DIR/bench.json,
+    OUT_DIR/bench.png and the benchmarks' own text in OUT_DIR/bench.txt.
+
+    \b
+    Examples:
+      dynmtf bench --quick
+      dynmtf bench --suite otf -o results/
+    """
+    where = bench_dir or globals()["bench_dir"]()
+    if not where.is_dir():
+        raise click.UsageError(f"no benchmarks folder at {where} (the benchmarks ship with the "
+                               f"source tree, not the wheel); pass --bench-dir")
+    names = suites or SUITES
+    out_dir.mkdir(parents=True, exist_ok=True)
+    outs = [out_dir / n for n in ("bench.json", "bench.png", "bench.txt")]
+    for p in outs:
+        if p.exists() and not overwrite:
+            raise click.UsageError(f"{p} exists; pass --overwrite to replace it")
+    results: dict[str, list[dict]] = {}
+    texts: dict[str, str] = {}
+    t0 = time.perf_counter()
+    for name in names:
+        mod = load_suite(name, where)
+        if mod is None:
+            click.echo(f"benchmarks/bench_{name}.py not found: skipped", err=True)
+            continue
+        click.echo(f"running {name} ({'quick' if quick else 'full'}) ...", err=True)
+        rows, text = run_suite(mod, quick)
+        results[name], texts[name] = rows, text
+    if not results:
+        raise click.UsageError(f"no benchmark found in {where}")
+    for name, rows in results.items():
+        click.echo(f"\n{name}:")
+        if rows:
+            keys = [k for k in ("method", "n", "seconds", "max_error", "psnr") if
+                    any(k in r for r in rows)]
+            click.echo("  ".join(f"{k:>36}" if k == "method" else f"{k:>12}" for k in keys))
+            for r in rows:
+                cells = []
+                for k in keys:
+                    v = r.get(k, "")
+                    cells.append(f"{v!s:>36}" if k == "method" else
+                                 (f"{v:>12.4g}" if isinstance(v, float) else f"{v!s:>12}"))
+                click.echo("  ".join(cells))
+        else:
+            click.echo(texts[name].rstrip())
+    doc = {"tool": "dynmtf bench", "quick": quick, "seconds": time.perf_counter() - t0,
+           "results": results}
+    _atomic_write(outs[0], lambda t: t.write_text(json.dumps(doc, indent=1, default=str)))
+    _plot(outs[1], results)
+    _atomic_write(outs[2], lambda t: t.write_text(
+        "\n".join(f"== {k} ==\n{v}" for k, v in texts.items())))
+    for p in outs:
+        click.echo(f"wrote {p}")

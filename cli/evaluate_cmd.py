@@ -1,0 +1,149 @@
+"""``dynmtf evaluate``: quality of restored frames, with or without a sharp reference."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import sys
+from pathlib import Path
+
+import click
+
+from .options import scene_options
+
+COLUMNS = ("file", "status", "psnr", "ssim", "isnr", "psnr_blurred", "noise_output",
+           "noise_input", "noise_ratio", "overshoot", "mtf_nyquist_x_before",
+           "mtf_nyquist_x_after", "reference", "blurred", "error")
+
+
+def _match(restored: Path, where: Path | None) -> Path | None:
+    """``where`` itself (a file), or the file in folder ``where`` with the same stem
+    (``<stem>_restored`` -> ``<stem>``, then ``<stem>_sharp``/``<stem>_reference``)."""
+    if where is None:
+        return None
+    if where.is_file():
+        return where
+    stem = restored.stem.removesuffix("_restored")
+    cands = [stem, stem.removesuffix("_blurred"), f"{stem}_sharp", f"{stem}_reference",
+             f"{stem.removesuffix('_blurred')}_sharp"]
+    for c in cands:
+        hits = sorted(q for q in where.glob(f"{c}.*") if q.is_file() and q != restored)
+        if hits:
+            return hits[0]
+    return None
+
+
+@click.command()
+@click.argument("restored", nargs=-1, required=True)
+@scene_options
+@click.option("--reference", type=click.Path(exists=True, path_type=Path),
+              help="Sharp reference: a file (one RESTORED) or a folder matched by name.")
+@click.option("--blurred", type=click.Path(exists=True, path_type=Path),
+              help="The blurred inputs (file or folder); default: the input recorded in "
+                   "each restored file's provenance, if it exists.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
+              help="Write the table as .json or .csv.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing output.")
+def evaluate(restored, scene_source, reference: Path | None, blurred: Path | None,
+             output: Path | None, overwrite: bool) -> None:
+    """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
+    the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model.
+
+    RESTORED may be files, folders and globs. ISNR needs the blurred input too.
+
+    \b
+    Examples:
+      dynmtf evaluate dynmtf-out/moon_blurred_restored.tif
+      dynmtf evaluate out/ --reference sharp/ --blurred frames/ -o quality.csv
+      dynmtf evaluate r.tif --reference ref.tif --blurred b.tif -o q.json
+
+    Exit codes: 0 ok, 1 some files could not be evaluated, 2 usage error.
+    """
+    from restore.io import FrameIOError, read_frame
+
+    from . import batch
+    from .metrics import no_reference, with_reference
+
+    if output is not None:
+        if output.suffix.lower() not in (".json", ".csv"):
+            raise click.BadParameter("use a .json or .csv file", param_hint="--output")
+        if output.exists() and not overwrite:
+            raise click.UsageError(f"{output} exists; pass --overwrite to replace it")
+    files, errors = batch.expand_inputs(restored)
+    files = [f for f in files if not f.name.endswith("_before_after.png")]
+    if reference is not None and reference.is_file() and len(files) > 1:
+        raise click.UsageError("--reference is a single file but several RESTORED were given; "
+                               "pass a folder")
+    rows = [{"file": e["input"], "status": "failed", "error": e["error"]} for e in errors]
+    for f in files:
+        row: dict = {"file": str(f), "status": "ok", "error": ""}
+        try:
+            img = read_frame(f)
+            prov = img.provenance or {}
+            bpath = _match(f, blurred)
+            if bpath is None and prov.get("input") and Path(prov["input"]).is_file():
+                bpath = Path(prov["input"])
+            rpath = _match(f, reference)
+            blur = read_frame(bpath).pixels if bpath is not None else None
+            if blur is not None and blur.shape != img.pixels.shape:
+                raise ValueError(f"blurred {bpath} has shape {blur.shape}, the restored "
+                                 f"frame {img.pixels.shape}")
+            row["blurred"] = str(bpath) if bpath else ""
+            scene = scene_source.for_frame(prov.get("input") or str(f))
+            info = None
+            params = prov.get("parameters") or {}
+            if isinstance(params, dict) and params.get("reg"):
+                info = {"reg": params["reg"], "beta": params.get("beta")}
+            method = prov.get("method", "wiener")
+            ref_q = no_reference(blur if blur is not None else img.pixels, img.pixels,
+                                 scene.model, method, info)
+            if blur is None:
+                for k in ("noise_input", "noise_ratio", "overshoot"):
+                    ref_q[k] = None
+            row.update(ref_q)
+            if rpath is not None:
+                ref = read_frame(rpath).pixels
+                row["reference"] = str(rpath)
+                row.update(with_reference(ref, img.pixels, blur))
+            elif reference is not None:
+                raise ValueError(f"no reference for {f.name} in {reference}")
+        except (FrameIOError, ValueError, OSError) as exc:
+            row.update(status="failed", error=str(exc))
+        rows.append(row)
+
+    def fmt(v):
+        if v is None or v == "":
+            return "-"
+        if isinstance(v, float):
+            return f"{v:.4g}"
+        return str(v)
+
+    from rich.console import Console
+    from rich.table import Table
+
+    shown = [c for c in COLUMNS if c not in ("error", "reference", "blurred")
+             and any(r.get(c) not in (None, "") for r in rows)]
+    table = Table(*shown, title="dynmtf evaluate")
+    for r in rows:
+        table.add_row(*[fmt(r.get(c)) for c in shown])
+    Console(file=sys.stdout, width=200).print(table)
+    for r in rows:
+        if r["status"] == "failed":
+            click.echo(f"failed: {r['file']}: {r['error']}", err=True)
+    if output is not None:
+        from .batch import _atomic_text
+
+        if output.suffix.lower() == ".json":
+            _atomic_text(output, json.dumps({"tool": "dynmtf evaluate", "files": rows},
+                                            indent=1, default=str) + "\n")
+        else:
+            buf = io.StringIO()
+            w = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: ("" if r.get(k) is None else r.get(k, "")) for k in COLUMNS})
+            _atomic_text(output, buf.getvalue())
+        click.echo(f"wrote {output}")
+    if any(r["status"] == "failed" for r in rows):
+        sys.exit(1)

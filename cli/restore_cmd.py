@@ -1,0 +1,246 @@
+"""``dynmtf restore``: restore files, folders and globs; report in JSON and CSV."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+
+import click
+
+from .options import scene_options
+
+DEMO_INPUT = "moon_blurred.tif"
+DEMO_SCENE = "paper.toml"
+
+
+def demo_files() -> tuple[Path, Path]:
+    """The packaged demo frame and its scene (``cli/data``), usable after any install."""
+    base = resources.files("cli") / "data"
+    return Path(str(base / DEMO_INPUT)), Path(str(base / DEMO_SCENE))
+
+
+def _parse_options(pairs: tuple[str, ...]) -> dict:
+    out = {}
+    for item in pairs:
+        if "=" not in item:
+            raise click.BadParameter(f"expected KEY=VALUE, got {item!r}", param_hint="--option")
+        k, v = item.split("=", 1)
+        k = k.strip().replace("-", "_")
+        low = v.strip().lower()
+        val: object
+        if low in ("true", "false"):
+            val = low == "true"
+        elif low in ("none", "null"):
+            val = None
+        else:
+            try:
+                val = int(v)
+            except ValueError:
+                try:
+                    val = float(v)
+                except ValueError:
+                    val = v.strip()
+        out[k] = val
+    return out
+
+
+def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers clean up
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+@click.command()
+@click.argument("inputs", nargs=-1)
+@scene_options
+@click.option("-o", "--out-dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("dynmtf-out"), show_default=True, help="Output folder.")
+@click.option("--method", type=click.Choice(["wiener", "rl"]), default="wiener",
+              show_default=True, help="Wiener (fitted prior) or Richardson-Lucy (+TV).")
+@click.option("--reg", type=float, help="Wiener regularisation weight (default: fitted).")
+@click.option("--iterations", type=click.IntRange(1, 100000), help="RL iteration cap.")
+@click.option("--boundary", type=click.Choice(["masked", "reflect", "periodic"]),
+              help="Boundary treatment (default: the method's, masked).")
+@click.option("--option", "extra", multiple=True, metavar="KEY=VALUE",
+              help="Any other option of restore.deconvolve (repeatable), e.g. prior=laplacian.")
+@click.option("--format", "fmt", metavar="EXT",
+              help="Output format by extension (tif, exr, png, ...); default: the input's "
+                   "(TIFF for RAW).")
+@click.option("--dtype", type=click.Choice(["uint8", "uint16", "float32", "half"]),
+              help="Output sample type (default: the input's).")
+@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True,
+              help="Files (or tiles) restored in parallel.")
+@click.option("--scheduler", default="threads", show_default=True,
+              help="threads | processes | local (start a dask LocalCluster) | "
+                   "tcp://HOST:PORT (an existing dask.distributed cluster).")
+@click.option("--tile", type=click.IntRange(0, None),
+              help="Restore in tiles of N px (0: never). Default: tiles of 2048 only for "
+                   "frames above 256 MiB of float32.")
+@click.option("--halo", type=click.IntRange(0, None),
+              help="Tile halo, px (default: the reach of the filter / 3 PSF sizes).")
+@click.option("--recursive", "-r", is_flag=True, help="Descend into folders.")
+@click.option("--preview/--no-preview", default=True, show_default=True,
+              help="Write a before/after PNG per file.")
+@click.option("--raw-mode", type=click.Choice(["rgb", "cfa"]), default="rgb",
+              show_default=True, help="RAW decoding: linear RGB or the CFA mosaic.")
+@click.option("--overwrite", is_flag=True, help="Redo and replace existing outputs.")
+def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, boundary,
+            extra, fmt, dtype, jobs: int, scheduler: str, tile, halo, recursive: bool,
+            preview: bool, raw_mode: str, overwrite: bool) -> None:
+    """Restore motion-blurred frames: files, folders and glob patterns.
+
+    Without INPUTS, restores the bundled demo (a lunar frame blurred by the
+    paper's scene) into ./dynmtf-out/: the restored 16-bit TIFF, a before/after
+    PNG and report.json / report.csv.
+
+    Each output is OUT_DIR/<name>_restored.<ext>, written atomically in the
+    input's sample type with its metadata (GeoTIFF tags included). Existing
+    complete outputs are skipped (resume); a file that fails is reported and
+    the rest go on. The report lists per file the status, time, the parameters
+    chosen and no-reference quality figures.
+
+    \b
+    Examples:
+      dynmtf restore                                   # the bundled demo
+      dynmtf restore frames/ --scene scene.toml -o out/
+      dynmtf restore 'raw/*.dng' --scene scene.toml --method rl --jobs 2
+      dynmtf restore big.tif --scene scene.toml --tile 2048 --scheduler local -j 4
+      dynmtf restore a.tif --velocity 12 --vibration 8,1 --option prior=laplacian
+
+    Exit codes: 0 all restored or skipped, 1 some inputs failed, 2 usage error.
+    """
+    from restore.io import RAW_EXTENSIONS
+
+    from . import batch
+
+    demo = not inputs
+    if demo:
+        demo_in, demo_scene = demo_files()
+        if not demo_in.exists():
+            raise click.UsageError(f"the bundled demo frame {demo_in} is missing from the "
+                                   f"installation")
+        inputs = (str(demo_in),)
+        if scene_source.is_default:
+            from .options import SceneSource
+
+            scene_source = SceneSource(demo_scene, {})
+    if fmt is not None and f".{fmt.lstrip('.').lower()}" in RAW_EXTENSIONS:
+        raise click.BadParameter(f"cannot write RAW ({fmt}); use tif", param_hint="--format")
+    options = _parse_options(extra)
+    if reg is not None:
+        if method != "wiener":
+            raise click.BadParameter("--reg is a Wiener option", param_hint="--reg")
+        options["reg"] = reg
+    if iterations is not None:
+        if method != "rl":
+            raise click.BadParameter("--iterations is an RL option", param_hint="--iterations")
+        options["iterations"] = iterations
+    if boundary is not None:
+        options["boundary"] = boundary
+    for k in ("return_info", "callback"):
+        if k in options:
+            raise click.BadParameter(f"{k} cannot be set from the command line",
+                                     param_hint="--option")
+
+    scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
+    try:
+        batch.open_scheduler(scheduler, jobs) if scheduler in ("threads", "processes",
+                                                               "synchronous") else None
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--scheduler") from None
+    if not (scheduler in ("threads", "processes", "synchronous", "local")
+            or scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://"))):
+        raise click.BadParameter(f"must be threads, processes, local or a tcp:// address, got "
+                                 f"{scheduler!r}", param_hint="--scheduler")
+    files, errors = batch.expand_inputs(inputs, recursive=recursive)
+    if not files and not errors:
+        raise click.UsageError("no input files")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    jobs_list: list[batch.Job] = []
+    taken: dict[Path, str] = {}
+    for f in files:
+        out = batch.output_name(f, out_dir, fmt)
+        if out.resolve() == f.resolve():
+            errors.append(batch._failed(str(f), str(out), "output would overwrite the input"))
+            continue
+        if out in taken:
+            errors.append(batch._failed(str(f), str(out),
+                                        f"output name collides with that of {taken[out]}"))
+            continue
+        taken[out] = str(f)
+        scene = scene_source.for_frame(str(f))
+        pv = str(out_dir / f"{f.stem}_before_after.png") if preview else None
+        if pv is not None and Path(pv).exists() and not overwrite and not out.exists():
+            pv = None  # never overwrite a preview we did not just make
+        jobs_list.append(batch.Job(
+            input=str(f), output=str(out), preview=pv, model=scene.model,
+            scene=scene.provenance(), method=method, options=dict(options),
+            unknown_phase=bool(scene.random_phase), tile=tile,
+            halo=(halo, halo) if halo is not None else None, dtype=dtype,
+            overwrite=overwrite, raw_mode=raw_mode))
+    removed = batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list] +
+                                       [Path(j.preview) for j in jobs_list if j.preview])
+    try:
+        sched, close = batch.open_scheduler(scheduler, jobs)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--scheduler") from None
+
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
+
+    console = Console(stderr=True)
+    progress = Progress("[progress.description]{task.description}", BarColumn(),
+                        MofNCompleteColumn(), TimeElapsedColumn(), console=console,
+                        disable=not sys.stderr.isatty(), transient=False)
+    old = signal.signal(signal.SIGTERM, _interrupt)
+    t0 = time.perf_counter()
+    records = list(errors)
+    interrupted = False
+    try:
+        with progress:
+            task = progress.add_task("restoring", total=len(jobs_list))
+            tiles_task = None
+
+            def on_record(rec):
+                progress.advance(task)
+                if rec["status"] == "failed":
+                    console.print(f"[red]failed[/red] {rec['input']}: {rec['error']}",
+                                  highlight=False)
+
+            def on_tiles(n):
+                nonlocal tiles_task
+                if tiles_task is None:
+                    tiles_task = progress.add_task("tiles", total=None)
+                progress.advance(tiles_task, n)
+
+            records += batch.run_batch(jobs_list, scheduler=sched, num_workers=jobs,
+                                       on_record=on_record, on_tiles=on_tiles)
+    except KeyboardInterrupt:
+        interrupted = True
+        batch.CANCEL.set()
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        close()
+    if interrupted:
+        batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list])
+        click.echo("interrupted: completed outputs are kept; rerun the same command to "
+                   "resume", err=True)
+        sys.exit(130)
+    meta = {"tool": "dynmtf restore", "command": sys.argv, "method": method,
+            "options": options, "scheduler": scheduler, "jobs": jobs,
+            "seconds": round(time.perf_counter() - t0, 3), "demo": demo,
+            "stale_temporaries_removed": [str(p) for p in removed]}
+    jpath, cpath = batch.write_reports(out_dir, records, meta)
+    n_ok = sum(r["status"] == "ok" for r in records)
+    n_skip = sum(r["status"] == "skipped" for r in records)
+    n_fail = sum(r["status"] == "failed" for r in records)
+    for r in records:
+        if r["status"] == "ok":
+            click.echo(f"restored {r['input']} -> {r['output']} ({r['seconds']:.2f} s)")
+            if r.get("preview"):
+                click.echo(f"  before/after: {r['preview']}")
+    click.echo(f"{n_ok} restored, {n_skip} skipped (already done), {n_fail} failed; "
+               f"report: {jpath} {cpath}")
+    if n_fail:
+        sys.exit(1)

@@ -1,0 +1,24 @@
+"""Shared helpers of the CLI tests: small blurred frames and the scene options."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# a small motion (short filters, small halos) for 64-256 px frames
+SCENE_ARGS = ["--exposure", "0.5", "--velocity", "8", "--vibration", "1.5,3"]
+
+
+def motion():
+    from mtf import Linear, Motion, Vibration
+
+    return Motion(0.5, Linear(8.0), [Vibration(1.5, 3.0)])
+
+
+def blurred(size: int = 96, seed: int = 0, scale: float = 60000.0) -> np.ndarray:
+    """A moon crop blurred by :func:`motion` with noise, in uint16 scale (float64)."""
+    import restore
+
+    moon = restore.scenes.moon()
+    canvas = moon[: 2 * size + 40, : 2 * size + 40]
+    sim = restore.simulate(canvas, motion(), oversample=2, photons=3000.0, seed=seed)
+    return np.clip(sim.blurred[:size, :size], 0, 1) * scale

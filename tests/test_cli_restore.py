@@ -1,0 +1,267 @@
+"""End-to-end tests of ``dynmtf restore`` (and psf, simulate, evaluate) on real files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tifffile
+from click.testing import CliRunner
+
+from cli.main import main
+from restore.io import probe, read_frame, write_frame
+from tests.cli_helpers import SCENE_ARGS, blurred
+from tests.test_io import GEO_EXTRATAGS, _mosaic, _write_dng
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(args, **kw):
+    res = CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False, **kw)
+    return res
+
+
+def report(out):
+    return json.loads((out / "report.json").read_text())
+
+
+def test_uint16_tiff_comes_back_16bit_with_metadata(tmp_path):
+    src = tmp_path / "frame.tif"
+    write_frame(src, blurred(96), dtype=np.uint16,
+                metadata={"ImageDescription": "night pass 7", "XResolution": 300.0,
+                          "YResolution": 300.0, "ResolutionUnit": "in"})
+    out = tmp_path / "out"
+    res = run(["restore", src, *SCENE_ARGS, "-o", out])
+    assert res.exit_code == 0, res.output
+    dst = out / "frame_restored.tif"
+    f = read_frame(dst)
+    assert f.dtype == np.uint16 and f.shape == (96, 96)
+    assert f.metadata["ImageDescription"] == "night pass 7"
+    assert f.metadata["XResolution"] == pytest.approx(300.0)
+    assert f.provenance["method"] == "wiener" and f.provenance["parameters"]["reg"][0] > 0
+    assert (out / "frame_before_after.png").exists()
+    rec = report(out)["files"][0]
+    assert rec["status"] == "ok" and rec["dtype"] == "uint16" and rec["seconds"] > 0
+    for k in ("noise_input", "noise_output", "overshoot", "mtf_nyquist_x_before"):
+        assert rec[k] is not None
+    assert rec["mtf_nyquist_x_before"] < 1.0  # the motion is along x
+    csv_text = (out / "report.csv").read_text().splitlines()
+    assert csv_text[0].startswith("input,output,status") and len(csv_text) == 2
+    # restoration changed the frame (it is not a copy) and stayed close to it
+    g = read_frame(src).pixels
+    assert 0 < np.abs(f.pixels - g).mean() < 0.2 * g.mean()
+
+
+def test_dng_is_read_through_rawpy(tmp_path):
+    src = tmp_path / "shot.dng"
+    m = _mosaic(64, 64)
+    m[20:40, 20:40] = 3800
+    _write_dng(src, m)
+    out = tmp_path / "out"
+    res = run(["restore", src, *SCENE_ARGS, "-o", out, "--no-preview"])
+    assert res.exit_code == 0, res.output
+    f = read_frame(out / "shot_restored.tif")
+    assert f.dtype == np.uint16 and f.shape == (64, 64, 3)
+    g = read_frame(src)  # the input as rawpy decodes it: restoration changed it, kept its scale
+    assert 0 < np.abs(f.pixels - g.pixels).mean() < 0.2 * g.pixels.mean()
+    rec = report(out)["files"][0]
+    assert rec["status"] == "ok" and rec["shape"] == [64, 64, 3]
+    assert f.provenance["input"].endswith("shot.dng")
+
+
+@pytest.mark.parametrize(("ext", "dtype"), [(".exr", np.float32), (".png", np.uint16),
+                                            (".png", np.uint8)])
+def test_exr_and_png_roundtrip(tmp_path, ext, dtype):
+    src = tmp_path / f"f{ext}"
+    scale = {np.float32: 1.0, np.uint16: 60000.0, np.uint8: 250.0}[dtype]
+    write_frame(src, blurred(64) / 60000.0 * scale, dtype=dtype)
+    out = tmp_path / "out"
+    res = run(["restore", src, *SCENE_ARGS, "-o", out, "--no-preview"])
+    assert res.exit_code == 0, res.output
+    f = read_frame(out / f"f_restored{ext}")
+    assert f.dtype == np.dtype(dtype) and f.shape == (64, 64)
+    assert f.provenance is not None and f.provenance["tool"] == "dynmtf restore"
+
+
+def test_geotiff_keeps_georeferencing(tmp_path):
+    src = tmp_path / "scene.tif"
+    tifffile.imwrite(src, blurred(80).astype(np.uint16), extratags=GEO_EXTRATAGS)
+    out = tmp_path / "out"
+    res = run(["restore", src, *SCENE_ARGS, "-o", out, "--no-preview"])
+    assert res.exit_code == 0, res.output
+    with tifffile.TiffFile(src) as t0, tifffile.TiffFile(out / "scene_restored.tif") as t1:
+        assert t1.geotiff_metadata == t0.geotiff_metadata
+        assert t1.geotiff_metadata["ModelTiepoint"] == [0.0, 0.0, 0.0, -105.75, 40.5, 0.0]
+
+
+def _five(tmp_path, corrupt=2):
+    d = tmp_path / "in"
+    d.mkdir()
+    for i in range(5):
+        p = d / f"f{i}.tif"
+        if i == corrupt:
+            write_frame(p, blurred(64, seed=i), dtype=np.uint16)
+            data = p.read_bytes()
+            p.write_bytes(data[: len(data) // 3])  # truncated: header fine, pixels missing
+        else:
+            write_frame(p, blurred(64, seed=i), dtype=np.uint16)
+    return d
+
+
+def test_batch_of_five_with_one_corrupt(tmp_path):
+    d = _five(tmp_path)
+    out = tmp_path / "out"
+    res = run(["restore", d, *SCENE_ARGS, "-o", out, "--jobs", "2"])
+    assert res.exit_code == 1, res.output
+    outs = sorted(p.name for p in out.glob("*_restored.tif"))
+    assert outs == ["f0_restored.tif", "f1_restored.tif", "f3_restored.tif", "f4_restored.tif"]
+    rep = report(out)
+    assert rep["counts"] == {"ok": 4, "skipped": 0, "failed": 1, "cancelled": 0}
+    bad = [r for r in rep["files"] if r["status"] == "failed"]
+    assert len(bad) == 1 and bad[0]["input"].endswith("f2.tif") and "f2.tif" in bad[0]["error"]
+    assert not [p for p in out.iterdir() if ".tmp" in p.name]
+    # rerun: the four are skipped (resume), the corrupt one still fails, reports keep all
+    res = run(["restore", d, *SCENE_ARGS, "-o", out])
+    assert res.exit_code == 1
+    rep = report(out)
+    assert rep["counts"]["skipped"] == 4 and rep["counts"]["failed"] == 1
+    skipped = [r for r in rep["files"] if r["status"] == "skipped"]
+    assert all(r["previous"]["status"] == "ok" for r in skipped)
+
+
+def test_missing_input_and_glob(tmp_path):
+    d = _five(tmp_path, corrupt=-1)
+    out = tmp_path / "out"
+    res = run(["restore", str(d / "f[01].tif"), tmp_path / "nope.tif", *SCENE_ARGS, "-o", out,
+               "--no-preview"])
+    assert res.exit_code == 1
+    rep = report(out)
+    assert rep["counts"]["ok"] == 2 and rep["counts"]["failed"] == 1
+    assert any("no such file" in r["error"] for r in rep["files"])
+
+
+def test_usage_errors_exit_2(tmp_path):
+    res = CliRunner().invoke(main, ["restore", "x.tif", "--method", "nope"])
+    assert res.exit_code == 2
+    res = CliRunner().invoke(main, ["restore", "x.tif", "--reg", "1", "--method", "rl"])
+    assert res.exit_code == 2 and "--reg" in res.output
+    res = CliRunner().invoke(main, ["restore", "x.tif", "--scheduler", "bogus"])
+    assert res.exit_code == 2 and "scheduler" in res.output
+    res = CliRunner().invoke(main, ["restore", "x.tif", "--exposure", "-1"])
+    assert res.exit_code == 2
+
+
+@pytest.mark.parametrize("cmd", ["restore", "psf", "simulate", "evaluate", "bench", "mtf"])
+def test_help_has_examples(cmd):
+    res = CliRunner().invoke(main, [cmd, "--help"])
+    assert res.exit_code == 0 and "Examples:" in res.output and "dynmtf " + cmd in res.output
+
+
+def _spawn(args, cwd):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    code = "import sys; from cli.main import main; sys.exit(main())"
+    return subprocess.Popen([sys.executable, "-c", code, *map(str, args)], cwd=cwd,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_killed_run_leaves_no_partial_output_and_resumes(tmp_path, sig):
+    d = tmp_path / "in"
+    d.mkdir()
+    for i in range(6):
+        write_frame(d / f"f{i}.tif", blurred(160, seed=i), dtype=np.uint16)
+    out = tmp_path / "out"
+    args = ["restore", d, *SCENE_ARGS, "-o", out, "--no-preview", "--method", "rl"]
+    proc = _spawn(args, tmp_path)
+    t0 = time.time()
+    while not list(out.glob("*_restored.tif")) and time.time() - t0 < 60:
+        time.sleep(0.02)
+    proc.send_signal(sig)
+    proc.wait(timeout=30)
+    assert proc.returncode != 0
+    done = sorted(out.glob("*_restored.tif"))
+    assert 1 <= len(done) < 6
+    for p in done:  # whatever is there is complete
+        assert read_frame(p).shape == (160, 160)
+    if sig == signal.SIGTERM:  # cleaned up on the way out
+        assert not [p for p in out.iterdir() if p.name.startswith(".")], list(out.iterdir())
+    mtimes = {p.name: p.stat().st_mtime_ns for p in done}
+    res = run(args)
+    assert res.exit_code == 0, res.output
+    rep = report(out)
+    assert rep["counts"]["skipped"] == len(done) and rep["counts"]["ok"] == 6 - len(done)
+    assert len(list(out.glob("*_restored.tif"))) == 6
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # stale temps removed
+    for name, t in mtimes.items():
+        assert (out / name).stat().st_mtime_ns == t  # completed outputs untouched
+
+
+def test_demo_without_arguments(tmp_path):
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        res = CliRunner().invoke(main, ["restore"], catch_exceptions=False)
+    finally:
+        os.chdir(cwd)
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "dynmtf-out"
+    f = read_frame(out / "moon_blurred_restored.tif")
+    assert f.dtype == np.uint16 and f.shape == probe(ROOT / "cli/data/moon_blurred.tif").shape
+    assert (out / "moon_blurred_before_after.png").exists()
+    assert report(out)["demo"] is True
+    sharp = read_frame(ROOT / "cli/data/moon_sharp.tif").pixels
+    blur = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
+    err_before = np.mean((blur - sharp) ** 2)
+    err_after = np.mean((f.pixels - sharp) ** 2)
+    assert err_after < 0.5 * err_before  # the restoration really restores
+
+
+def test_psf_simulate_evaluate_roundtrip(tmp_path):
+    res = run(["psf", *SCENE_ARGS, "-o", tmp_path / "k.npy"])
+    assert res.exit_code == 0, res.output
+    k = np.load(tmp_path / "k.npy")
+    assert k.shape[0] % 2 == 1 and abs(k.sum() - 1) < 1e-9
+    # its centroid is the mean displacement over the exposure (drift 8 px/s for 0.5 s + vibration)
+    from tests.cli_helpers import motion
+
+    t = (np.arange(20000) + 0.5) / 20000 * 0.5
+    mean_x = float(np.mean(motion().position(t)[0]))
+    cx = float((k.sum(axis=0) * (np.arange(k.shape[1]) - k.shape[1] // 2)).sum())
+    assert abs(cx - mean_x) < 0.05, (cx, mean_x)
+    res = run(["psf", *SCENE_ARGS, "-o", tmp_path / "k.tif", "--shape", "33x41"])
+    assert res.exit_code == 0
+    kt = read_frame(tmp_path / "k.tif")
+    assert kt.shape == (33, 41) and kt.dtype == np.float32
+    assert run(["psf", *SCENE_ARGS, "-o", tmp_path / "k.tif"]).exit_code == 2  # no overwrite
+
+    sharp = tmp_path / "sharp.tif"
+    import restore
+
+    write_frame(sharp, restore.scenes.moon()[:300, :300] * 60000, dtype=np.uint16)
+    res = run(["simulate", sharp, tmp_path / "b.tif", *SCENE_ARGS, "--reference",
+               tmp_path / "ref.tif", "--seed", "3"])
+    assert res.exit_code == 0, res.output
+    b = read_frame(tmp_path / "b.tif")
+    assert b.dtype == np.uint16 and b.shape == read_frame(tmp_path / "ref.tif").shape
+    res = run(["restore", tmp_path / "b.tif", *SCENE_ARGS, "-o", tmp_path / "out"])
+    assert res.exit_code == 0, res.output
+    res = run(["evaluate", tmp_path / "out" / "b_restored.tif", "--reference",
+               tmp_path / "ref.tif", "-o", tmp_path / "q.json"])
+    assert res.exit_code == 0, res.output
+    row = json.loads((tmp_path / "q.json").read_text())["files"][0]
+    assert row["isnr"] > 1.0 and row["psnr"] > row["psnr_blurred"] and 0 < row["ssim"] <= 1
+    # no reference: the no-reference figures, as CSV
+    res = run(["evaluate", tmp_path / "out", "-o", tmp_path / "q.csv"])
+    assert res.exit_code == 0, res.output
+    text = (tmp_path / "q.csv").read_text()
+    assert "noise_output" in text.splitlines()[0] and "b_restored.tif" in text
+    # a reference of another shape is a per-file failure, exit 1
+    res = run(["evaluate", tmp_path / "out" / "b_restored.tif", "--reference", sharp])
+    assert res.exit_code == 1

@@ -1,0 +1,96 @@
+"""Tiled restoration equals the whole-frame one; a batch on a LocalCluster equals the local run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import restore
+from cli.main import main
+from restore import tiles
+from restore.io import read_frame, write_frame
+from tests.cli_helpers import SCENE_ARGS, blurred, motion
+
+BORDER = 20  # the frame's own border (not the seams) is where the boundary treatment differs
+
+
+def test_tiled_equals_whole_frame_in_the_interior():
+    img = blurred(256).astype(np.float32)
+    m = motion()
+    opts = {"rtol": 1e-7}
+    src = tiles.ArraySource(img)
+    per, _fit = tiles.fixed_options(src, m, "wiener", opts)
+    halo = tiles.halo_for(m, "wiener", options=per[0])
+    assert max(halo) < 256 // 2  # tiles really read only part of the frame
+    whole = restore.deconvolve(img, m, method="wiener", **opts)
+    tiled, info = tiles.restore_tiled(img, m, "wiener", options=opts, tile=64,
+                                      scheduler="threads", num_workers=2)
+    assert info["ntiles"] == 16 and info["halo"] == list(halo)
+    rng = float(whole.max() - whole.min())
+    diff = np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER] / rng
+    assert diff.max() < 1e-4, diff.max()
+    # the seams are included in that interior: check one explicitly
+    assert np.abs(tiled - whole)[100:156, 60:68].max() / rng < 1e-4
+    # a halo that is too small shows at the seams: the check can fail
+    small, _ = tiles.restore_tiled(img, m, "wiener", per_channel=per, tile=64, halo=(2, 2))
+    assert np.abs(small - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-3
+
+
+def test_tiled_rl_fixed_iterations_matches():
+    img = blurred(192).astype(np.float32)
+    m = motion()
+    opts = {"accelerate": False, "tv": 0.0, "iterations": 15, "stop": "none"}
+    whole = restore.deconvolve(img, m, method="rl", **opts)
+    tiled, _info = tiles.restore_tiled(img, m, "rl", per_channel=[opts], tile=64)
+    rng = float(whole.max() - whole.min())
+    assert np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng < 2e-4
+
+
+def test_cli_tiled_streaming_equals_whole(tmp_path):
+    src = tmp_path / "big.tif"
+    write_frame(src, blurred(256), dtype=np.uint16, metadata={"ImageDescription": "big"})
+    r1 = CliRunner().invoke(main, ["restore", str(src), *SCENE_ARGS, "-o", str(tmp_path / "w"),
+                                   "--option", "rtol=1e-7", "--no-preview"])
+    r2 = CliRunner().invoke(main, ["restore", str(src), *SCENE_ARGS, "-o", str(tmp_path / "t"),
+                                   "--option", "rtol=1e-7", "--tile", "64", "--jobs", "2"])
+    assert r1.exit_code == 0 and r2.exit_code == 0, r1.output + r2.output
+    a = read_frame(tmp_path / "w" / "big_restored.tif")
+    b = read_frame(tmp_path / "t" / "big_restored.tif")
+    assert b.dtype == np.uint16 and b.metadata["ImageDescription"] == "big"
+    d = np.abs(a.pixels - b.pixels)[BORDER:-BORDER, BORDER:-BORDER]
+    assert d.max() <= 1.0 + 1e-4 * 65535  # 1e-4 of the range, plus rounding to 1 DN
+    rec = json.loads((tmp_path / "t" / "report.json").read_text())["files"][0]
+    assert rec["tiled"] is True and rec["ntiles"] == 16 and rec["status"] == "ok"
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    d = tmp_path_factory.mktemp("in")
+    for i in range(3):
+        write_frame(d / f"g{i}.tif", blurred(96, seed=10 + i), dtype=np.uint16)
+    return d
+
+
+def test_local_cluster_batch_equals_local_run(tmp_path, three):
+    base = ["restore", str(three), *SCENE_ARGS, "--no-preview"]
+    r1 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "a")])
+    r2 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "b"), "--scheduler", "local",
+                                   "--jobs", "2"])
+    r3 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "c"), "--scheduler", "local",
+                                   "--jobs", "2", "--tile", "48"])
+    r4 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "d"), "--tile", "48"])
+    for r in (r1, r2, r3, r4):
+        assert r.exit_code == 0, r.output
+    for i in range(3):
+        name = f"g{i}_restored.tif"
+        a = read_frame(tmp_path / "a" / name).pixels
+        b = read_frame(tmp_path / "b" / name).pixels
+        np.testing.assert_allclose(b, a, atol=1.0)  # same outputs (to the last DN)
+        c = read_frame(tmp_path / "c" / name).pixels
+        d = read_frame(tmp_path / "d" / name).pixels
+        np.testing.assert_allclose(c, d, atol=1.0)  # tiles on the cluster = tiles locally
+    rep = json.loads((tmp_path / "b" / "report.json").read_text())
+    assert rep["scheduler"] == "local" and rep["counts"]["ok"] == 3

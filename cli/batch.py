@@ -23,7 +23,6 @@ import json
 import math
 import os
 import re
-import tempfile
 import threading
 import time
 import traceback
@@ -36,6 +35,8 @@ import numpy as np
 
 from restore.io import RAW_EXTENSIONS
 
+from ._files import atomic_text
+
 __all__ = [
     "IMAGE_EXTENSIONS",
     "Job",
@@ -47,10 +48,13 @@ __all__ = [
     "write_reports",
 ]
 
-IMAGE_EXTENSIONS = frozenset(
-    ".tif .tiff .png .exr .jpg .jpeg .jp2 .j2k .jxl .fits .fit .fts .dpx .hdr .pnm .pgm .ppm "
-    ".pbm .webp .bmp .tga .sgi .rgb .iff .cin .psd".split()
-) | RAW_EXTENSIONS
+IMAGE_EXTENSIONS = (
+    frozenset(
+        ".tif .tiff .png .exr .jpg .jpeg .jp2 .j2k .jxl .fits .fit .fts .dpx .hdr .pnm .pgm .ppm "
+        ".pbm .webp .bmp .tga .sgi .rgb .iff .cin .psd".split()
+    )
+    | RAW_EXTENSIONS
+)
 
 #: Frames whose float32 pixels exceed this are restored in tiles (``tile=None``).
 AUTO_TILE_BYTES = 256 * 2**20
@@ -64,8 +68,9 @@ def _is_glob(s: str) -> bool:
     return any(c in s for c in "*?[")
 
 
-def expand_inputs(inputs: Sequence[str | os.PathLike[str]], *,
-                  recursive: bool = False) -> tuple[list[Path], list[dict[str, Any]]]:
+def expand_inputs(
+    inputs: Sequence[str | os.PathLike[str]], *, recursive: bool = False
+) -> tuple[list[Path], list[dict[str, Any]]]:
     """Files, folders (their image files, sorted) and glob patterns -> image files.
 
     Returns
@@ -91,12 +96,22 @@ def expand_inputs(inputs: Sequence[str | os.PathLike[str]], *,
         p = Path(s)
         if p.is_dir():
             pattern = "**/*" if recursive else "*"
-            found = sorted(q for q in p.glob(pattern)
-                           if q.is_file() and q.suffix.lower() in IMAGE_EXTENSIONS
-                           and not q.name.startswith("."))
+            found = sorted(
+                q
+                for q in p.glob(pattern)
+                if q.is_file()
+                and q.suffix.lower() in IMAGE_EXTENSIONS
+                and not q.name.startswith(".")
+            )
             if not found:
-                errors.append(_failed(s, None, f"folder {s} holds no image file "
-                                      f"({'recursively' if recursive else 'top level'})"))
+                errors.append(
+                    _failed(
+                        s,
+                        None,
+                        f"folder {s} holds no image file "
+                        f"({'recursively' if recursive else 'top level'})",
+                    )
+                )
             for q in found:
                 add(q)
         elif p.exists():
@@ -134,8 +149,14 @@ class Job:
 
 
 def _failed(inp: str, out: str | None, error: str, **extra: Any) -> dict[str, Any]:
-    return {"input": inp, "output": out, "status": "failed", "error": error, "seconds": 0.0,
-            **extra}
+    return {
+        "input": inp,
+        "output": out,
+        "status": "failed",
+        "error": error,
+        "seconds": 0.0,
+        **extra,
+    }
 
 
 def output_name(path: Path, out_dir: Path, fmt: str | None) -> Path:
@@ -173,8 +194,9 @@ def remove_stale_temps(out_dir: Path, outputs: Sequence[Path]) -> list[Path]:
     for q in out_dir.iterdir():
         m = _TEMP_RE.match(q.name)
         hit = m is not None and (m["stem"], m["ext"]) in wanted
-        hit = hit or (q.name.startswith((".report.json.", ".report.csv."))
-                      and q.name.endswith(".tmp"))
+        hit = hit or (
+            q.name.startswith((".report.json.", ".report.csv.")) and q.name.endswith(".tmp")
+        )
         if hit and q.is_file():
             try:
                 q.unlink()
@@ -203,13 +225,31 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
         outp = Path(job.output)
         if outp.exists() and not job.overwrite:
             if output_is_complete(outp, info.shape):
-                out.append((job, {"input": job.input, "output": job.output, "status": "skipped",
-                                  "error": "", "seconds": 0.0,
-                                  "note": "output exists and is complete (resume)"}))
+                out.append(
+                    (
+                        job,
+                        {
+                            "input": job.input,
+                            "output": job.output,
+                            "status": "skipped",
+                            "error": "",
+                            "seconds": 0.0,
+                            "note": "output exists and is complete (resume)",
+                        },
+                    )
+                )
             else:
-                out.append((job, _failed(job.input, job.output,
-                                         f"{outp} exists but is not a complete image of shape "
-                                         f"{info.shape}; remove it or pass --overwrite")))
+                out.append(
+                    (
+                        job,
+                        _failed(
+                            job.input,
+                            job.output,
+                            f"{outp} exists but is not a complete image of shape "
+                            f"{info.shape}; remove it or pass --overwrite",
+                        ),
+                    )
+                )
             continue
         out.append((job, None))
     return out
@@ -236,30 +276,48 @@ def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool)
         return np.clip((np.nan_to_num(x) - lo) / (hi - lo) * 255.0, 0, 255)
 
     gap = np.full((b.shape[0], 4, *b.shape[2:]), 255.0, np.float32)
-    write_frame(path, np.concatenate([stretch(b), gap, stretch(a)], axis=1), dtype=np.uint8,
-                overwrite=overwrite, provenance={"tool": "dynmtf restore", "preview": True})
+    write_frame(
+        path,
+        np.concatenate([stretch(b), gap, stretch(a)], axis=1),
+        dtype=np.uint8,
+        overwrite=overwrite,
+        provenance={"tool": "dynmtf restore", "preview": True},
+    )
 
 
 def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
-    keys = ("reg", "beta", "sigma", "noise_gain", "iterations") if method == "wiener" else (
-        "iterations", "tv", "sigma", "restarts")
+    keys = (
+        ("reg", "beta", "sigma", "noise_gain", "iterations")
+        if method == "wiener"
+        else ("iterations", "tv", "sigma", "restarts")
+    )
     out = {}
     for k in keys:
         v = info.get(k)
         if v is None or (isinstance(v, list) and not v):
             continue
-        out[k] = [float(x) if isinstance(x, float | np.floating) else x for x in v] \
-            if isinstance(v, list) else v
+        out[k] = (
+            [float(x) if isinstance(x, float | np.floating) else x for x in v]
+            if isinstance(v, list)
+            else v
+        )
     return out
 
 
-def run_job(job: Job, *, scheduler: Any = "synchronous",
-            progress: Callable[[int], None] | None = None) -> dict[str, Any]:
+def run_job(
+    job: Job, *, scheduler: Any = "synchronous", progress: Callable[[int], None] | None = None
+) -> dict[str, Any]:
     """Restore ``job.input`` into ``job.output``; returns the report record (never raises
     for a bad input: the error is in the record)."""
     t0 = time.perf_counter()
-    rec: dict[str, Any] = {"input": job.input, "output": job.output, "status": "failed",
-                           "error": "", "method": job.method, "tiled": job.tiled}
+    rec: dict[str, Any] = {
+        "input": job.input,
+        "output": job.output,
+        "status": "failed",
+        "error": "",
+        "method": job.method,
+        "tiled": job.tiled,
+    }
     if CANCEL.is_set():
         rec.update(status="cancelled", error="run interrupted before this file", seconds=0.0)
         return rec
@@ -269,8 +327,9 @@ def run_job(job: Job, *, scheduler: Any = "synchronous",
     except KeyboardInterrupt:
         raise
     except MemoryError:
-        rec["error"] = (f"{job.input}: out of memory; restore it in tiles (--tile 1024) or with "
-                        f"fewer --jobs")
+        rec["error"] = (
+            f"{job.input}: out of memory; restore it in tiles (--tile 1024) or with fewer --jobs"
+        )
     except Exception as exc:  # isolate per-file failures: the batch goes on
         rec["error"] = str(exc) if str(exc) else type(exc).__name__
         if not hasattr(exc, "path"):
@@ -290,16 +349,28 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     opts = dict(job.options)
     if job.unknown_phase:
         opts["unknown_phase"] = True
-    prov = {"tool": "dynmtf restore", "input": str(job.input), "scene": job.scene,
-            "method": job.method}
+    prov = {
+        "tool": "dynmtf restore",
+        "input": str(job.input),
+        "scene": job.scene,
+        "method": job.method,
+    }
     if not job.tiled:
         frame = read_frame(job.input, raw_mode=job.raw_mode)
-        out, info = restore.deconvolve(frame.pixels, job.model, method=job.method,
-                                       return_info=True, **opts)
+        out, info = restore.deconvolve(
+            frame.pixels, job.model, method=job.method, return_info=True, **opts
+        )
         chosen = _chosen(job.method, info)
         prov["parameters"] = chosen
-        rep = write_frame(job.output, out, like=frame, dtype=job.dtype, provenance=prov,
-                          overwrite=job.overwrite, protect=[job.input])
+        rep = write_frame(
+            job.output,
+            out,
+            like=frame,
+            dtype=job.dtype,
+            provenance=prov,
+            overwrite=job.overwrite,
+            protect=[job.input],
+        )
         if job.preview:
             _preview(Path(job.preview), frame.pixels, out, job.overwrite)
         quality = no_reference(frame.pixels, out, job.model, job.method, info)
@@ -313,32 +384,67 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         if halo is None:
             hs = [tiles.halo_for(job.model, job.method, options=p) for p in per]
             halo = (max(h[0] for h in hs), max(h[1] for h in hs))
-        chosen = {"fitted_on": fit["fit_box"], "per_channel": [
-            {k: v for k, v in p.items() if k in ("reg", "beta", "noise_sigma", "iterations",
-                                                 "tv")} for p in per]}
+        chosen = {
+            "fitted_on": fit["fit_box"],
+            "per_channel": [
+                {
+                    k: v
+                    for k, v in p.items()
+                    if k in ("reg", "beta", "noise_sigma", "iterations", "tv")
+                }
+                for p in per
+            ],
+        }
         prov["parameters"] = chosen
         prov["tiles"] = {"tile": tile, "halo": list(halo)}
         like = _header_frame(job.input, job.raw_mode)
-        with StreamingWriter(job.output, src.shape, like=like, dtype=job.dtype,
-                             provenance=prov, overwrite=job.overwrite,
-                             protect=[job.input]) as w:
-            _, tinfo = tiles.restore_tiled(src, job.model, job.method, per_channel=per,
-                                           tile=tile, halo=halo, sink=w, scheduler=scheduler,
-                                           progress=progress)
+        with StreamingWriter(
+            job.output,
+            src.shape,
+            like=like,
+            dtype=job.dtype,
+            provenance=prov,
+            overwrite=job.overwrite,
+            protect=[job.input],
+        ) as w:
+            _, tinfo = tiles.restore_tiled(
+                src,
+                job.model,
+                job.method,
+                per_channel=per,
+                tile=tile,
+                halo=halo,
+                sink=w,
+                scheduler=scheduler,
+                progress=progress,
+            )
         rep = w.report
         # no-reference figures on the fitting crop (the frame does not fit in memory)
         y0, y1, x0, x1 = fit["fit_box"]
         crop = src.read(y0, y1, x0, x1)
-        rcrop = restore.deconvolve(crop, job.model, method=job.method, **per[0]) \
-            if crop.ndim == 2 else None
-        quality = no_reference(crop, rcrop, job.model, job.method,
-                               fit["fit_info"]) if rcrop is not None else {}
+        rcrop = (
+            restore.deconvolve(crop, job.model, method=job.method, **per[0])
+            if crop.ndim == 2
+            else None
+        )
+        quality = (
+            no_reference(crop, rcrop, job.model, job.method, fit["fit_info"])
+            if rcrop is not None
+            else {}
+        )
         shape = src.shape
         extra = {"tile": tile, "halo": list(halo), "ntiles": tinfo["ntiles"]}
-    return {"shape": list(shape), "dtype": str(rep.dtype), "clipped": rep.clipped,
-            "nonfinite": rep.nonfinite, "notes": list(rep.notes), "parameters": chosen,
-            "preview": job.preview if (job.preview and not job.tiled) else None,
-            **quality, **extra}
+    return {
+        "shape": list(shape),
+        "dtype": str(rep.dtype),
+        "clipped": rep.clipped,
+        "nonfinite": rep.nonfinite,
+        "notes": list(rep.notes),
+        "parameters": chosen,
+        "preview": job.preview if (job.preview and not job.tiled) else None,
+        **quality,
+        **extra,
+    }
 
 
 def _header_frame(path: str, raw_mode: str):
@@ -389,8 +495,9 @@ def open_scheduler(spec: str, jobs: int):
     from distributed import Client, LocalCluster
 
     if spec == "local":
-        cluster = LocalCluster(n_workers=max(1, jobs), threads_per_worker=1, processes=True,
-                               dashboard_address=None)
+        cluster = LocalCluster(
+            n_workers=max(1, jobs), threads_per_worker=1, processes=True, dashboard_address=None
+        )
         client = Client(cluster)
 
         def close():
@@ -404,13 +511,20 @@ def open_scheduler(spec: str, jobs: int):
         except OSError as exc:
             raise ValueError(f"--scheduler {spec}: cannot connect: {exc}") from None
         return client, client.close
-    raise ValueError(f"--scheduler must be threads, processes, synchronous, local or a "
-                     f"tcp:// address, got {spec!r}")
+    raise ValueError(
+        f"--scheduler must be threads, processes, synchronous, local or a "
+        f"tcp:// address, got {spec!r}"
+    )
 
 
-def run_batch(jobs: Sequence[Job], *, scheduler: Any = "synchronous", num_workers: int = 1,
-              on_record: Callable[[dict[str, Any]], None] | None = None,
-              on_tiles: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+def run_batch(
+    jobs: Sequence[Job],
+    *,
+    scheduler: Any = "synchronous",
+    num_workers: int = 1,
+    on_record: Callable[[dict[str, Any]], None] | None = None,
+    on_tiles: Callable[[int], None] | None = None,
+) -> list[dict[str, Any]]:
     """Run the jobs; records come back in the jobs' order (``on_record`` as each finishes)."""
     import dask
     from dask.callbacks import Callback
@@ -446,19 +560,29 @@ def run_batch(jobs: Sequence[Job], *, scheduler: Any = "synchronous", num_worker
                     rec = _failed(job.input, job.output, f"{type(exc).__name__}: {exc}")
                 done(futs[fut], rec)
         else:
+
             class _Report(Callback):
                 def _posttask(self, key, result, dsk, state, worker_id):
                     k = key[0] if isinstance(key, tuple) else key
-                    if isinstance(k, str) and k.startswith("restore-") and isinstance(
-                            result, dict) and records[int(k.split("-")[1])] is None:
+                    if (
+                        isinstance(k, str)
+                        and k.startswith("restore-")
+                        and isinstance(result, dict)
+                        and records[int(k.split("-")[1])] is None
+                    ):
                         done(int(k.split("-")[1]), result)
 
             kw = {"scheduler": scheduler}
             if scheduler in ("threads", "processes"):
                 kw["num_workers"] = num_workers
             with _Report():
-                results = dask.compute(*[dask.delayed(run_job, pure=False, name=f"restore-{i}")(
-                    planned[i][0]) for i in whole], **kw)
+                results = dask.compute(
+                    *[
+                        dask.delayed(run_job, pure=False, name=f"restore-{i}")(planned[i][0])
+                        for i in whole
+                    ],
+                    **kw,
+                )
             for i, rec in zip(whole, results, strict=True):
                 if records[i] is None:  # the callback did not see it (e.g. processes)
                     done(i, rec)
@@ -468,26 +592,34 @@ def run_batch(jobs: Sequence[Job], *, scheduler: Any = "synchronous", num_worker
 
 
 # --------------------------------------------------------------------------- reports
-CSV_FIELDS = ("input", "output", "status", "error", "seconds", "method", "tiled", "shape",
-              "dtype", "clipped", "parameters", "noise_input", "noise_output", "noise_ratio",
-              "overshoot", "mtf_nyquist_x_before", "mtf_nyquist_x_after",
-              "mtf_nyquist_y_before", "mtf_nyquist_y_after", "preview", "notes")
+CSV_FIELDS = (
+    "input",
+    "output",
+    "status",
+    "error",
+    "seconds",
+    "method",
+    "tiled",
+    "shape",
+    "dtype",
+    "clipped",
+    "parameters",
+    "noise_input",
+    "noise_output",
+    "noise_ratio",
+    "overshoot",
+    "mtf_nyquist_x_before",
+    "mtf_nyquist_x_after",
+    "mtf_nyquist_y_before",
+    "mtf_nyquist_y_after",
+    "preview",
+    "notes",
+)
 
 
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", newline="") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_reports(out_dir: Path, records: Sequence[dict[str, Any]],
-                  meta: dict[str, Any]) -> tuple[Path, Path]:
+def write_reports(
+    out_dir: Path, records: Sequence[dict[str, Any]], meta: dict[str, Any]
+) -> tuple[Path, Path]:
     """``report.json`` (run metadata + every record) and ``report.csv`` (one row a file).
 
     A record skipped on resume carries the previous report's record for the
@@ -510,10 +642,11 @@ def write_reports(out_dir: Path, records: Sequence[dict[str, Any]],
         if r.get("status") == "skipped" and str(r.get("output")) in previous:
             r["previous"] = previous[str(r["output"])]
         recs.append(r)
-    counts = {s: sum(r.get("status") == s for r in recs)
-              for s in ("ok", "skipped", "failed", "cancelled")}
+    counts = {
+        s: sum(r.get("status") == s for r in recs) for s in ("ok", "skipped", "failed", "cancelled")
+    }
     doc = {**meta, "counts": counts, "files": recs}
-    _atomic_text(jpath, json.dumps(doc, indent=1, default=str) + "\n")
+    atomic_text(jpath, json.dumps(doc, indent=1, default=str) + "\n")
 
     import io
 
@@ -523,11 +656,16 @@ def write_reports(out_dir: Path, records: Sequence[dict[str, Any]],
     for r in recs:
         src = r.get("previous", r) if r.get("status") == "skipped" else r
         row = {k: src.get(k, "") for k in CSV_FIELDS}
-        row.update(input=r["input"], output=r.get("output") or "", status=r["status"],
-                   error=r.get("error", ""), seconds=r.get("seconds", 0.0))
+        row.update(
+            input=r["input"],
+            output=r.get("output") or "",
+            status=r["status"],
+            error=r.get("error", ""),
+            seconds=r.get("seconds", 0.0),
+        )
         for k in ("parameters", "shape", "notes"):
             if not isinstance(row[k], str):
                 row[k] = json.dumps(row[k], default=str)
         w.writerow(row)
-    _atomic_text(cpath, buf.getvalue())
+    atomic_text(cpath, buf.getvalue())
     return jpath, cpath

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import click
 
-from .mtf_cmd import _atomic_write
+from ._files import atomic_write, save_figure
 
 SUITES = ("otf", "restore")
 
@@ -57,8 +57,9 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
     import matplotlib.pyplot as plt
 
     panels = [(k, v) for k, v in results.items() if v]
-    fig, axes = plt.subplots(1, max(1, len(panels)), figsize=(6 * max(1, len(panels)), 4.5),
-                             squeeze=False)
+    fig, axes = plt.subplots(
+        1, max(1, len(panels)), figsize=(6 * max(1, len(panels)), 4.5), squeeze=False
+    )
     for ax, (name, rows) in zip(axes[0], panels, strict=False):
         ykey = "max_error" if any("max_error" in r for r in rows) else "psnr"
         for r in rows:
@@ -66,8 +67,13 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
             if x is None or y is None or not (x > 0) or not math.isfinite(float(y)):
                 continue
             ax.scatter([x], [max(float(y), 1e-17) if ykey == "max_error" else y], s=30)
-            ax.annotate(str(r.get("method", "?")), (x, y), fontsize=7,
-                        xytext=(3, 3), textcoords="offset points")
+            ax.annotate(
+                str(r.get("method", "?")),
+                (x, y),
+                fontsize=7,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
         ax.set_xscale("log")
         if ykey == "max_error":
             ax.set_yscale("log")
@@ -76,23 +82,30 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
     if not panels:
         axes[0][0].text(0.5, 0.5, "no rows", ha="center")
 
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-
-    try:
-        _atomic_write(path, save)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)
 
 
 @click.command()
 @click.option("--quick", is_flag=True, help="Small sizes, few repeats (under a minute).")
-@click.option("--suite", "suites", multiple=True, type=click.Choice(SUITES),
-              help="Which benchmarks (repeatable; default all present).")
-@click.option("--bench-dir", type=click.Path(file_okay=False, exists=True, path_type=Path),
-              help="Folder of bench_*.py (default: the repository's benchmarks/).")
-@click.option("-o", "--out-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("dynmtf-bench"), show_default=True)
+@click.option(
+    "--suite",
+    "suites",
+    multiple=True,
+    type=click.Choice(SUITES),
+    help="Which benchmarks (repeatable; default all present).",
+)
+@click.option(
+    "--bench-dir",
+    type=click.Path(file_okay=False, exists=True, path_type=Path),
+    help="Folder of bench_*.py (default: the repository's benchmarks/).",
+)
+@click.option(
+    "-o",
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("dynmtf-bench"),
+    show_default=True,
+)
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite: bool) -> None:
     """Speed against error of the exact OTF and of the restorations, next to their peers.
@@ -109,8 +122,10 @@ def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite:
     """
     where = bench_dir or globals()["bench_dir"]()
     if not where.is_dir():
-        raise click.UsageError(f"no benchmarks folder at {where} (the benchmarks ship with the "
-                               f"source tree, not the wheel); pass --bench-dir")
+        raise click.UsageError(
+            f"no benchmarks folder at {where} (the benchmarks ship with the "
+            f"source tree, not the wheel); pass --bench-dir"
+        )
     names = suites or SUITES
     out_dir.mkdir(parents=True, exist_ok=True)
     outs = [out_dir / n for n in ("bench.json", "bench.png", "bench.txt")]
@@ -133,23 +148,34 @@ def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite:
     for name, rows in results.items():
         click.echo(f"\n{name}:")
         if rows:
-            keys = [k for k in ("method", "n", "seconds", "max_error", "psnr") if
-                    any(k in r for r in rows)]
+            keys = [
+                k
+                for k in ("method", "n", "seconds", "max_error", "psnr")
+                if any(k in r for r in rows)
+            ]
             click.echo("  ".join(f"{k:>36}" if k == "method" else f"{k:>12}" for k in keys))
             for r in rows:
                 cells = []
                 for k in keys:
                     v = r.get(k, "")
-                    cells.append(f"{v!s:>36}" if k == "method" else
-                                 (f"{v:>12.4g}" if isinstance(v, float) else f"{v!s:>12}"))
+                    cells.append(
+                        f"{v!s:>36}"
+                        if k == "method"
+                        else (f"{v:>12.4g}" if isinstance(v, float) else f"{v!s:>12}")
+                    )
                 click.echo("  ".join(cells))
         else:
             click.echo(texts[name].rstrip())
-    doc = {"tool": "dynmtf bench", "quick": quick, "seconds": time.perf_counter() - t0,
-           "results": results}
-    _atomic_write(outs[0], lambda t: t.write_text(json.dumps(doc, indent=1, default=str)))
+    doc = {
+        "tool": "dynmtf bench",
+        "quick": quick,
+        "seconds": time.perf_counter() - t0,
+        "results": results,
+    }
+    atomic_write(outs[0], lambda t: t.write_text(json.dumps(doc, indent=1, default=str)))
     _plot(outs[1], results)
-    _atomic_write(outs[2], lambda t: t.write_text(
-        "\n".join(f"== {k} ==\n{v}" for k, v in texts.items())))
+    atomic_write(
+        outs[2], lambda t: t.write_text("\n".join(f"== {k} ==\n{v}" for k, v in texts.items()))
+    )
     for p in outs:
         click.echo(f"wrote {p}")

@@ -12,9 +12,23 @@ import click
 
 from .options import scene_options
 
-COLUMNS = ("file", "status", "psnr", "ssim", "isnr", "psnr_blurred", "noise_output",
-           "noise_input", "noise_ratio", "overshoot", "mtf_nyquist_x_before",
-           "mtf_nyquist_x_after", "reference", "blurred", "error")
+COLUMNS = (
+    "file",
+    "status",
+    "psnr",
+    "ssim",
+    "isnr",
+    "psnr_blurred",
+    "noise_output",
+    "noise_input",
+    "noise_ratio",
+    "overshoot",
+    "mtf_nyquist_x_before",
+    "mtf_nyquist_x_after",
+    "reference",
+    "blurred",
+    "error",
+)
 
 
 def _match(restored: Path, where: Path | None) -> Path | None:
@@ -25,8 +39,13 @@ def _match(restored: Path, where: Path | None) -> Path | None:
     if where.is_file():
         return where
     stem = restored.stem.removesuffix("_restored")
-    cands = [stem, stem.removesuffix("_blurred"), f"{stem}_sharp", f"{stem}_reference",
-             f"{stem.removesuffix('_blurred')}_sharp"]
+    cands = [
+        stem,
+        stem.removesuffix("_blurred"),
+        f"{stem}_sharp",
+        f"{stem}_reference",
+        f"{stem.removesuffix('_blurred')}_sharp",
+    ]
     for c in cands:
         hits = sorted(q for q in where.glob(f"{c}.*") if q.is_file() and q != restored)
         if hits:
@@ -37,16 +56,32 @@ def _match(restored: Path, where: Path | None) -> Path | None:
 @click.command()
 @click.argument("restored", nargs=-1, required=True)
 @scene_options
-@click.option("--reference", type=click.Path(exists=True, path_type=Path),
-              help="Sharp reference: a file (one RESTORED) or a folder matched by name.")
-@click.option("--blurred", type=click.Path(exists=True, path_type=Path),
-              help="The blurred inputs (file or folder); default: the input recorded in "
-                   "each restored file's provenance, if it exists.")
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the table as .json or .csv.")
+@click.option(
+    "--reference",
+    type=click.Path(exists=True, path_type=Path),
+    help="Sharp reference: a file (one RESTORED) or a folder matched by name.",
+)
+@click.option(
+    "--blurred",
+    type=click.Path(exists=True, path_type=Path),
+    help="The blurred inputs (file or folder); default: the input recorded in "
+    "each restored file's provenance, if it exists.",
+)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the table as .json or .csv.",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
-def evaluate(restored, scene_source, reference: Path | None, blurred: Path | None,
-             output: Path | None, overwrite: bool) -> None:
+def evaluate(
+    restored,
+    scene_source,
+    reference: Path | None,
+    blurred: Path | None,
+    output: Path | None,
+    overwrite: bool,
+) -> None:
     """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
     the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model.
 
@@ -73,8 +108,9 @@ def evaluate(restored, scene_source, reference: Path | None, blurred: Path | Non
     files, errors = batch.expand_inputs(restored)
     files = [f for f in files if not f.name.endswith("_before_after.png")]
     if reference is not None and reference.is_file() and len(files) > 1:
-        raise click.UsageError("--reference is a single file but several RESTORED were given; "
-                               "pass a folder")
+        raise click.UsageError(
+            "--reference is a single file but several RESTORED were given; pass a folder"
+        )
     rows = [{"file": e["input"], "status": "failed", "error": e["error"]} for e in errors]
     for f in files:
         row: dict = {"file": str(f), "status": "ok", "error": ""}
@@ -87,8 +123,9 @@ def evaluate(restored, scene_source, reference: Path | None, blurred: Path | Non
             rpath = _match(f, reference)
             blur = read_frame(bpath).pixels if bpath is not None else None
             if blur is not None and blur.shape != img.pixels.shape:
-                raise ValueError(f"blurred {bpath} has shape {blur.shape}, the restored "
-                                 f"frame {img.pixels.shape}")
+                raise ValueError(
+                    f"blurred {bpath} has shape {blur.shape}, the restored frame {img.pixels.shape}"
+                )
             row["blurred"] = str(bpath) if bpath else ""
             scene = scene_source.for_frame(prov.get("input") or str(f))
             info = None
@@ -96,8 +133,9 @@ def evaluate(restored, scene_source, reference: Path | None, blurred: Path | Non
             if isinstance(params, dict) and params.get("reg"):
                 info = {"reg": params["reg"], "beta": params.get("beta")}
             method = prov.get("method", "wiener")
-            ref_q = no_reference(blur if blur is not None else img.pixels, img.pixels,
-                                 scene.model, method, info)
+            ref_q = no_reference(
+                blur if blur is not None else img.pixels, img.pixels, scene.model, method, info
+            )
             if blur is None:
                 for k in ("noise_input", "noise_ratio", "overshoot"):
                     ref_q[k] = None
@@ -122,8 +160,12 @@ def evaluate(restored, scene_source, reference: Path | None, blurred: Path | Non
     from rich.console import Console
     from rich.table import Table
 
-    shown = [c for c in COLUMNS if c not in ("error", "reference", "blurred")
-             and any(r.get(c) not in (None, "") for r in rows)]
+    shown = [
+        c
+        for c in COLUMNS
+        if c not in ("error", "reference", "blurred")
+        and any(r.get(c) not in (None, "") for r in rows)
+    ]
     table = Table(*shown, title="dynmtf evaluate")
     for r in rows:
         table.add_row(*[fmt(r.get(c)) for c in shown])
@@ -132,18 +174,21 @@ def evaluate(restored, scene_source, reference: Path | None, blurred: Path | Non
         if r["status"] == "failed":
             click.echo(f"failed: {r['file']}: {r['error']}", err=True)
     if output is not None:
-        from .batch import _atomic_text
+        from ._files import atomic_text
 
         if output.suffix.lower() == ".json":
-            _atomic_text(output, json.dumps({"tool": "dynmtf evaluate", "files": rows},
-                                            indent=1, default=str) + "\n")
+            atomic_text(
+                output,
+                json.dumps({"tool": "dynmtf evaluate", "files": rows}, indent=1, default=str)
+                + "\n",
+            )
         else:
             buf = io.StringIO()
             w = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
             w.writeheader()
             for r in rows:
                 w.writerow({k: ("" if r.get(k) is None else r.get(k, "")) for k in COLUMNS})
-            _atomic_text(output, buf.getvalue())
+            atomic_text(output, buf.getvalue())
         click.echo(f"wrote {output}")
     if any(r["status"] == "failed" for r in rows):
         sys.exit(1)

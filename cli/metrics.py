@@ -57,16 +57,28 @@ def _nyquist(model, method: str, info: dict[str, Any] | None) -> dict[str, float
 
         r = quality.mtf_nyquist(model, reg=reg, prior_q=prior_q if reg is not None else None)
     except Exception:  # a model without otf(fx, fy): no figure rather than a failed file
-        return {k: None for k in ("mtf_nyquist_x_before", "mtf_nyquist_y_before",
-                                  "mtf_nyquist_x_after", "mtf_nyquist_y_after")}
+        return {
+            k: None
+            for k in (
+                "mtf_nyquist_x_before",
+                "mtf_nyquist_y_before",
+                "mtf_nyquist_x_after",
+                "mtf_nyquist_y_after",
+            )
+        }
     out["mtf_nyquist_x_before"], out["mtf_nyquist_y_before"] = r["before"]
     after = r["after"] or (None, None)
     out["mtf_nyquist_x_after"], out["mtf_nyquist_y_after"] = after
     return out
 
 
-def no_reference(before: np.ndarray, after: np.ndarray, model, method: str = "wiener",
-                 info: dict[str, Any] | None = None) -> dict[str, float | None]:
+def no_reference(
+    before: np.ndarray,
+    after: np.ndarray,
+    model,
+    method: str = "wiener",
+    info: dict[str, Any] | None = None,
+) -> dict[str, float | None]:
     """No-reference figures of one restoration (see the module doc)."""
     b = np.asarray(before, dtype=np.float32)
     a = np.asarray(after, dtype=np.float32)
@@ -86,8 +98,9 @@ def no_reference(before: np.ndarray, after: np.ndarray, model, method: str = "wi
     return out
 
 
-def with_reference(reference: np.ndarray, restored: np.ndarray,
-                   blurred: np.ndarray | None = None) -> dict[str, float | None]:
+def with_reference(
+    reference: np.ndarray, restored: np.ndarray, blurred: np.ndarray | None = None
+) -> dict[str, float | None]:
     """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given."""
     from restore import quality
 

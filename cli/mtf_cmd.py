@@ -5,13 +5,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import click
 import numpy as np
 
+from ._files import atomic_write, save_figure
 from .options import scene_options
 
 
@@ -50,17 +49,6 @@ def _curves(model, f: np.ndarray, direction: float, random_phase: bool) -> dict[
     return out
 
 
-def _atomic_write(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) -> None:
     import matplotlib
 
@@ -86,13 +74,7 @@ def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) 
     axp.set(xlabel="spatial frequency (cycles/pixel)", ylabel="PTF (rad)", title="phase")
     axp.grid(alpha=0.3)
 
-    def save(tmp: Path) -> None:
-        fig.savefig(tmp, format="png", dpi=110, bbox_inches="tight")
-
-    try:
-        _atomic_write(path, save)
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)
 
 
 @click.command()
@@ -183,7 +165,7 @@ def mtf(
             }
             tmp.write_text(json.dumps(doc, indent=1, default=str))
 
-    _atomic_write(table, write)
+    atomic_write(table, write)
     _plot(png, f, curves, title=f"MTF, te = {getattr(model, 'exposure', float('nan')):g} s")
 
     nyq = float(np.interp(0.5, f, curves["mtf"])) if fmax >= 0.5 else float("nan")

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from .mtf_cmd import _atomic_write
+from ._files import atomic_write
 from .options import scene_options
 
 
@@ -18,21 +18,30 @@ def _shape(text: str | None) -> tuple[int, int] | None:
     try:
         h, w = (int(p) for p in parts)
     except ValueError:
-        raise click.BadParameter(f"expected HxW (e.g. 65x65), got {text!r}",
-                                 param_hint="--shape") from None
+        raise click.BadParameter(
+            f"expected HxW (e.g. 65x65), got {text!r}", param_hint="--shape"
+        ) from None
     if h < 1 or w < 1 or h > 16384 or w > 16384:
-        raise click.BadParameter(f"sizes must be in 1..16384, got {text!r}",
-                                 param_hint="--shape")
+        raise click.BadParameter(f"sizes must be in 1..16384, got {text!r}", param_hint="--shape")
     return h, w
 
 
 @click.command()
 @scene_options
-@click.option("-o", "--output", type=click.Path(dir_okay=False, path_type=Path),
-              default=Path("psf.tif"), show_default=True,
-              help="Output file: .tif/.tiff (float32 TIFF), .exr or .npy (float64).")
-@click.option("--shape", "shape_text", metavar="HxW",
-              help="Kernel size (default: the smallest odd box that covers the path).")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("psf.tif"),
+    show_default=True,
+    help="Output file: .tif/.tiff (float32 TIFF), .exr or .npy (float64).",
+)
+@click.option(
+    "--shape",
+    "shape_text",
+    metavar="HxW",
+    help="Kernel size (default: the smallest odd box that covers the path).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> None:
     """Export the motion blur kernel of a scene for other tools.
@@ -52,8 +61,9 @@ def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> 
     shape = _shape(shape_text)
     ext = output.suffix.lower()
     if ext not in (".tif", ".tiff", ".npy", ".exr"):
-        raise click.BadParameter(f"use a .tif, .exr or .npy file, got {output.name!r}",
-                                 param_hint="--output")
+        raise click.BadParameter(
+            f"use a .tif, .exr or .npy file, got {output.name!r}", param_hint="--output"
+        )
     if output.exists() and not overwrite:
         raise click.UsageError(f"{output} exists; pass --overwrite to replace it")
     if not output.parent.is_dir():
@@ -67,19 +77,29 @@ def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> 
 
         kernel = grid_psf(model, shape)
     if ext == ".npy":
+
         def write(tmp: Path) -> None:
             with tmp.open("wb") as fh:
                 np.save(fh, kernel)
 
-        _atomic_write(output, write)
+        atomic_write(output, write)
     else:
         from restore.io import write_frame
 
-        write_frame(output, kernel.astype(np.float32), dtype=np.float32,
-                    provenance={"tool": "dynmtf psf", "scene": scene.provenance(),
-                                "centre_row_col": [kernel.shape[0] // 2, kernel.shape[1] // 2]},
-                    overwrite=overwrite)
+        write_frame(
+            output,
+            kernel.astype(np.float32),
+            dtype=np.float32,
+            provenance={
+                "tool": "dynmtf psf",
+                "scene": scene.provenance(),
+                "centre_row_col": [kernel.shape[0] // 2, kernel.shape[1] // 2],
+            },
+            overwrite=overwrite,
+        )
     h, w = kernel.shape
-    click.echo(f"kernel {h}x{w}, centre (row {h // 2}, col {w // 2}), sum {kernel.sum():.6f}, "
-               f"min {kernel.min():.3g}")
+    click.echo(
+        f"kernel {h}x{w}, centre (row {h // 2}, col {w // 2}), sum {kernel.sum():.6f}, "
+        f"min {kernel.min():.3g}"
+    )
     click.echo(f"wrote {output}")

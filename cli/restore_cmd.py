@@ -54,40 +54,107 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
 @click.command()
 @click.argument("inputs", nargs=-1)
 @scene_options
-@click.option("-o", "--out-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("dynmtf-out"), show_default=True, help="Output folder.")
-@click.option("--method", type=click.Choice(["wiener", "rl"]), default="wiener",
-              show_default=True, help="Wiener (fitted prior) or Richardson-Lucy (+TV).")
+@click.option(
+    "-o",
+    "--out-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("dynmtf-out"),
+    show_default=True,
+    help="Output folder.",
+)
+@click.option(
+    "--method",
+    type=click.Choice(["wiener", "rl"]),
+    default="wiener",
+    show_default=True,
+    help="Wiener (fitted prior) or Richardson-Lucy (+TV).",
+)
 @click.option("--reg", type=float, help="Wiener regularisation weight (default: fitted).")
 @click.option("--iterations", type=click.IntRange(1, 100000), help="RL iteration cap.")
-@click.option("--boundary", type=click.Choice(["masked", "reflect", "periodic"]),
-              help="Boundary treatment (default: the method's, masked).")
-@click.option("--option", "extra", multiple=True, metavar="KEY=VALUE",
-              help="Any other option of restore.deconvolve (repeatable), e.g. prior=laplacian.")
-@click.option("--format", "fmt", metavar="EXT",
-              help="Output format by extension (tif, exr, png, ...); default: the input's "
-                   "(TIFF for RAW).")
-@click.option("--dtype", type=click.Choice(["uint8", "uint16", "float32", "half"]),
-              help="Output sample type (default: the input's).")
-@click.option("--jobs", "-j", type=click.IntRange(1, 1024), default=1, show_default=True,
-              help="Files (or tiles) restored in parallel.")
-@click.option("--scheduler", default="threads", show_default=True,
-              help="threads | processes | local (start a dask LocalCluster) | "
-                   "tcp://HOST:PORT (an existing dask.distributed cluster).")
-@click.option("--tile", type=click.IntRange(0, None),
-              help="Restore in tiles of N px (0: never). Default: tiles of 2048 only for "
-                   "frames above 256 MiB of float32.")
-@click.option("--halo", type=click.IntRange(0, None),
-              help="Tile halo, px (default: the reach of the filter / 3 PSF sizes).")
+@click.option(
+    "--boundary",
+    type=click.Choice(["masked", "reflect", "periodic"]),
+    help="Boundary treatment (default: the method's, masked).",
+)
+@click.option(
+    "--option",
+    "extra",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Any other option of restore.deconvolve (repeatable), e.g. prior=laplacian.",
+)
+@click.option(
+    "--format",
+    "fmt",
+    metavar="EXT",
+    help="Output format by extension (tif, exr, png, ...); default: the input's (TIFF for RAW).",
+)
+@click.option(
+    "--dtype",
+    type=click.Choice(["uint8", "uint16", "float32", "half"]),
+    help="Output sample type (default: the input's).",
+)
+@click.option(
+    "--jobs",
+    "-j",
+    type=click.IntRange(1, 1024),
+    default=1,
+    show_default=True,
+    help="Files (or tiles) restored in parallel.",
+)
+@click.option(
+    "--scheduler",
+    default="threads",
+    show_default=True,
+    help="threads | processes | local (start a dask LocalCluster) | "
+    "tcp://HOST:PORT (an existing dask.distributed cluster).",
+)
+@click.option(
+    "--tile",
+    type=click.IntRange(0, None),
+    help="Restore in tiles of N px (0: never). Default: tiles of 2048 only for "
+    "frames above 256 MiB of float32.",
+)
+@click.option(
+    "--halo",
+    type=click.IntRange(0, None),
+    help="Tile halo, px (default: the reach of the filter / 3 PSF sizes).",
+)
 @click.option("--recursive", "-r", is_flag=True, help="Descend into folders.")
-@click.option("--preview/--no-preview", default=True, show_default=True,
-              help="Write a before/after PNG per file.")
-@click.option("--raw-mode", type=click.Choice(["rgb", "cfa"]), default="rgb",
-              show_default=True, help="RAW decoding: linear RGB or the CFA mosaic.")
+@click.option(
+    "--preview/--no-preview",
+    default=True,
+    show_default=True,
+    help="Write a before/after PNG per file.",
+)
+@click.option(
+    "--raw-mode",
+    type=click.Choice(["rgb", "cfa"]),
+    default="rgb",
+    show_default=True,
+    help="RAW decoding: linear RGB or the CFA mosaic.",
+)
 @click.option("--overwrite", is_flag=True, help="Redo and replace existing outputs.")
-def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, boundary,
-            extra, fmt, dtype, jobs: int, scheduler: str, tile, halo, recursive: bool,
-            preview: bool, raw_mode: str, overwrite: bool) -> None:
+def restore(
+    inputs,
+    scene_source,
+    out_dir: Path,
+    method: str,
+    reg,
+    iterations,
+    boundary,
+    extra,
+    fmt,
+    dtype,
+    jobs: int,
+    scheduler: str,
+    tile,
+    halo,
+    recursive: bool,
+    preview: bool,
+    raw_mode: str,
+    overwrite: bool,
+) -> None:
     """Restore motion-blurred frames: files, folders and glob patterns.
 
     Without INPUTS, restores the bundled demo (a lunar frame blurred by the
@@ -118,8 +185,9 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
     if demo:
         demo_in, demo_scene = demo_files()
         if not demo_in.exists():
-            raise click.UsageError(f"the bundled demo frame {demo_in} is missing from the "
-                                   f"installation")
+            raise click.UsageError(
+                f"the bundled demo frame {demo_in} is missing from the installation"
+            )
         inputs = (str(demo_in),)
         if scene_source.is_default:
             from .options import SceneSource
@@ -140,19 +208,27 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
         options["boundary"] = boundary
     for k in ("return_info", "callback"):
         if k in options:
-            raise click.BadParameter(f"{k} cannot be set from the command line",
-                                     param_hint="--option")
+            raise click.BadParameter(
+                f"{k} cannot be set from the command line", param_hint="--option"
+            )
 
     scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
     try:
-        batch.open_scheduler(scheduler, jobs) if scheduler in ("threads", "processes",
-                                                               "synchronous") else None
+        batch.open_scheduler(scheduler, jobs) if scheduler in (
+            "threads",
+            "processes",
+            "synchronous",
+        ) else None
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--scheduler") from None
-    if not (scheduler in ("threads", "processes", "synchronous", "local")
-            or scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://"))):
-        raise click.BadParameter(f"must be threads, processes, local or a tcp:// address, got "
-                                 f"{scheduler!r}", param_hint="--scheduler")
+    if not (
+        scheduler in ("threads", "processes", "synchronous", "local")
+        or scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://"))
+    ):
+        raise click.BadParameter(
+            f"must be threads, processes, local or a tcp:// address, got {scheduler!r}",
+            param_hint="--scheduler",
+        )
     files, errors = batch.expand_inputs(inputs, recursive=recursive)
     if not files and not errors:
         raise click.UsageError("no input files")
@@ -165,22 +241,36 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
             errors.append(batch._failed(str(f), str(out), "output would overwrite the input"))
             continue
         if out in taken:
-            errors.append(batch._failed(str(f), str(out),
-                                        f"output name collides with that of {taken[out]}"))
+            errors.append(
+                batch._failed(str(f), str(out), f"output name collides with that of {taken[out]}")
+            )
             continue
         taken[out] = str(f)
         scene = scene_source.for_frame(str(f))
         pv = str(out_dir / f"{f.stem}_before_after.png") if preview else None
         if pv is not None and Path(pv).exists() and not overwrite and not out.exists():
             pv = None  # never overwrite a preview we did not just make
-        jobs_list.append(batch.Job(
-            input=str(f), output=str(out), preview=pv, model=scene.model,
-            scene=scene.provenance(), method=method, options=dict(options),
-            unknown_phase=bool(scene.random_phase), tile=tile,
-            halo=(halo, halo) if halo is not None else None, dtype=dtype,
-            overwrite=overwrite, raw_mode=raw_mode))
-    removed = batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list] +
-                                       [Path(j.preview) for j in jobs_list if j.preview])
+        jobs_list.append(
+            batch.Job(
+                input=str(f),
+                output=str(out),
+                preview=pv,
+                model=scene.model,
+                scene=scene.provenance(),
+                method=method,
+                options=dict(options),
+                unknown_phase=bool(scene.random_phase),
+                tile=tile,
+                halo=(halo, halo) if halo is not None else None,
+                dtype=dtype,
+                overwrite=overwrite,
+                raw_mode=raw_mode,
+            )
+        )
+    removed = batch.remove_stale_temps(
+        out_dir,
+        [Path(j.output) for j in jobs_list] + [Path(j.preview) for j in jobs_list if j.preview],
+    )
     try:
         sched, close = batch.open_scheduler(scheduler, jobs)
     except ValueError as exc:
@@ -190,9 +280,15 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     console = Console(stderr=True)
-    progress = Progress("[progress.description]{task.description}", BarColumn(),
-                        MofNCompleteColumn(), TimeElapsedColumn(), console=console,
-                        disable=not sys.stderr.isatty(), transient=False)
+    progress = Progress(
+        "[progress.description]{task.description}",
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=console,
+        disable=not sys.stderr.isatty(),
+        transient=False,
+    )
     old = signal.signal(signal.SIGTERM, _interrupt)
     t0 = time.perf_counter()
     records = list(errors)
@@ -205,8 +301,9 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
             def on_record(rec):
                 progress.advance(task)
                 if rec["status"] == "failed":
-                    console.print(f"[red]failed[/red] {rec['input']}: {rec['error']}",
-                                  highlight=False)
+                    console.print(
+                        f"[red]failed[/red] {rec['input']}: {rec['error']}", highlight=False
+                    )
 
             def on_tiles(n):
                 nonlocal tiles_task
@@ -214,8 +311,9 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
                     tiles_task = progress.add_task("tiles", total=None)
                 progress.advance(tiles_task, n)
 
-            records += batch.run_batch(jobs_list, scheduler=sched, num_workers=jobs,
-                                       on_record=on_record, on_tiles=on_tiles)
+            records += batch.run_batch(
+                jobs_list, scheduler=sched, num_workers=jobs, on_record=on_record, on_tiles=on_tiles
+            )
     except KeyboardInterrupt:
         interrupted = True
         batch.CANCEL.set()
@@ -224,13 +322,21 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
         close()
     if interrupted:
         batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list])
-        click.echo("interrupted: completed outputs are kept; rerun the same command to "
-                   "resume", err=True)
+        click.echo(
+            "interrupted: completed outputs are kept; rerun the same command to resume", err=True
+        )
         sys.exit(130)
-    meta = {"tool": "dynmtf restore", "command": sys.argv, "method": method,
-            "options": options, "scheduler": scheduler, "jobs": jobs,
-            "seconds": round(time.perf_counter() - t0, 3), "demo": demo,
-            "stale_temporaries_removed": [str(p) for p in removed]}
+    meta = {
+        "tool": "dynmtf restore",
+        "command": sys.argv,
+        "method": method,
+        "options": options,
+        "scheduler": scheduler,
+        "jobs": jobs,
+        "seconds": round(time.perf_counter() - t0, 3),
+        "demo": demo,
+        "stale_temporaries_removed": [str(p) for p in removed],
+    }
     jpath, cpath = batch.write_reports(out_dir, records, meta)
     n_ok = sum(r["status"] == "ok" for r in records)
     n_skip = sum(r["status"] == "skipped" for r in records)
@@ -240,7 +346,9 @@ def restore(inputs, scene_source, out_dir: Path, method: str, reg, iterations, b
             click.echo(f"restored {r['input']} -> {r['output']} ({r['seconds']:.2f} s)")
             if r.get("preview"):
                 click.echo(f"  before/after: {r['preview']}")
-    click.echo(f"{n_ok} restored, {n_skip} skipped (already done), {n_fail} failed; "
-               f"report: {jpath} {cpath}")
+    click.echo(
+        f"{n_ok} restored, {n_skip} skipped (already done), {n_fail} failed; "
+        f"report: {jpath} {cpath}"
+    )
     if n_fail:
         sys.exit(1)

@@ -14,21 +14,51 @@ from .options import scene_options
 @click.argument("sharp", type=click.Path(dir_okay=False, path_type=Path))
 @click.argument("output", type=click.Path(dir_okay=False, path_type=Path))
 @scene_options
-@click.option("--oversample", type=click.IntRange(1, 16), default=2, show_default=True,
-              help="The input is a fine canvas with N samples per output pixel and axis.")
-@click.option("--photons", type=float, default=2000.0, show_default=True,
-              help="Photo-electrons at full scale (Poisson noise); 0: no shot noise.")
-@click.option("--read-noise", type=float, default=0.0, show_default=True,
-              help="Gaussian read noise, electrons.")
+@click.option(
+    "--oversample",
+    type=click.IntRange(1, 16),
+    default=2,
+    show_default=True,
+    help="The input is a fine canvas with N samples per output pixel and axis.",
+)
+@click.option(
+    "--photons",
+    type=float,
+    default=2000.0,
+    show_default=True,
+    help="Photo-electrons at full scale (Poisson noise); 0: no shot noise.",
+)
+@click.option(
+    "--read-noise",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Gaussian read noise, electrons.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Noise seed.")
-@click.option("--reference", type=click.Path(dir_okay=False, path_type=Path),
-              help="Also write the sharp reference binned to the output grid.")
-@click.option("--dtype", type=click.Choice(["uint8", "uint16", "float32"]),
-              help="Output sample type (default: the input's).")
+@click.option(
+    "--reference",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the sharp reference binned to the output grid.",
+)
+@click.option(
+    "--dtype",
+    type=click.Choice(["uint8", "uint16", "float32"]),
+    help="Output sample type (default: the input's).",
+)
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
-def simulate(sharp: Path, output: Path, scene_source, oversample: int, photons: float,
-             read_noise: float, seed: int, reference: Path | None, dtype: str | None,
-             overwrite: bool) -> None:
+def simulate(
+    sharp: Path,
+    output: Path,
+    scene_source,
+    oversample: int,
+    photons: float,
+    read_noise: float,
+    seed: int,
+    reference: Path | None,
+    dtype: str | None,
+    overwrite: bool,
+) -> None:
     """Blur SHARP by a scene's motion, as a camera would, and write OUTPUT.
 
     The trajectory is integrated in time on the fine canvas, binned to pixels
@@ -64,36 +94,61 @@ def simulate(sharp: Path, output: Path, scene_source, oversample: int, photons: 
     if not hasattr(motion, "position"):
         motion = getattr(motion, "motion", motion)
     full = float(np.iinfo(frame.dtype).max) if np.issubdtype(frame.dtype, np.integer) else 1.0
-    chans = [frame.pixels] if frame.pixels.ndim == 2 else [
-        frame.pixels[..., c] for c in range(frame.pixels.shape[2])]
+    chans = (
+        [frame.pixels]
+        if frame.pixels.ndim == 2
+        else [frame.pixels[..., c] for c in range(frame.pixels.shape[2])]
+    )
     blurred, sharp_ref, sig = [], [], []
     try:
         for c, ch in enumerate(chans):
-            sim = restore.simulate(ch / full, motion, oversample=oversample,
-                                   photons=photons if photons > 0 else None,
-                                   read_noise=read_noise, seed=seed + c)
+            sim = restore.simulate(
+                ch / full,
+                motion,
+                oversample=oversample,
+                photons=photons if photons > 0 else None,
+                read_noise=read_noise,
+                seed=seed + c,
+            )
             blurred.append(sim.blurred * full)
             sharp_ref.append(sim.sharp * full)
             sig.append(sim.noise_sigma * full)
     except ValueError as exc:
         raise click.UsageError(f"{sharp}: {exc}") from None
+
     def stack(xs):
-        return (xs[0] if len(xs) == 1 else np.stack(xs, axis=-1))
-    prov = {"tool": "dynmtf simulate", "sharp": str(sharp), "scene": scene.provenance(),
-            "oversample": oversample, "photons": photons, "read_noise": read_noise,
-            "seed": seed, "noise_sigma": float(np.mean(sig))}
+        return xs[0] if len(xs) == 1 else np.stack(xs, axis=-1)
+
+    prov = {
+        "tool": "dynmtf simulate",
+        "sharp": str(sharp),
+        "scene": scene.provenance(),
+        "oversample": oversample,
+        "photons": photons,
+        "read_noise": read_noise,
+        "seed": seed,
+        "noise_sigma": float(np.mean(sig)),
+    }
     dt = dtype or frame.dtype
     try:
-        rep = write_frame(output, stack(blurred), dtype=dt, provenance=prov,
-                          overwrite=overwrite, protect=[sharp])
+        rep = write_frame(
+            output, stack(blurred), dtype=dt, provenance=prov, overwrite=overwrite, protect=[sharp]
+        )
         if reference is not None:
-            write_frame(reference, stack(sharp_ref), dtype=dt,
-                        provenance={**prov, "reference": True}, overwrite=overwrite,
-                        protect=[sharp, output])
+            write_frame(
+                reference,
+                stack(sharp_ref),
+                dtype=dt,
+                provenance={**prov, "reference": True},
+                overwrite=overwrite,
+                protect=[sharp, output],
+            )
     except FrameIOError as exc:
         raise click.UsageError(str(exc)) from None
     h, w = blurred[0].shape
-    click.echo(f"wrote {output} ({h}x{w}, {rep.dtype}, noise sigma {np.mean(sig):.4g}, "
-               f"{rep.clipped} samples clipped)")
+    click.echo(
+        f"wrote {output} ({h}x{w}, {rep.dtype}, noise sigma {np.mean(sig):.4g}, "
+        f"{rep.clipped} samples clipped)"
+    )
     if reference is not None:
         click.echo(f"wrote {reference}")

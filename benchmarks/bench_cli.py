@@ -35,14 +35,17 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _cli(args: list[str], cwd: Path) -> tuple[float, float, int]:
     """Run ``dynmtf ARGS`` in a child; (seconds, peak RSS MiB of the child, return code)."""
-    code = ("import resource, sys; from cli.main import main\n"
-            "try:\n    main()\nexcept SystemExit as e:\n    rc = e.code or 0\nelse:\n    rc = 0\n"
-            "sys.stderr.write('MAXRSS %d\\n' % resource.getrusage(resource.RUSAGE_SELF)"
-            ".ru_maxrss)\nsys.exit(rc)\n")
+    code = (
+        "import resource, sys; from cli.main import main\n"
+        "try:\n    main()\nexcept SystemExit as e:\n    rc = e.code or 0\nelse:\n    rc = 0\n"
+        "sys.stderr.write('MAXRSS %d\\n' % resource.getrusage(resource.RUSAGE_SELF)"
+        ".ru_maxrss)\nsys.exit(rc)\n"
+    )
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     t0 = time.perf_counter()
-    p = subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, env=env,
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=cwd, env=env, capture_output=True, text=True
+    )
     dt = time.perf_counter() - t0
     rss = [int(line.split()[1]) for line in p.stderr.splitlines() if line.startswith("MAXRSS")]
     if p.returncode not in (0,):
@@ -84,18 +87,38 @@ def main(argv=None) -> None:
         t0 = time.perf_counter()
         write_big(big, size)
         out["write_seconds"] = time.perf_counter() - t0
-        dt, rss, rc = _cli(["restore", str(big), "--scene", str(scene), "-o", str(work / "o"),
-                            "--tile", str(args.tile), "--jobs", str(args.jobs),
-                            "--no-preview"], work)
+        dt, rss, rc = _cli(
+            [
+                "restore",
+                str(big),
+                "--scene",
+                str(scene),
+                "-o",
+                str(work / "o"),
+                "--tile",
+                str(args.tile),
+                "--jobs",
+                str(args.jobs),
+                "--no-preview",
+            ],
+            work,
+        )
         rep = json.loads((work / "o" / "report.json").read_text())["files"][0] if rc == 0 else {}
-        out.update(tiled_seconds=dt, tiled_peak_rss_mib=rss, rc=rc,
-                   frame_uint16_mib=size * size * 2 / 2**20,
-                   frame_float32_mib=size * size * 4 / 2**20,
-                   halo=rep.get("halo"), ntiles=rep.get("ntiles"))
-        print(f"{size}x{size} uint16 ({out['frame_uint16_mib']:.0f} MiB; float32 "
-              f"{out['frame_float32_mib']:.0f} MiB), tiles {args.tile} halo {rep.get('halo')} "
-              f"({rep.get('ntiles')} tiles), --jobs {args.jobs}: {dt:.1f} s, "
-              f"peak RSS {rss:.0f} MiB (rc {rc})")
+        out.update(
+            tiled_seconds=dt,
+            tiled_peak_rss_mib=rss,
+            rc=rc,
+            frame_uint16_mib=size * size * 2 / 2**20,
+            frame_float32_mib=size * size * 4 / 2**20,
+            halo=rep.get("halo"),
+            ntiles=rep.get("ntiles"),
+        )
+        print(
+            f"{size}x{size} uint16 ({out['frame_uint16_mib']:.0f} MiB; float32 "
+            f"{out['frame_float32_mib']:.0f} MiB), tiles {args.tile} halo {rep.get('halo')} "
+            f"({rep.get('ntiles')} tiles), --jobs {args.jobs}: {dt:.1f} s, "
+            f"peak RSS {rss:.0f} MiB (rc {rc})"
+        )
         (work / "o" / "big_restored.tif").unlink(missing_ok=True)
         big.unlink()
 
@@ -107,16 +130,31 @@ def main(argv=None) -> None:
         rng = np.random.default_rng(1)
         for i in range(args.batch):
             tile = np.tile(demo, (3, 3))[:512, :512]
-            write_frame(bdir / f"b{i:02d}.tif", tile + rng.normal(0, 200, tile.shape),
-                        dtype=np.uint16)
+            write_frame(
+                bdir / f"b{i:02d}.tif", tile + rng.normal(0, 200, tile.shape), dtype=np.uint16
+            )
         for j in (1, 2):
-            dt, rss, rc = _cli(["restore", str(bdir), "--scene", str(scene), "-o",
-                                str(work / f"ob{j}"), "--jobs", str(j), "--no-preview"], work)
+            dt, rss, rc = _cli(
+                [
+                    "restore",
+                    str(bdir),
+                    "--scene",
+                    str(scene),
+                    "-o",
+                    str(work / f"ob{j}"),
+                    "--jobs",
+                    str(j),
+                    "--no-preview",
+                ],
+                work,
+            )
             out[f"batch_jobs{j}_seconds"] = dt
             out[f"batch_jobs{j}_frames_per_s"] = args.batch / dt
-            print(f"batch of {args.batch} x 512^2, --jobs {j}: {dt:.2f} s "
-                  f"({args.batch / dt:.2f} frames/s, incl. ~1 s start-up), peak RSS "
-                  f"{rss:.0f} MiB (rc {rc})")
+            print(
+                f"batch of {args.batch} x 512^2, --jobs {j}: {dt:.2f} s "
+                f"({args.batch / dt:.2f} frames/s, incl. ~1 s start-up), peak RSS "
+                f"{rss:.0f} MiB (rc {rc})"
+            )
     finally:
         shutil.rmtree(work, ignore_errors=True)
     if args.json:

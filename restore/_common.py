@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from scipy import fft as sfft
 
@@ -28,10 +29,14 @@ __all__ = [
 ]
 
 WORKERS = -1  # scipy.fft workers: all cores
+_MARGIN = 4  # pixels added on each side to the PSF's half span (see pad_for)
 
 
 class Frame(NamedTuple):
-    """A validated frame: ``data`` float32 ``(C, H, W)``, ``valid`` bool ``(C, H, W)``."""
+    """A validated frame: ``data`` float32 ``(C, H, W)``, ``valid`` bool ``(C, H, W)``.
+
+    ``data`` may be a view of the caller's float32 array: never write to it.
+    """
 
     data: np.ndarray
     valid: np.ndarray
@@ -72,7 +77,8 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
         saturation = float(saturation)
         if math.isnan(saturation):
             raise ValueError(f"saturation must be a number or None, got {saturation!r}")
-    data = arr.astype(np.float32) if arr.dtype != np.float32 else arr.copy()
+    # float32 input is used as is (never written to): no copy of a big frame
+    data = arr if arr.dtype == np.float32 else arr.astype(np.float32)
     if channels_last:
         data = np.moveaxis(data, -1, 0)
     else:
@@ -83,9 +89,12 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
         valid = np.isfinite(data)
         if saturation is not None:
             valid &= ~(data >= saturation)
-    if not valid.any():
-        raise ValueError(f"{name} has no valid pixel (all NaN, inf or saturated)")
-    data[~valid] = 0.0
+    if not valid.all():
+        if not valid.any():
+            raise ValueError(f"{name} has no valid pixel (all NaN, inf or saturated)")
+        if np.shares_memory(data, arr):
+            data = data.copy()
+        data[~valid] = 0.0
     return Frame(data, valid, channels_last, arr.dtype)
 
 
@@ -93,52 +102,85 @@ def fast_len(n: int) -> int:
     return int(sfft.next_fast_len(int(n), real=True))
 
 
-def psf_half_extent(model) -> tuple[int, int]:
-    """Half-sizes ``(hy, hx)`` in pixels of a box around displacement 0 holding the PSF."""
-    from mtf.grid import psf_shape
+def psf_span(model) -> tuple[float, float]:
+    """Rows and columns ``(sy, sx)`` in pixels spanned by the PSF together with displacement 0.
 
+    The path's extent (``model.extent()``) joined with 0, plus 4 sigma of Gaussian jitter
+    on each side; ``(0, 0)`` for a model without an extent (an explicit OTF).
+    """
     try:
-        ky, kx = psf_shape(model, margin=2)
+        x0, x1, y0, y1 = model.extent()
     except (AttributeError, TypeError):
-        return 0, 0
-    return ky // 2, kx // 2
+        return 0.0, 0.0
+    jitter = getattr(model, "jitter", None)
+    jp = 4.0 * jitter.sigma if jitter is not None else 0.0
+    sy = max(y1, 0.0) - min(y0, 0.0)
+    sx = max(x1, 0.0) - min(x0, 0.0)
+    return (sy + 2 * jp if sy or jp else 0.0), (sx + 2 * jp if sx or jp else 0.0)
 
 
 def working_shape(shape: tuple[int, int], pad: tuple[int, int]) -> tuple[int, int]:
-    """Fast FFT shape ``>= shape + 2 * pad`` (per axis); the width is even.
+    """Smallest fast FFT shape ``>= shape + 2 * pad`` (per axis); the width is even.
 
-    An even width makes an rfft2 half grid ``(Hp, Wp//2+1)`` unambiguous
-    (``Wp = 2 n - 2``), so a precomputed OTF (:func:`otf_for`) maps back to its domain.
+    The rows are a complex transform of the rfft2 (fast lengths with factors up to 11),
+    the columns the real one (5-smooth). An even width makes an rfft2 half grid
+    ``(Hp, Wp//2+1)`` unambiguous (``Wp = 2 n - 2``), so a precomputed OTF
+    (:func:`otf_for`) maps back to its domain.
     """
     wp = fast_len(shape[1] + 2 * pad[1])
     while wp % 2:
         wp = fast_len(wp + 1)
-    return fast_len(shape[0] + 2 * pad[0]), wp
+    return int(sfft.next_fast_len(int(shape[0] + 2 * pad[0]), real=False)), wp
 
 
 class Transfer(NamedTuple):
-    """Transfer function on an rfft2 grid: ``mean`` (complex) and ``power`` (real).
+    """Transfer function on an rfft2 grid: ``mean`` (complex64) and ``power`` (float32 or None).
 
-    ``power`` is ``|mean|^2`` for a known motion, ``E|H|^2`` for a vibration of
-    unknown phase (then ``mean = E[H]``). Both ``(Hp, Wp//2+1)``; ``shape = (Hp, Wp)``.
+    ``power`` is ``E|H|^2`` for a vibration of unknown phase (then ``mean = E[H]``) and
+    ``None`` for a known motion, where it is ``|mean|^2`` (computed where needed, never
+    stored). Both ``(Hp, Wp//2+1)``; ``shape = (Hp, Wp)``.
     """
 
     mean: np.ndarray
-    power: np.ndarray
+    power: np.ndarray | None
     shape: tuple[int, int]
 
 
-def _power(arr: np.ndarray) -> np.ndarray:
-    return (arr.real * arr.real + arr.imag * arr.imag).astype(np.float32, copy=False)
+@numba.njit(parallel=True, cache=True)
+def _otf_stats(h):  # pragma: no cover - compiled
+    """``(max |h|^2, all finite)`` in one parallel pass."""
+    m, n = h.shape
+    tops = np.zeros(m)
+    ok = np.ones(m, np.bool_)
+    for i in numba.prange(m):
+        t = 0.0
+        good = True
+        for j in range(n):
+            re = np.float64(h[i, j].real)
+            im = np.float64(h[i, j].imag)
+            if not (np.isfinite(re) and np.isfinite(im)):
+                good = False
+            else:
+                t = max(t, re * re + im * im)
+        tops[i] = t
+        ok[i] = good
+    return tops.max(), ok.all()
 
 
-def _check_otf_values(arr: np.ndarray, name: str, power: np.ndarray | None = None) -> None:
-    if power is None:
-        power = _power(arr)
-    top = float(power.max())
-    if not (math.isfinite(top) and np.isfinite(power.sum(dtype=np.float64))) or np.isnan(
-        arr.real.sum()
-    ):
+def power_of(tr: Transfer) -> np.ndarray:
+    """``P`` on the whole grid (float32): ``tr.power`` or ``|tr.mean|^2``."""
+    if tr.power is not None:
+        return tr.power
+    h = tr.mean
+    return h.real * h.real + h.imag * h.imag
+
+
+def _check_otf_values(arr: np.ndarray, name: str) -> None:
+    arr = np.asarray(arr)
+    if not np.iscomplexobj(arr):
+        arr = arr.astype(np.complex64)
+    top, finite = _otf_stats(arr)
+    if not finite:
         raise ValueError(f"{name}: the model's OTF has non-finite values")
     if top > (1.0 + 1e-3) ** 2:
         raise ValueError(
@@ -170,16 +212,15 @@ def model_transfer(
         if not np.all(np.isfinite(power)):
             raise ValueError("model: E|H|^2 has non-finite values")
         power = np.maximum(power, np.abs(mean) ** 2)
-    else:
-        mean = np.asarray(model.otf_grid((hp, wp), tol=tol))
-        if mean.shape != (hp, wp // 2 + 1):
-            raise ValueError(
-                f"model.otf_grid({(hp, wp)}) returned shape {mean.shape}, "
-                f"expected {(hp, wp // 2 + 1)}"
-            )
-        _check_otf_values(mean, "model")
-        power = np.abs(mean) ** 2
-    return Transfer(mean.astype(np.complex64), power.astype(np.float32), (hp, wp))
+        return Transfer(mean.astype(np.complex64), power.astype(np.float32), (hp, wp))
+    mean = np.asarray(model.otf_grid((hp, wp), tol=tol))
+    if mean.shape != (hp, wp // 2 + 1):
+        raise ValueError(
+            f"model.otf_grid({(hp, wp)}) returned shape {mean.shape}, expected {(hp, wp // 2 + 1)}"
+        )
+    mean = mean.astype(np.complex64, copy=False)
+    _check_otf_values(mean, "model")
+    return Transfer(mean, None, (hp, wp))
 
 
 def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
@@ -189,7 +230,8 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
     grid ``(Hp, Wp//2+1)`` of a working domain with ``Hp >= H``, ``Wp >= W``.
     For the half grid ``Wp`` is ambiguous (``2n-2`` or ``2n-1``): ``W`` itself
     when it fits, else ``2n-2``. The extension ``(Hp - H, Wp - W)`` is the room
-    for the boundary treatment (none: periodic).
+    for the boundary treatment (none: periodic). A complex64 C-contiguous half
+    grid (what :func:`otf_for` returns) is used as is, without a copy.
     """
     if isinstance(otf, tuple):
         if len(otf) != 2:
@@ -223,18 +265,17 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
                 f"OTF of shape {mean.shape} is too narrow for a frame of width {w} "
                 f"(rfft2 half grid of width {n} means {cands[0]} or {cands[1]} columns)"
             )
-    mean = mean.astype(np.complex64, copy=False)
-    mpow = _power(mean)
-    _check_otf_values(mean, "otf", mpow)
+    mean = np.ascontiguousarray(mean, dtype=np.complex64)
+    _check_otf_values(mean, "otf")
     if power is None:
-        power = mpow
-    else:
-        if power.shape != mean.shape:
-            raise ValueError(f"E|H|^2 shape {power.shape} differs from E[H] shape {mean.shape}")
-        if not np.all(np.isfinite(power)):
-            raise ValueError("otf: E|H|^2 has non-finite values")
-        power = np.maximum(power.real.astype(np.float32), mpow)
-    return Transfer(mean, power.astype(np.float32, copy=False), (hp, wp))
+        return Transfer(mean, None, (hp, wp))
+    if power.shape != mean.shape:
+        raise ValueError(f"E|H|^2 shape {power.shape} differs from E[H] shape {mean.shape}")
+    if not np.all(np.isfinite(power)):
+        raise ValueError("otf: E|H|^2 has non-finite values")
+    mpow = mean.real * mean.real + mean.imag * mean.imag
+    power = np.maximum(power.real.astype(np.float32), mpow)
+    return Transfer(mean, power, (hp, wp))
 
 
 def get_transfer(
@@ -270,9 +311,13 @@ def pad_for(model, boundary: str, pad) -> tuple[int, int]:
         return py, px
     if boundary == "periodic":
         return 0, 0
-    hy, hx = psf_half_extent(model)
-    # room for the blur on both sides plus a little for the smooth transition
-    return hy + 4, hx + 4
+    # The working domain is periodic: an extension of E >= the PSF's span (with 0) per axis
+    # keeps every valid pixel's blur window off the far side of the frame and the blur
+    # spilling over the two opposite edges apart. Split over both sides, plus _MARGIN for
+    # the tails of the sampled (band-limited) kernel and the smooth transition. An axis
+    # without blur still gets the margin: with none the prior couples the frame's opposite
+    # edges across the seam (measured: -0.15 dB masked, -0.07 dB reflect at 2048^2).
+    return tuple(math.ceil(sp / 2) + _MARGIN for sp in psf_span(model))
 
 
 def work_shape_for(model, frame_shape, *, boundary: str, pad=None) -> tuple[int, int]:
@@ -298,14 +343,19 @@ def otf_for(
     return t.mean
 
 
-def finish(out: np.ndarray, frame: Frame) -> np.ndarray:
-    """``(C, H, W)`` float -> the caller's layout, float32, finite."""
-    out = np.asarray(out, dtype=np.float32)
-    if not np.all(np.isfinite(out)):  # never hand back NaN/inf
-        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+def finish(chans: list[np.ndarray], frame: Frame) -> np.ndarray:
+    """Per-channel ``(H, W)`` float32 results -> the caller's layout, finite.
+
+    A single channel of a 2-D frame is returned as it is, without a copy: it may be a
+    (strided) view into the solver's working buffer, which it then owns.
+    """
     if frame.channels_last:
-        return np.ascontiguousarray(np.moveaxis(out, 0, -1))
-    return out[0]
+        out = np.stack(chans, axis=-1).astype(np.float32, copy=False)
+    else:
+        out = np.asarray(chans[0], dtype=np.float32)
+    if not np.isfinite(out).all():  # never hand back NaN/inf
+        out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+    return out
 
 
 def check_choice(name: str, value, choices) -> str:

@@ -5,16 +5,16 @@ between opposite edges then rings across the restored frame. The solvers
 therefore work on an *extended domain* (the frame padded by at least the PSF
 extent, rounded up to fast FFT lengths):
 
-``"reflect"`` (Wiener default)
+``"reflect"`` (the one-shot Wiener filter)
     symmetric (mirror) extension of the frame, then the periodic-plus-smooth
     decomposition (Moisan 2011) of the extended frame: ``u = p + s`` with
     ``s`` smooth and ``p`` free of wrap-around jumps; the filter is applied to
     ``p`` and ``s`` is added back. Costs no extra FFT (the spectrum of ``s``
     comes from 1-D FFTs of the boundary jumps).
-``"masked"`` (Richardson–Lucy default)
+``"masked"`` (the default of both solvers)
     the extension (and any missing pixel) is unknown data: Richardson–Lucy
-    simply leaves it out of the likelihood; Wiener alternates the filter with
-    filling the unknown pixels by the re-blurred estimate (a few FFT pairs more).
+    simply leaves it out of the likelihood; Wiener solves the masked least-squares
+    problem by preconditioned conjugate gradients (one FFT pair per iteration).
 ``"periodic"``
     no treatment (the frame taken as periodic); for comparison only.
 
@@ -74,8 +74,13 @@ def placement(shape: tuple[int, int], work: tuple[int, int]) -> tuple[int, int]:
 
 
 def extend(
-    data: np.ndarray, valid: np.ndarray, work: tuple[int, int], boundary: str
-) -> tuple[np.ndarray, np.ndarray, tuple[int, int]]:
+    data: np.ndarray,
+    valid: np.ndarray,
+    work: tuple[int, int],
+    boundary: str,
+    *,
+    need_mask: bool = True,
+) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int]]:
     """Place a frame on the working domain.
 
     Parameters
@@ -83,13 +88,16 @@ def extend(
     data, valid : (H, W) float32 frame and its mask of valid pixels
     work : (Hp, Wp) working shape, ``>=`` the frame's
     boundary : one of :data:`BOUNDARIES`
+    need_mask : bool
+        Build ``mask`` (else it is returned as None: the one-shot filters need none).
 
     Returns
     -------
     u : (Hp, Wp) float32
         The hole-filled frame extended by mirror reflection (``"reflect"``,
-        ``"masked"``) or by repeating it periodically (``"periodic"``).
-    mask : (Hp, Wp) bool
+        ``"masked"``) or by repeating it periodically (``"periodic"``). Without any
+        extension and hole this is ``data`` itself (not a copy: read it only).
+    mask : (Hp, Wp) bool or None
         True on the valid pixels of the frame, False on holes and extension.
     offset : (top, left) of the frame in the working domain.
     """
@@ -97,10 +105,15 @@ def extend(
     top, left = placement((h, w), work)
     pads = ((top, work[0] - h - top), (left, work[1] - w - left))
     filled = fill_missing(data, valid)
-    mode = "wrap" if boundary == "periodic" else "symmetric"
-    u = np.pad(filled, pads, mode=mode).astype(np.float32, copy=False)
-    mask = np.zeros(work, dtype=bool)
-    mask[top : top + h, left : left + w] = valid
+    if pads == ((0, 0), (0, 0)):
+        u = filled
+    else:
+        mode = "wrap" if boundary == "periodic" else "symmetric"
+        u = np.pad(filled, pads, mode=mode).astype(np.float32, copy=False)
+    mask = None
+    if need_mask:
+        mask = np.zeros(work, dtype=bool)
+        mask[top : top + h, left : left + w] = valid
     return u, mask, (top, left)
 
 
@@ -131,9 +144,9 @@ def smooth_factors(u: np.ndarray):
     from scipy import fft as sfft
 
     m, n = u.shape
-    u = u.astype(np.float64, copy=False)
-    d_row = u[-1, :] - u[0, :]  # jump across the top/bottom seam, per column
-    d_col = u[:, -1] - u[:, 0]  # jump across the left/right seam, per row
+    # only the four edges enter (in float64; never a copy of the whole frame)
+    d_row = u[-1, :].astype(np.float64) - u[0, :]  # jump across the top/bottom seam, per column
+    d_col = u[:, -1].astype(np.float64) - u[:, 0]  # jump across the left/right seam, per row
     q = np.arange(m)
     r = np.arange(n // 2 + 1)
     dr = sfft.rfft(d_row)

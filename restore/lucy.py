@@ -5,7 +5,10 @@ Iteration (on the working domain, see :mod:`restore.boundary`)
 ``x <- x * H^T(M g / H x) / (H^T M - lam div(grad x / |grad x|))``
 
 * ``H x`` and ``H^T y`` are products with the precomputed OTF (one rfft2/irfft2
-  pair each, no kernel transform per iteration);
+  pair each, no kernel transform per iteration); the rest of an iteration is three
+  fused parallel passes (ratio and misfit; TV, update and the norms; the extrapolated
+  point) on buffers allocated once; ``H^T M`` of a full frame comes from the 1-D
+  transforms of its rectangle (one inverse transform);
 * ``M`` masks the valid frame pixels: the extension beyond the frame and the
   NaN/saturated pixels are unknowns left out of the likelihood (the boundary
   treatment of RL, no ringing frame);
@@ -19,8 +22,8 @@ Iteration (on the working domain, see :mod:`restore.boundary`)
 * acceleration (Biggs & Andrews 1997): the next point is extrapolated along
   the last step, ``y = x_k + alpha (x_k - x_{k-1})`` with
   ``alpha = <g_k, g_{k-1}> / <g_{k-1}, g_{k-1}>`` (``g`` the RL steps) clipped to
-  ``[0, alpha_max]``; y is clipped to be non-negative; when the objective
-  rises the extrapolation restarts from ``alpha = 0``;
+  ``[0, alpha_max]``; y is clipped to be non-negative; when the RL correction
+  grows after an extrapolated step the extrapolation restarts from ``alpha = 0``;
 * stopping: the relative change ``||x_k - x_{k-1}|| / ||x_k|| < rtol``
   (``stop="change"``) or the discrepancy principle ``sum M (g - Hx)^2 <= n sigma^2``
   (``stop="discrepancy"``), always under the cap ``iterations``.
@@ -33,6 +36,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import fft as sfft
 
@@ -50,65 +54,204 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
     ``median(|d|) / 0.6745`` with ``d = (a - b - c + e) / 2`` over 2 x 2 blocks
     (Donoho's estimator); blocks touching an invalid pixel are skipped.
     """
-    f = np.asarray(frame2d, dtype=np.float64)
+    f = np.asarray(frame2d)
+    if not np.issubdtype(f.dtype, np.floating):
+        f = f.astype(np.float64)
     h, w = (f.shape[0] // 2) * 2, (f.shape[1] // 2) * 2
     if h < 2 or w < 2:
-        d = np.diff(f.ravel()) / math.sqrt(2)
+        d = np.diff(f.ravel().astype(np.float64)) / math.sqrt(2)
         return float(np.median(np.abs(d)) / 0.6745) if d.size else 0.0
     a, b = f[0:h:2, 0:w:2], f[0:h:2, 1:w:2]
     c, e = f[1:h:2, 0:w:2], f[1:h:2, 1:w:2]
-    d = (a - b - c + e) / 2.0
+    # in float64 on the quarter-size detail only (never a float64 copy of the frame)
+    d = a.astype(np.float64)
+    d -= b
+    d -= c
+    d += e
+    np.abs(d, out=d)
     if valid is not None:
         v = valid[0:h:2, 0:w:2] & valid[0:h:2, 1:w:2] & valid[1:h:2, 0:w:2] & valid[1:h:2, 1:w:2]
-        d = d[v]
-    return float(np.median(np.abs(d)) / 0.6745) if d.size else 0.0
+        if not v.all():
+            d = d[v]
+    return float(np.median(d) / 2.0 / 0.6745) if d.size else 0.0
 
 
-def _grad(x):
-    gx = np.roll(x, -1, axis=1) - x
-    gy = np.roll(x, -1, axis=0) - x
-    return gx, gy
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_cmul(y, h, conj):  # pragma: no cover - compiled
+    """``y *= h`` (or ``conj(h)``) in place."""
+    m, n = y.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            hh = h[i, j]
+            y[i, j] *= np.conj(hh) if conj else hh
 
 
-def _tv_div(x, eps):
-    """``div(grad x / |grad x|_eps)`` (backward differences of the normalised forward gradient)."""
-    gx, gy = _grad(x)
-    n = np.sqrt(gx * gx + gy * gy + eps * eps)
-    gx /= n
-    gy /= n
-    div = gx - np.roll(gx, 1, axis=1) + gy - np.roll(gy, 1, axis=0)
-    return div, float(np.sum(n))
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_rect(h, a, b):  # pragma: no cover - compiled
+    """``conj(h) * a[:, None] * b[None, :]``: the spectrum of ``h^T`` applied to a
+    separable (rectangle) mask whose 1-D transforms are ``a`` and ``b``."""
+    m, n = h.shape
+    out = np.empty((m, n), np.complex64)
+    for i in numba.prange(m):
+        for j in range(n):
+            out[i, j] = np.conj(h[i, j]) * (a[i] * b[j])
+    return out
+
+
+@numba.njit(fastmath=True, cache=True)
+def _row_ratio(hy, g, mask, tiny):  # pragma: no cover - compiled
+    s = 0.0
+    for j in range(hy.size):
+        v = max(hy[j], tiny)
+        r = np.float32(0.0)
+        if mask[j]:
+            e = g[j] - v
+            s += e * e
+            r = g[j] / v
+        hy[j] = r
+    return s
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_ratio(hy, g, mask, tiny):  # pragma: no cover - compiled
+    """``hy <- M g / max(hy, tiny)`` in place; returns ``sum M (g - max(hy, tiny))^2``."""
+    m = hy.shape[0]
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        acc[i] = _row_ratio(hy[i], g[i], mask[i], tiny)
+    return acc.sum()
+
+
+@numba.njit(fastmath=True, inline="always")
+def _ngrad(y, i, j, m, n, eps2):  # pragma: no cover - compiled
+    """Forward gradient of ``y`` at ``(i, j)`` (periodic) divided by its smoothed norm."""
+    c = y[i, j]
+    gx = y[i, j + 1 if j + 1 < n else 0] - c
+    gy = y[i + 1 if i + 1 < m else 0, j] - c
+    k = np.float32(1.0) / np.sqrt(gx * gx + gy * gy + eps2)
+    return gx * k, gy * k
+
+
+@numba.njit(fastmath=True, cache=True)
+def _row_update(y, i, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, gk, out):
+    # pragma: no cover - compiled
+    m, n = y.shape
+    half = np.float32(0.5)
+    two = np.float32(2.0)
+    one = np.float32(1.0)
+    s0 = 0.0
+    s1 = 0.0
+    s2 = 0.0
+    s3 = 0.0
+    im = i - 1 if i > 0 else m - 1
+    for j in range(n):
+        yy = y[i, j]
+        v = yy
+        if seen[i, j]:
+            den = norm[i, j]
+            if lam != 0:
+                jm = j - 1 if j > 0 else n - 1
+                ax, ay = _ngrad(y, i, j, m, n, eps2)
+                bx, _ = _ngrad(y, i, jm, m, n, eps2)
+                _, cy = _ngrad(y, im, j, m, n, eps2)
+                div = ax - bx + ay - cy
+                den = den * min(max(one - lam * div, half), two)
+            v = min(yy * back[i, j] / den, top)
+        d = v - yy
+        xn[i, j] = v
+        gk[i, j] = d
+        s0 += d * d
+        if has_prev:
+            s1 += d * gprev[i, j]
+        e = v - x[i, j]
+        s2 += e * e
+        s3 += v * v
+    out[0] = s0
+    out[1] = s1
+    out[2] = s2
+    out[3] = s3
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_update(y, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, gk):  # pragma: no cover
+    """The RL(+TV) update at ``y`` and its bookkeeping, one pass.
+
+    ``xn <- seen ? min(y back / (norm clip(1 - lam div(grad y / |grad y|)), 0.5, 2), top) : y``,
+    ``gk <- xn - y``. Returns ``(|gk|^2, <gk, gprev>, |xn - x|^2, |xn|^2)`` (float64).
+    """
+    m = y.shape[0]
+    acc = np.zeros((m, 4))
+    for i in numba.prange(m):
+        _row_update(y, i, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, gk, acc[i])
+    return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum(), acc[:, 3].sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_extrap(x, x_prev, alpha, tiny, out):  # pragma: no cover - compiled
+    """``out <- max(x + alpha (x - x_prev), tiny)``."""
+    m, n = x.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            out[i, j] = max(x[i, j] + alpha * (x[i, j] - x_prev[i, j]), tiny)
 
 
 class _State:
     """Fixed data of one channel's RL iteration (see :func:`richardson_lucy`)."""
 
-    def __init__(self, h, hc, work, mask, m, g, glogg, norm, seen, tiny, top_val, lam, eps):
-        self.h, self.hc, self.work = h, hc, work
-        self.mask, self.m, self.g, self.glogg = mask, m, g, glogg
+    def __init__(self, h, work, mask, g, norm, seen, tiny, top_val, lam, eps):
+        self.h, self.work = h, work
+        self.mask, self.g = mask, g
         self.norm, self.seen, self.tiny, self.top_val = norm, seen, tiny, top_val
-        self.lam, self.eps = lam, eps
+        self.lam, self.eps2 = np.float32(lam), np.float32(eps * eps)
 
-    def conv(self, x, otf):
-        return sfft.irfft2(sfft.rfft2(x, workers=C.WORKERS) * otf, s=self.work, workers=C.WORKERS)
+    def conv(self, x, conj=False):
+        """``h * x`` (``h^T x`` with ``conj``): one rfft2/irfft2 pair, the product in place."""
+        spec = sfft.rfft2(x, workers=C.WORKERS)
+        _k_cmul(spec, self.h, conj)
+        return sfft.irfft2(spec, s=self.work, workers=C.WORKERS, overwrite_x=True)
 
-    def step(self, y):
-        """One RL(+TV) update at y; returns the new point, the objective and misfit at y."""
-        mask, m, g, norm, lam = self.mask, self.m, self.g, self.norm, self.lam
-        hy = np.maximum(self.conv(y, self.h), self.tiny)
-        ratio = np.where(mask, g / hy, 0.0).astype(np.float32)
-        back = self.conv(ratio, self.hc)
-        # Poisson deviance (>= 0, zero for a perfect fit) plus the TV term
-        obj = float(np.sum(self.glogg - m * (g * np.log(hy) - hy + g), dtype=np.float64))
-        den = norm
-        if lam:
-            div, tvv = _tv_div(y, self.eps)
-            obj += lam * tvv
-            # TV weighted by the local data weight: bounded factor, no blow-up
-            den = norm * np.clip(1.0 - np.float32(lam) * div, 0.5, 2.0)
-        new = np.where(self.seen, np.minimum(y * back / den, self.top_val), y).astype(np.float32)
-        resid = float(np.sum(m * (g - hy) ** 2, dtype=np.float64))
-        return new, obj, resid
+    def step(self, y, x, gprev, xn, gk):
+        """One RL(+TV) update at ``y`` into ``xn`` (``gk = xn - y``); see :func:`_k_update`.
+
+        Returns ``(|gk|^2, <gk, gprev>, |xn - x|^2, |xn|^2, misfit at y)``.
+        """
+        ratio = self.conv(y)
+        resid = _k_ratio(ratio, self.g, self.mask, self.tiny)
+        back = self.conv(ratio, conj=True)
+        del ratio
+        has_prev = gprev is not None
+        sums = _k_update(
+            y,
+            back,
+            self.norm,
+            self.seen,
+            self.top_val,
+            self.lam,
+            self.eps2,
+            x,
+            gprev if has_prev else gk,
+            has_prev,
+            xn,
+            gk,
+        )
+        return (*sums, resid)
+
+
+def _norm(h, work, mask, rect):
+    """``h^T M`` (the RL normaliser). ``rect = (r0, r1, c0, c1)`` when M is the indicator of
+    a rectangle: its spectrum is then the outer product of two 1-D transforms (one irfft2
+    instead of a pair)."""
+    if rect is None:
+        spec = sfft.rfft2(mask.astype(np.float32), workers=C.WORKERS)
+        _k_cmul(spec, h, True)
+    else:
+        r0, r1, c0, c1 = rect
+        a = np.zeros(work[0], np.float32)
+        a[r0:r1] = 1.0
+        b = np.zeros(work[1], np.float32)
+        b[c0:c1] = 1.0
+        spec = _k_rect(h, sfft.fft(a).astype(np.complex64), sfft.rfft(b).astype(np.complex64))
+    return sfft.irfft2(spec, s=work, workers=C.WORKERS, overwrite_x=True)
 
 
 def richardson_lucy(
@@ -181,67 +324,79 @@ def richardson_lucy(
     shape = frame.data.shape[1:]
     tr = C.get_transfer(model, shape, boundary=boundary, pad=pad)
     work = tr.shape
-    h, hc = tr.mean, np.conj(tr.mean)
-
-    def conv(x, otf):
-        return sfft.irfft2(sfft.rfft2(x, workers=C.WORKERS) * otf, s=work, workers=C.WORKERS)
+    h = tr.mean
+    # Parseval: sum k^2 = sum |H|^2 / N <= max k for a non-negative kernel summing to 1,
+    # so 2 (hi + offset) / sum k^2 bounds the estimate no tighter than the kernel's peak
+    # would (no inverse transform of the kernel just for its maximum)
+    wts = np.full(h.shape[1], 2.0)
+    wts[0] = 1.0
+    if work[1] % 2 == 0:
+        wts[-1] = 1.0
+    k2 = float(
+        np.einsum("ij,ij->j", h.real, h.real) @ wts + np.einsum("ij,ij->j", h.imag, h.imag) @ wts
+    )
+    k2 /= float(work[0] * work[1])
 
     info: dict = {"iterations": [], "tv": [], "sigma": [], "restarts": [], "work_shape": work}
-    out = np.empty(frame.data.shape, dtype=np.float32)
+    chans = []
     for c in range(frame.data.shape[0]):
+        all_valid = bool(frame.valid[c].all())
         u, mask, (top, left) = extend(frame.data[c], frame.valid[c], work, boundary)
-        if boundary != "masked":
-            mask = np.ones(work, dtype=bool)
-            if not frame.valid[c].all():
-                mask[top : top + shape[0], left : left + shape[1]] = frame.valid[c]
-        vals = frame.data[c][frame.valid[c]]
+        crop = (slice(top, top + shape[0]), slice(left, left + shape[1]))
+        if boundary == "masked":
+            rect = (top, top + shape[0], left, left + shape[1]) if all_valid else None
+        else:
+            if all_valid:
+                mask = np.ones(work, dtype=bool)
+            else:
+                mask = np.ones(work, dtype=bool)
+                mask[crop] = frame.valid[c]
+            rect = (0, work[0], 0, work[1]) if all_valid else None
+        vals = frame.data[c] if all_valid else frame.data[c][frame.valid[c]]
         lo, hi = float(vals.min()), float(vals.max())
         offset = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo), 1e-30)
-        m = mask.astype(np.float32)
-        g = ((u + np.float32(offset)) * m).astype(np.float32)
+        off32 = np.float32(offset)
+        g = np.where(mask, u + off32, np.float32(0.0))
         sigma = (
             noise_sigma
             if noise_sigma is not None
-            else estimate_noise(frame.data[c], frame.valid[c])
+            else estimate_noise(frame.data[c], None if all_valid else frame.valid[c])
         )
-        mean_g = float(vals.mean()) + offset
+        mean_g = float(vals.mean(dtype=np.float64)) + offset
         lam = 0.0
         if tv == "auto":
             lam = _LAM * sigma / mean_g if mean_g > 0 else 0.0
         elif tv:
             lam = float(tv)
         eps = max(_EPS * sigma, 1e-3 * mean_g, 1e-12)
-        norm = conv(m, hc)
+        norm = _norm(h, work, mask, rect)
         seen = norm > 1e-2
-        kern = sfft.irfft2(h, s=work, workers=C.WORKERS)
-        top_val = np.float32(2.0 * (hi + offset) / max(float(kern.max()), 1e-6))
-        norm = np.where(seen, norm, 1.0).astype(np.float32)
+        norm[~seen] = 1.0
+        top_val = np.float32(2.0 * (hi + offset) / max(k2, 1e-6))
         tiny = np.float32(1e-3 * mean_g)
-        x = np.maximum(u + np.float32(offset), tiny).astype(np.float32)
-        nvalid = float(m.sum())
+        x = np.maximum(u + off32, tiny)
+        del u
+        nvalid = float(shape[0] * shape[1]) if all_valid else float(mask.sum())
 
-        glogg = np.where(mask, g * np.log(np.maximum(g, tiny)), 0.0).astype(np.float32)
-
-        st = _State(h, hc, work, mask, m, g, glogg, norm, seen, tiny, top_val, lam, eps)
-        step = st.step
-
-        x_prev = x
+        st = _State(h, work, mask, g, norm, seen, tiny, top_val, lam, eps)
+        xn = np.empty_like(x)  # the next iterate (buffers rotate, nothing is reallocated)
+        gk = np.empty_like(x)  # the RL step x_{k+1} - y_k
         g_prev = None
+        g_bufs = (gk, np.empty_like(x) if accelerate else gk)
+        ybuf = None
         y = x
         step_prev = math.inf
+        g2_prev = 0.0
         restarts = 0
         k = 0
-        changes = []
         for k in range(1, int(iterations) + 1):
-            x_new, _obj, resid = step(y)
-            gk = x_new - y
-            gnorm = float(np.linalg.norm(gk))
+            g2, gp, dx2, xn2, resid = st.step(y, x, g_prev, xn, gk)
+            gnorm = math.sqrt(g2)
             extrapolated = y is not x
-            x_prev, x = x, x_new
+            x_prev, x = x, xn
             if callback is not None:
-                callback(k, x[top : top + shape[0], left : left + shape[1]] - np.float32(offset))
-            change = float(np.linalg.norm(x - x_prev)) / max(float(np.linalg.norm(x)), 1e-30)
-            changes.append(change)
+                callback(k, x[crop] - off32)
+            change = math.sqrt(dx2) / max(math.sqrt(xn2), 1e-30)
             if stop == "change" and k >= 3 and change < rtol:
                 break
             if stop == "discrepancy" and resid <= nvalid * sigma * sigma:
@@ -252,16 +407,25 @@ def richardson_lucy(
                 g_prev = None
             step_prev = gnorm
             if accelerate and g_prev is not None:
-                alpha = float(np.vdot(gk, g_prev)) / max(float(np.vdot(g_prev, g_prev)), 1e-30)
+                alpha = gp / max(g2_prev, 1e-30)
                 alpha = min(max(alpha, 0.0), alpha_max)
-                y = np.maximum(x + np.float32(alpha) * (x - x_prev), tiny)
+                if ybuf is None:
+                    ybuf = np.empty_like(x)
+                _k_extrap(x, x_prev, np.float32(alpha), tiny, ybuf)
+                y = ybuf
             else:
                 y = x
-            g_prev = gk if accelerate else None
-        out[c] = x[top : top + shape[0], left : left + shape[1]] - np.float32(offset)
+            if accelerate:
+                # gk becomes g_prev; the other buffer takes the next step
+                g_prev, gk = gk, (g_bufs[1] if gk is g_bufs[0] else g_bufs[0])
+                g2_prev = g2
+            xn = x_prev  # free: y is x or ybuf, never x_prev
+        res = x[crop]
+        res -= off32
+        chans.append(res)
         info["iterations"].append(k)
         info["tv"].append(lam)
         info["sigma"].append(sigma)
         info["restarts"].append(restarts)
-    result = C.finish(out, frame)
+    result = C.finish(chans, frame)
     return (result, info) if return_info else result

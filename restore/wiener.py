@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import fft as sfft
 from scipy import optimize
@@ -41,21 +42,10 @@ from scipy import optimize
 from . import _common as C
 from .boundary import BOUNDARIES, extend, smooth_at, smooth_factors
 
-try:  # the one-shot filter fused in one parallel pass (falls back to numpy)
-    import numba
-except ImportError:  # pragma: no cover
-    numba = None
-
 __all__ = ["PRIORS", "fit_prior", "prior_shape", "wiener"]
 
 PRIORS = ("spectrum", "laplacian")
 _N_FIT = 1 << 15  # frequencies used by the likelihood fit (a fixed random subset)
-
-
-def _radius2(work: tuple[int, int]) -> np.ndarray:
-    fy = sfft.fftfreq(work[0]).astype(np.float32)[:, None]
-    fx = sfft.rfftfreq(work[1]).astype(np.float32)[None, :]
-    return fy * fy + fx * fx
 
 
 def prior_shape(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
@@ -67,8 +57,11 @@ def prior_shape(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
         lap = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
         q = (lap * lap / 64.0 + f0**4).astype(np.float32)
     else:
-        r2 = _radius2(work)
-        q = (r2 ** np.float32(0.5 * beta) + np.float32(f0**beta)).astype(np.float32)
+        fy = sfft.fftfreq(work[0]).astype(np.float32)
+        fx = sfft.rfftfreq(work[1]).astype(np.float32)
+        q = np.add.outer(fy * fy, fx * fx)  # |f|^2, float32, one buffer for all steps
+        np.power(q, np.float32(0.5 * beta), out=q)
+        q += np.float32(f0**beta)
     q[0, 0] = 0.0  # no prior on the mean: H(0) = 1 restores it exactly
     return q
 
@@ -96,7 +89,8 @@ def fit_prior(
     Parameters
     ----------
     spectrum : (Hp, Wp//2+1) complex, rfft2 of the (extended) frame
-    power : (Hp, Wp//2+1) float, ``|H|^2`` or ``E|H|^2``
+    power : (Hp, Wp//2+1) float, ``|H|^2`` or ``E|H|^2``; or the OTF itself (complex),
+        whose ``|H|^2`` is then taken at the sampled frequencies only
     work : (Hp, Wp)
     prior, beta, noise_sigma : see :func:`wiener`; given values are held fixed.
     smooth : factors from :func:`restore.boundary.smooth_factors`, optional
@@ -114,13 +108,17 @@ def fit_prior(
         qi, ri = np.divmod(idx, spectrum.shape[1])
         vals = vals - smooth_at(smooth, qi, ri)
     per = (np.abs(vals) ** 2) / npix
-    pw = power.ravel()[idx].astype(np.float64)
+    pw = power.ravel()[idx]
+    pw = (np.abs(pw) ** 2 if np.iscomplexobj(pw) else pw).astype(np.float64)
     f0 = 1.0 / max(work)
+    qi, ri = np.divmod(idx, spectrum.shape[1])
     if prior == "laplacian":
-        q = prior_shape(work, "laplacian", 4.0).ravel()[idx].astype(np.float64)
+        fy = sfft.fftfreq(work[0])[qi]
+        fx = sfft.rfftfreq(work[1])[ri]
+        lap = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
+        q = (lap * lap / 64.0 + f0**4).astype(np.float32).astype(np.float64)
         lr = None
     else:
-        qi, ri = np.divmod(idx, spectrum.shape[1])
         r2 = sfft.fftfreq(work[0])[qi] ** 2 + sfft.rfftfreq(work[1])[ri] ** 2
         lr = 0.5 * np.log(r2)  # log |f|
     scale = float(np.mean(per)) + 1e-30  # work in units of the mean periodogram
@@ -198,11 +196,6 @@ def fit_prior(
     }
 
 
-def _filter(num: np.ndarray, power: np.ndarray, q: np.ndarray, reg: float) -> np.ndarray:
-    """``conj(Hm) / (P + reg Q)`` as complex64 (the denominator is > 0 since Q > 0)."""
-    return num / (power + np.float32(reg) * q)
-
-
 def wiener(
     image,
     model,
@@ -216,7 +209,7 @@ def wiener(
     unknown_phase: bool = False,
     saturation: float | None = None,
     iterations: int = 300,
-    rtol: float = 3e-5,
+    rtol: float = 2e-5,
     return_info: bool = False,
 ):
     """Wiener deconvolution of a frame blurred by ``model``.
@@ -268,7 +261,6 @@ def wiener(
     shape = frame.data.shape[1:]
     tr = C.get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
     work = tr.shape
-    num = np.conj(tr.mean)
     info: dict = {
         "reg": [],
         "beta": [],
@@ -277,16 +269,24 @@ def wiener(
         "noise_gain": [],
         "iterations": [],
     }
-    out = np.empty(frame.data.shape, dtype=np.float32)
-    q_cache: dict = {}
+    chans = []
     for c in range(frame.data.shape[0]):
-        u, mask, (top, left) = extend(frame.data[c], frame.valid[c], work, boundary)
         missing = not frame.valid[c].all()
+        masked = boundary == "masked" or missing
+        u, mask, (top, left) = extend(
+            frame.data[c], frame.valid[c], work, boundary, need_mask=masked
+        )
         spec = sfft.rfft2(u, workers=C.WORKERS)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
             fit = fit_prior(
-                spec, tr.power, work, prior=prior, beta=beta, noise_sigma=noise_sigma, smooth=sf
+                spec,
+                tr.mean if tr.power is None else tr.power,
+                work,
+                prior=prior,
+                beta=beta,
+                noise_sigma=noise_sigma,
+                smooth=sf,
             )
             r, b = fit["reg"], fit["beta"]
             info["sigma"].append(fit["sigma"])
@@ -294,103 +294,138 @@ def wiener(
             r = reg
             b = 4.0 if prior == "laplacian" else (2.0 if beta is None else beta)
             info["sigma"].append(noise_sigma)
-        x_hat = _one_shot(spec, tr, sf, work, prior, b, r)
-        if boundary == "masked" or missing or return_info:
-            key = (prior, round(b, 6))
-            if key not in q_cache:
-                q_cache[key] = prior_shape(work, prior, b)
-        if boundary == "masked" or missing:
-            x_hat, n_it = _masked_pcg(x_hat, u, mask, tr, q_cache[key], r, work, iterations, rtol)
+        q = prior_shape(work, prior, b)
+        x_hat = _one_shot(spec, tr, sf, q, r)  # in place: spec is not needed any more
+        del spec
+        if masked:
+            x_hat, n_it = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
             info["iterations"].append(n_it)
         if return_info:
-            info["noise_gain"].append(_noise_gain(_filter(num, tr.power, q_cache[key], r), work))
-        est = sfft.irfft2(x_hat, s=work, workers=C.WORKERS)
-        out[c] = est[top : top + shape[0], left : left + shape[1]]
+            info["noise_gain"].append(_noise_gain(tr, q, r, work))
+        est = sfft.irfft2(x_hat, s=work, workers=C.WORKERS, overwrite_x=True)
+        del x_hat
+        chans.append(est[top : top + shape[0], left : left + shape[1]])
         info["reg"].append(float(r))
         info["beta"].append(float(b))
-    result = C.finish(out, frame)
+    result = C.finish(chans, frame)
     return (result, info) if return_info else result
 
 
-def _one_shot(spec, tr, sf, work, prior, beta, reg):
-    """``conj(Hm) (U - S) / (P + reg Q) + S`` (S: smooth component, none if ``sf`` is None)."""
-    m, n2 = spec.shape
+def _one_shot(spec, tr, sf, q, reg):
+    """``conj(Hm) (U - S) / (P + reg Q) + S`` in place on ``spec`` (S: the smooth
+    component, none if ``sf`` is None), one fused parallel pass in float32."""
     if sf is None:
-        z1 = np.zeros(m, np.complex64)
-        z2 = np.zeros(n2, np.complex64)
-        f = (z1, z2, z1, z2, np.ones(m, np.float32), np.ones(n2, np.float32))
+        zc = np.zeros(1, np.complex64)
+        zr = np.ones(1, np.float32)
+        f = (zc, zc, zc, zc, zr, zr)
     else:
-        f = tuple(
-            np.asarray(a, dtype=np.complex64 if np.iscomplexobj(a) else np.float32) for a in sf
+        aq, dr, dc, br, cq, cr = sf
+        f = (
+            aq.astype(np.complex64),
+            dr.astype(np.complex64),
+            dc.astype(np.complex64),
+            br.astype(np.complex64),
+            cq.astype(np.float32),
+            cr.astype(np.float32),
         )
-    fy = sfft.fftfreq(work[0]).astype(np.float32)
-    fx = sfft.rfftfreq(work[1]).astype(np.float32)
-    f0 = 1.0 / max(work)
-    lap = prior == "laplacian"
-    if lap:
-        ay = (4 * np.sin(np.pi * fy) ** 2).astype(np.float32)
-        ax = (4 * np.sin(np.pi * fx) ** 2).astype(np.float32)
-        p0 = np.float32(f0**4)
-    else:
-        ay, ax = fy * fy, fx * fx
-        p0 = np.float32(f0**beta)
-    if numba is not None:
-        out = np.empty_like(spec)
-        _fused(
-            spec,
-            tr.mean,
-            tr.power,
-            *f,
-            ay,
-            ax,
-            np.float32(0.5 * beta),
-            p0,
-            np.float32(reg),
-            lap,
-            sf is not None,
-            out,
-        )
-        return out
-    q = prior_shape(work, prior, beta)
-    x = _filter(np.conj(tr.mean), tr.power, q, reg)
-    if sf is None:
-        return x * spec
-    s = smooth_component_spectrum_from(f, spec.shape)
-    return x * (spec - s) + s
+    power = tr.power if tr.power is not None else np.zeros((1, 1), np.float32)
+    _fused(spec, tr.mean, power, tr.power is not None, *f, sf is not None, q, np.float32(reg))
+    return spec
 
 
-def smooth_component_spectrum_from(f, shape):
-    return smooth_at(f, np.arange(shape[0])[:, None], np.arange(shape[1])[None, :]).astype(
-        np.complex64
-    )
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _fused(u, h, p, use_p, aq, dr, dc, br, cq, cr, use_s, q, reg):  # pragma: no cover
+    m, n2 = u.shape
+    for i in numba.prange(m):
+        for j in range(n2):
+            hr = h[i, j].real
+            hi = h[i, j].imag
+            pp = p[i, j] if use_p else hr * hr + hi * hi
+            inv = np.float32(1.0) / (pp + reg * q[i, j])
+            vr = u[i, j].real
+            vi = u[i, j].imag
+            sr = np.float32(0.0)
+            si = np.float32(0.0)
+            if use_s:
+                den = cq[i] + cr[j]
+                if den != 0:
+                    a = aq[i]
+                    d = dr[j]
+                    e = dc[i]
+                    b = br[j]
+                    k = np.float32(1.0) / den
+                    sr = (d.real * a.real - d.imag * a.imag + e.real * b.real - e.imag * b.imag) * k
+                    si = (d.real * a.imag + d.imag * a.real + e.real * b.imag + e.imag * b.real) * k
+                vr -= sr
+                vi -= si
+            u[i, j] = complex((hr * vr + hi * vi) * inv + sr, (hr * vi - hi * vr) * inv + si)
 
 
-if numba is not None:
-
-    @numba.njit(parallel=True, fastmath=True, cache=True)
-    def _fused(u, h, p, aq, dr, dc, br, cq, cr, ay, ax, bh, p0, reg, lap, use_s, out):
-        m, n2 = u.shape
-        for i in numba.prange(m):
-            for j in range(n2):
-                if use_s:
-                    den = cq[i] + cr[j]
-                    s = (dr[j] * aq[i] + dc[i] * br[j]) / den if den != 0 else 0j
-                else:
-                    s = 0j
-                if i == 0 and j == 0:
-                    q = np.float32(0.0)
-                elif lap:
-                    t = ay[i] + ax[j]
-                    q = t * t / np.float32(64.0) + p0
-                else:
-                    q = (ay[i] + ax[j]) ** bh + p0
-                hh = h[i, j]
-                out[i, j] = np.conj(hh) * (u[i, j] - s) / (p[i, j] + reg * q) + s
+def _half_weights(work: tuple[int, int]) -> np.ndarray:
+    """Column weights of an rfft2 half grid in a real inner product (1 or 2)."""
+    wts = np.full(work[1] // 2 + 1, 2.0, dtype=np.float32)
+    wts[0] = 1.0
+    if work[1] % 2 == 0:
+        wts[-1] = 1.0
+    return wts
 
 
-def _dot(a: np.ndarray, b: np.ndarray, wts: np.ndarray) -> float:
-    """Real inner product of two real signals from their rfft2 half spectra (up to 1/N)."""
-    return float(np.sum((a.real * b.real + a.imag * b.imag) @ wts))
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_mask(y, mask):  # pragma: no cover - compiled
+    """``y *= mask`` (real, in place)."""
+    m, n = y.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            if not mask[i, j]:
+                y[i, j] = 0.0
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
+    """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``."""
+    m, n = y.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            hr = h[i, j].real
+            hi = h[i, j].imag
+            yr = y[i, j].real
+            yi = y[i, j].imag
+            d = diag[i, j]
+            ar = hr * yr + hi * yi + d * p[i, j].real
+            ai = hr * yi - hi * yr + d * p[i, j].imag
+            y[i, j] = complex(ar, ai)
+            s += wts[j] * (p[i, j].real * ar + p[i, j].imag * ai)
+        acc[i] = s
+    return acc.sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
+    """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``."""
+    m, n = x.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            x[i, j] += alpha * p[i, j]
+            rr = r[i, j] - alpha * ap[i, j]
+            r[i, j] = rr
+            s += wts[j] * pinv[i, j] * (rr.real * rr.real + rr.imag * rr.imag)
+        acc[i] = s
+    return acc.sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
+    """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product)."""
+    m, n = p.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            pp = pinv[i, j] * r[i, j] + beta * p[i, j]
+            p[i, j] = pp
+            t[i, j] = h[i, j] * pp
 
 
 def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
@@ -398,54 +433,84 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
 
     Minimises ``||M (h * x - g)||^2 + reg ||Q^(1/2) x||^2`` over the whole working
     domain, ``M`` the mask of valid frame pixels (the extension and missing pixels
-    are unknowns, not data). The operator is applied in the Fourier domain
-    (one rfft2/irfft2 pair per iteration); the preconditioner is the
-    unmasked Wiener filter ``1 / (P + reg Q)``, the start ``x_hat`` its result.
-    For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase variance enters as the
-    diagonal term ``P - |E[H]|^2``.
+    are unknowns, not data). The iterate stays in the Fourier domain: one
+    irfft2 (of ``H p``), the mask, one rfft2 and ``conj(H)`` per iteration, with
+    the vector updates fused in three parallel passes; the preconditioner is the
+    unmasked Wiener filter ``1 / (P + reg Q)`` (diagonal in frequency), the start
+    ``x_hat`` its result. For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase
+    variance enters as the diagonal term ``P - |E[H]|^2``.
 
-    Returns the spectrum of the solution and the number of iterations.
+    Stops when ``<r, M^-1 r> <= rtol^2 <b, M^-1 b>`` (preconditioned residual).
+    ``x_hat`` is updated in place. Returns the spectrum of the solution and the
+    number of iterations.
     """
     h = tr.mean
     hc = np.conj(h)
-    m = mask.astype(np.float32)
-    diag = (tr.power - (h.real * h.real + h.imag * h.imag)) + np.float32(reg) * q
-    pinv = 1.0 / (tr.power + np.float32(reg) * q)
-    wts = np.full(h.shape[1], 2.0, dtype=np.float32)
-    wts[0] = 1.0
-    if work[1] % 2 == 0:
-        wts[-1] = 1.0
+    rq = np.float32(reg) * q
+    p_full = C.power_of(tr)
+    pinv = 1.0 / (p_full + rq)
+    if tr.power is None:
+        diag = rq
+    else:
+        diag = (tr.power - (h.real * h.real + h.imag * h.imag)) + rq
+    del p_full
+    wts = _half_weights(work)
 
-    def apply(xh):
-        y = sfft.irfft2(h * xh, s=work, workers=C.WORKERS)
-        y *= m
-        return hc * sfft.rfft2(y, workers=C.WORKERS) + diag * xh
+    def operator(t, p):
+        """``A p`` given ``t = H p`` (consumed)."""
+        y = sfft.irfft2(t, s=work, workers=C.WORKERS, overwrite_x=True)
+        _k_mask(y, mask)
+        out = sfft.rfft2(y, workers=C.WORKERS)
+        del y
+        pap = _k_apply(out, h, diag, p, wts)
+        return out, pap
 
-    b = hc * sfft.rfft2(m * u, workers=C.WORKERS)
-    r = b - apply(x_hat)
-    z = pinv * r
-    p = z.copy()
-    rz = _dot(r, z, wts)
-    rz0 = _dot(b, pinv * b, wts)
+    mu = np.where(mask, u, np.float32(0.0))
+    b = sfft.rfft2(mu, workers=C.WORKERS)
+    del mu
+    b *= hc
+    del hc
+    rz0 = _dot_w(b, pinv, wts)
+    ax, _ = operator(h * x_hat, x_hat)
+    r = b
+    r -= ax  # r = b - A x0 (b is not needed any more)
+    del ax
+    rz = _dot_w(r, pinv, wts)
+    p = np.zeros_like(r)
+    t = np.empty_like(r)  # H p: the irfft2 input, reused (overwritten by the transform)
+    _k_direction(p, r, pinv, np.float32(0.0), h, t)  # p = pinv r, t = H p
     it = 0
     while it < iterations and rz > (rtol**2) * rz0:
-        ap = apply(p)
-        alpha = rz / max(_dot(p, ap, wts), 1e-300)
-        x_hat = x_hat + np.float32(alpha) * p
-        r -= np.float32(alpha) * ap
-        z = pinv * r
-        rz_new = _dot(r, z, wts)
-        p = z + np.float32(rz_new / rz) * p
+        ap, pap = operator(t, p)
+        alpha = rz / max(pap, 1e-300)
+        rz_new = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
+        del ap
+        _k_direction(p, r, pinv, np.float32(rz_new / rz), h, t)
         rz = rz_new
         it += 1
     return x_hat, it
 
 
-def _noise_gain(wf: np.ndarray, work: tuple[int, int]) -> float:
-    """RMS gain of white noise through the filter, from its rfft2 half grid."""
-    w2 = np.abs(wf).astype(np.float64) ** 2
-    wts = np.full(w2.shape[1], 2.0)
-    wts[0] = 1.0
-    if work[1] % 2 == 0:
-        wts[-1] = 1.0
-    return float(math.sqrt(float((w2 * wts).sum()) / (work[0] * work[1])))
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
+    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
+    m, n = r.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            s += wts[j] * pinv[i, j] * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
+        acc[i] = s
+    return acc.sum()
+
+
+def _noise_gain(tr, q, reg: float, work: tuple[int, int]) -> float:
+    """RMS gain of white noise through the filter ``conj(Hm) / (P + reg Q)``."""
+    h = tr.mean
+    h2 = h.real * h.real + h.imag * h.imag
+    p = h2 if tr.power is None else tr.power
+    den = p + np.float32(reg) * q
+    w2 = (h2 / (den * den)).astype(np.float64)
+    del h2, den
+    wts = _half_weights(work).astype(np.float64)
+    return float(math.sqrt(float((w2 @ wts).sum()) / (work[0] * work[1])))

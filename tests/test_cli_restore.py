@@ -34,9 +34,17 @@ def report(out):
 
 def test_uint16_tiff_comes_back_16bit_with_metadata(tmp_path):
     src = tmp_path / "frame.tif"
-    write_frame(src, blurred(96), dtype=np.uint16,
-                metadata={"ImageDescription": "night pass 7", "XResolution": 300.0,
-                          "YResolution": 300.0, "ResolutionUnit": "in"})
+    write_frame(
+        src,
+        blurred(96),
+        dtype=np.uint16,
+        metadata={
+            "ImageDescription": "night pass 7",
+            "XResolution": 300.0,
+            "YResolution": 300.0,
+            "ResolutionUnit": "in",
+        },
+    )
     out = tmp_path / "out"
     res = run(["restore", src, *SCENE_ARGS, "-o", out])
     assert res.exit_code == 0, res.output
@@ -76,8 +84,9 @@ def test_dng_is_read_through_rawpy(tmp_path):
     assert f.provenance["input"].endswith("shot.dng")
 
 
-@pytest.mark.parametrize(("ext", "dtype"), [(".exr", np.float32), (".png", np.uint16),
-                                            (".png", np.uint8)])
+@pytest.mark.parametrize(
+    ("ext", "dtype"), [(".exr", np.float32), (".png", np.uint16), (".png", np.uint8)]
+)
 def test_exr_and_png_roundtrip(tmp_path, ext, dtype):
     src = tmp_path / f"f{ext}"
     scale = {np.float32: 1.0, np.uint16: 60000.0, np.uint8: 250.0}[dtype]
@@ -139,8 +148,17 @@ def test_batch_of_five_with_one_corrupt(tmp_path):
 def test_missing_input_and_glob(tmp_path):
     d = _five(tmp_path, corrupt=-1)
     out = tmp_path / "out"
-    res = run(["restore", str(d / "f[01].tif"), tmp_path / "nope.tif", *SCENE_ARGS, "-o", out,
-               "--no-preview"])
+    res = run(
+        [
+            "restore",
+            str(d / "f[01].tif"),
+            tmp_path / "nope.tif",
+            *SCENE_ARGS,
+            "-o",
+            out,
+            "--no-preview",
+        ]
+    )
     assert res.exit_code == 1
     rep = report(out)
     assert rep["counts"]["ok"] == 2 and rep["counts"]["failed"] == 1
@@ -167,8 +185,13 @@ def test_help_has_examples(cmd):
 def _spawn(args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     code = "import sys; from cli.main import main; sys.exit(main())"
-    return subprocess.Popen([sys.executable, "-c", code, *map(str, args)], cwd=cwd,
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, *map(str, args)],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
@@ -245,15 +268,33 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
     import restore
 
     write_frame(sharp, restore.scenes.moon()[:300, :300] * 60000, dtype=np.uint16)
-    res = run(["simulate", sharp, tmp_path / "b.tif", *SCENE_ARGS, "--reference",
-               tmp_path / "ref.tif", "--seed", "3"])
+    res = run(
+        [
+            "simulate",
+            sharp,
+            tmp_path / "b.tif",
+            *SCENE_ARGS,
+            "--reference",
+            tmp_path / "ref.tif",
+            "--seed",
+            "3",
+        ]
+    )
     assert res.exit_code == 0, res.output
     b = read_frame(tmp_path / "b.tif")
     assert b.dtype == np.uint16 and b.shape == read_frame(tmp_path / "ref.tif").shape
     res = run(["restore", tmp_path / "b.tif", *SCENE_ARGS, "-o", tmp_path / "out"])
     assert res.exit_code == 0, res.output
-    res = run(["evaluate", tmp_path / "out" / "b_restored.tif", "--reference",
-               tmp_path / "ref.tif", "-o", tmp_path / "q.json"])
+    res = run(
+        [
+            "evaluate",
+            tmp_path / "out" / "b_restored.tif",
+            "--reference",
+            tmp_path / "ref.tif",
+            "-o",
+            tmp_path / "q.json",
+        ]
+    )
     assert res.exit_code == 0, res.output
     row = json.loads((tmp_path / "q.json").read_text())["files"][0]
     assert row["isnr"] > 1.0 and row["psnr"] > row["psnr_blurred"] and 0 < row["ssim"] <= 1

@@ -26,8 +26,9 @@ def test_tiled_equals_whole_frame_in_the_interior():
     halo = tiles.halo_for(m, "wiener", options=per[0])
     assert max(halo) < 256 // 2  # tiles really read only part of the frame
     whole = restore.deconvolve(img, m, method="wiener", **opts)
-    tiled, info = tiles.restore_tiled(img, m, "wiener", options=opts, tile=64,
-                                      scheduler="threads", num_workers=2)
+    tiled, info = tiles.restore_tiled(
+        img, m, "wiener", options=opts, tile=64, scheduler="threads", num_workers=2
+    )
     assert info["ntiles"] == 16 and info["halo"] == list(halo)
     rng = float(whole.max() - whole.min())
     diff = np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER] / rng
@@ -52,10 +53,35 @@ def test_tiled_rl_fixed_iterations_matches():
 def test_cli_tiled_streaming_equals_whole(tmp_path):
     src = tmp_path / "big.tif"
     write_frame(src, blurred(256), dtype=np.uint16, metadata={"ImageDescription": "big"})
-    r1 = CliRunner().invoke(main, ["restore", str(src), *SCENE_ARGS, "-o", str(tmp_path / "w"),
-                                   "--option", "rtol=1e-7", "--no-preview"])
-    r2 = CliRunner().invoke(main, ["restore", str(src), *SCENE_ARGS, "-o", str(tmp_path / "t"),
-                                   "--option", "rtol=1e-7", "--tile", "64", "--jobs", "2"])
+    r1 = CliRunner().invoke(
+        main,
+        [
+            "restore",
+            str(src),
+            *SCENE_ARGS,
+            "-o",
+            str(tmp_path / "w"),
+            "--option",
+            "rtol=1e-7",
+            "--no-preview",
+        ],
+    )
+    r2 = CliRunner().invoke(
+        main,
+        [
+            "restore",
+            str(src),
+            *SCENE_ARGS,
+            "-o",
+            str(tmp_path / "t"),
+            "--option",
+            "rtol=1e-7",
+            "--tile",
+            "64",
+            "--jobs",
+            "2",
+        ],
+    )
     assert r1.exit_code == 0 and r2.exit_code == 0, r1.output + r2.output
     a = read_frame(tmp_path / "w" / "big_restored.tif")
     b = read_frame(tmp_path / "t" / "big_restored.tif")
@@ -77,10 +103,13 @@ def three(tmp_path_factory):
 def test_local_cluster_batch_equals_local_run(tmp_path, three):
     base = ["restore", str(three), *SCENE_ARGS, "--no-preview"]
     r1 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "a")])
-    r2 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "b"), "--scheduler", "local",
-                                   "--jobs", "2"])
-    r3 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "c"), "--scheduler", "local",
-                                   "--jobs", "2", "--tile", "48"])
+    r2 = CliRunner().invoke(
+        main, [*base, "-o", str(tmp_path / "b"), "--scheduler", "local", "--jobs", "2"]
+    )
+    r3 = CliRunner().invoke(
+        main,
+        [*base, "-o", str(tmp_path / "c"), "--scheduler", "local", "--jobs", "2", "--tile", "48"],
+    )
     r4 = CliRunner().invoke(main, [*base, "-o", str(tmp_path / "d"), "--tile", "48"])
     for r in (r1, r2, r3, r4):
         assert r.exit_code == 0, r.output

@@ -19,8 +19,11 @@ SUITES = ("otf", "restore")
 
 
 def bench_dir() -> Path:
-    """The repository's ``benchmarks/`` folder (next to the ``cli`` package)."""
-    return Path(__file__).resolve().parents[1] / "benchmarks"
+    """The repository's ``benchmarks/`` folder: next to the ``cli`` package (a source
+    checkout or editable install), else ``./benchmarks`` (an installed wheel run from
+    the source tree)."""
+    beside = Path(__file__).resolve().parents[1] / "benchmarks"
+    return beside if beside.is_dir() else Path.cwd() / "benchmarks"
 
 
 def load_suite(name: str, where: Path):

@@ -30,6 +30,7 @@ from scipy import ndimage
 
 import mtf
 from restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from restore._common import irfft2, rfft2
 
 
 def _median_time(fn, repeats):
@@ -49,19 +50,29 @@ def _scene(n: int) -> np.ndarray:
     return np.clip(big + 0.03 * ndimage.gaussian_filter(rng.standard_normal(big.shape), 1.0), 0, 1)
 
 
-def _rl_curve(g, otf, ref, accelerate, iterations):
-    """Per-iteration (elapsed seconds, PSNR), the PSNR bookkeeping excluded from the time."""
+def _rl_curve(g, otf, ref, accelerate, iterations, band):
+    """Per-iteration (elapsed seconds incl. setup, full-frame PSNR, interior PSNR); the PSNR
+    bookkeeping is excluded from the time."""
     rows = []
     spent = [0.0]
     t0 = time.perf_counter()
 
     def cb(k, x):
         t = time.perf_counter()
-        rows.append((t - t0 - spent[0], quality.psnr(ref, x, data_range=1.0)))
+        rows.append((t - t0 - spent[0], *_psnrs(ref, x, band)))
         spent[0] += time.perf_counter() - t
 
     richardson_lucy(g, otf, accelerate=accelerate, stop="none", iterations=iterations, callback=cb)
     return rows
+
+
+def _psnrs(ref, x, band):
+    """PSNR on the full frame and on its interior (a border ``band`` excluded on each side)."""
+    inner = (slice(band, -band), slice(band, -band))
+    return (
+        quality.psnr(ref, x, data_range=1.0),
+        quality.psnr(ref[inner], x[inner], data_range=1.0),
+    )
 
 
 def _side_by_side(fns, repeats):
@@ -96,9 +107,14 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--rl-iterations", type=int, default=None)
     args = ap.parse_args(argv)
-    n = 1024 if args.quick else args.size
-    reps = 3 if args.quick else args.repeats
-    rl_it = args.rl_iterations or (12 if args.quick else 20)
+    run(args.quick, size=args.size, repeats=args.repeats, rl_iterations=args.rl_iterations)
+
+
+def run(quick: bool = False, *, size: int = 4096, repeats: int = 5, rl_iterations=None):
+    """Print the report; return rows {method, seconds, psnr, psnr_interior} for ``dynmtf bench``."""
+    n = 1024 if quick else size
+    reps = 3 if quick else repeats
+    rl_it = rl_iterations or (16 if quick else 24)
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])  # the paper's scene
     t = time.perf_counter()
     x0, x1, y0, y1 = model.extent()
@@ -106,10 +122,13 @@ def main(argv=None) -> None:
     sim = simulate(scene, model, oversample=1, photons=4000, read_noise=2.0, seed=0)
     g = sim.blurred[:n, :n].astype(np.float32)
     ref = sim.sharp[:n, :n]
-    p_blur = quality.psnr(ref, g, data_range=1.0)
+    # interior: a border band of the PSF's extent + a margin excluded on each side
+    band = math.ceil(max(x1 - x0, y1 - y0)) + 8
+    p_blur, pi_blur = _psnrs(ref, g, band)
     print(
         f"frame {g.shape} float32, paper's motion (v=12 px/s, D=8 px, 1 Hz, te=1 s); "
-        f"simulated in {time.perf_counter() - t:.1f} s; blurred PSNR {p_blur:.2f} dB"
+        f"simulated in {time.perf_counter() - t:.1f} s; blurred PSNR {p_blur:.2f} dB "
+        f"(interior, {band} px border band excluded: {pi_blur:.2f} dB)"
     )
 
     otfs = {}
@@ -127,9 +146,13 @@ def main(argv=None) -> None:
     def pair():
         sfft.irfft2(sfft.rfft2(g, workers=-1), s=g.shape, workers=-1)
 
+    def pair_split():  # the same transforms as restore runs them (1-D steps, in place)
+        irfft2(rfft2(g), g.shape)
+
     res = _side_by_side(
         {
             "pair": pair,
+            "pair_split": pair_split,
             "reflect": lambda: wiener(g, otfs["reflect"], boundary="reflect"),
             "periodic": lambda: wiener(g, otfs["periodic"], boundary="periodic"),
         },
@@ -137,6 +160,10 @@ def main(argv=None) -> None:
     )
     t_pair = res["pair"][0]
     print(f"one rfft2 + irfft2 pair of the {n} x {n} frame (scipy.fft, all cores): {t_pair:.3f} s")
+    print(
+        f"  the same pair as restore computes it (rfft + in-place fft; in-place ifft + irfft): "
+        f"{res['pair_split'][0]:.3f} s = {res['pair_split'][1]:.2f} x the scipy pair"
+    )
     rows = []
     for b in ("reflect", "periodic"):
         tt, ratio, xw = res[b]
@@ -145,7 +172,7 @@ def main(argv=None) -> None:
                 f"restore.wiener boundary={b} (one-shot)",
                 tt,
                 ratio,
-                quality.psnr(ref, xw, data_range=1.0),
+                *_psnrs(ref, xw, band),
             )
         )
     mreps = max(1, reps // 2)
@@ -160,83 +187,124 @@ def main(argv=None) -> None:
             f"restore.wiener boundary=masked ({n_it} CG it.)",
             tt,
             ratio,
-            quality.psnr(ref, xw, data_range=1.0),
+            *_psnrs(ref, xw, band),
         )
     )
 
     from skimage import restoration
 
     psf = model.psf()
-    best = (-1.0, None, None)
+    best = {}
     for bal in (1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0):
         tb, xs = _median_time(lambda bal=bal: restoration.wiener(g, psf, bal, clip=False), 1)
-        pb = quality.psnr(ref, xs, data_range=1.0)
-        if pb > best[0]:
-            best = (pb, bal, tb)
-    rows.append((f"skimage wiener, best balance={best[1]:g}", best[2], best[2] / t_pair, best[0]))
+        for which, pb in enumerate(_psnrs(ref, xs, band)):
+            if pb > best.get(which, (-1.0,))[0]:
+                best[which] = (pb, bal, tb)
+    for which, label in ((0, "full"), (1, "interior")):
+        pb, bal, tb = best[which]
+        pp = _psnrs(ref, restoration.wiener(g, psf, bal, clip=False), band)
+        rows.append((f"skimage wiener, best {label} balance={bal:g}", tb, tb / t_pair, *pp))
 
-    print(f"\n{'method':48s} {'time s':>9s} {'x pair':>8s} {'PSNR dB':>8s}")
-    for name, tt, ratio, pp in rows:
-        print(f"{name:48s} {tt:9.3f} {ratio:8.2f} {pp:8.2f}")
-    print("(x pair: median over rounds of the time / the pair's time in the same round)")
+    print(f"\n{'method':48s} {'time s':>9s} {'x pair':>8s} {'PSNR dB':>8s} {'interior':>8s}")
+    for name, tt, ratio, pp, pi in rows:
+        print(f"{name:48s} {tt:9.3f} {ratio:8.2f} {pp:8.2f} {pi:8.2f}")
+    print(
+        "(x pair: median over rounds of the time / the pair's time in the same round; "
+        f"interior: PSNR without a {band} px border band)"
+    )
 
     # ---------------------------------------------------------------- RL
     otf = otfs["masked"]
-    richardson_lucy(g[:64, :64], otf_for(model, (64, 64), boundary="masked"), iterations=3)
-    acc = _rl_curve(g, otf, ref, True, rl_it)
-    plain = _rl_curve(g, otf, ref, False, rl_it)
+    # warm up both RLs at full size, untimed (FFT plans, threads, first-touch of the buffers):
+    # the timed runs then compare steady state to steady state
+    richardson_lucy(g, otf, iterations=1)
+    acc = _rl_curve(g, otf, ref, True, rl_it, band)
+    plain = _rl_curve(g, otf, ref, False, rl_it, band)
     psf_pos = np.clip(psf, 0, None)
     psf_pos /= psf_pos.sum()
     gpos = np.clip(g, 0, None)
-    sk = []
-    for k in (1, 2, 4, 8) if args.quick else (1, 2, 4, 8, 12):
+    restoration.richardson_lucy(gpos, psf_pos, num_iter=1, clip=False)
+    sk = []  # the sweep; each entry is one timed run of num_iter=k from scratch
+    for k in (1, 2, 4, 8, 16) if quick else (1, 2, 4, 8, 16, 32, 64):
         tk, xs = _median_time(
             lambda k=k: restoration.richardson_lucy(gpos, psf_pos, num_iter=k, clip=False), 1
         )
-        sk.append((k, tk, quality.psnr(ref, xs, data_range=1.0)))
+        sk.append((k, tk, *_psnrs(ref, xs, band)))
     t_pair_rl, _ = _median_time(pair, reps)
-    print(f"\nRL, boundary=masked, tv=auto (the pair now: {t_pair_rl:.3f} s)")
-    print(f"{'iteration':>9s} {'RL acc t':>9s} {'PSNR':>7s} {'RL plain t':>10s} {'PSNR':>7s}")
-    for k in sorted({1, 2, 3, 5, 8, 12, 16, 20, 25, rl_it} & set(range(1, rl_it + 1))):
-        print(
-            f"{k:9d} {acc[k - 1][0]:9.2f} {acc[k - 1][1]:7.2f} "
-            f"{plain[k - 1][0]:10.2f} {plain[k - 1][1]:7.2f}"
-        )
+    print(f"\nRL, boundary=masked, tv=auto (the pair now: {t_pair_rl:.3f} s); time incl. setup")
+    print(
+        f"{'iteration':>9s} {'acc t':>7s} {'PSNR':>6s} {'inter.':>6s} "
+        f"{'plain t':>7s} {'PSNR':>6s} {'inter.':>6s}"
+    )
+    for k in sorted({1, 2, 3, 5, 8, 12, 16, 20, 24, 30, rl_it} & set(range(1, rl_it + 1))):
+        a, p = acc[k - 1], plain[k - 1]
+        print(f"{k:9d} {a[0]:7.2f} {a[1]:6.2f} {a[2]:6.2f} {p[0]:7.2f} {p[1]:6.2f} {p[2]:6.2f}")
     per_it = (plain[-1][0] - plain[0][0]) / max(rl_it - 1, 1)
+    per_it_a = (acc[-1][0] - acc[0][0]) / max(rl_it - 1, 1)
     print(
-        f"plain RL: {per_it:.3f} s per iteration = {per_it / t_pair_rl:.2f} pairs "
-        f"(first iteration incl. setup {plain[0][0]:.3f} s)"
+        f"plain RL: {per_it:.3f} s per iteration = {per_it / t_pair_rl:.2f} pairs; accelerated "
+        f"{per_it_a:.3f} s = {per_it_a / t_pair_rl:.2f} pairs "
+        f"(first result incl. setup: plain {plain[0][0]:.3f} s, accelerated {acc[0][0]:.3f} s)"
     )
-    print(f"\n{'skimage RL num_iter':>19s} {'time s':>8s} {'PSNR':>7s}")
-    for k, tk, pk in sk:
-        print(f"{k:19d} {tk:8.2f} {pk:7.2f}")
-    kb, tb, pb = max(sk, key=lambda r: r[2])
-    reach = next(((i + 1, tt) for i, (tt, pp) in enumerate(acc) if pp >= pb), None)
-    reach_p = next(((i + 1, tt) for i, (tt, pp) in enumerate(plain) if pp >= pb), None)
-    print(f"\nskimage RL best: {pb:.2f} dB at num_iter={kb} in {tb:.2f} s")
-    if p_blur >= pb:
-        print(
-            f"  (below the blurred frame's own {p_blur:.2f} dB, which is RL's starting point; "
-            f"the earliest RL result is after iteration 1)"
-        )
-    if reach:
-        print(
-            f"restore RL accelerated reaches it at iteration {reach[0]} in {reach[1]:.2f} s: "
-            f"{tb / reach[1]:.1f}x sooner (target >= 5x)"
-        )
-    if reach_p:
-        print(
-            f"restore RL plain reaches it at iteration {reach_p[0]} in {reach_p[1]:.2f} s: "
-            f"{tb / reach_p[1]:.1f}x sooner"
-        )
+    print(f"\n{'skimage RL num_iter':>19s} {'time s':>8s} {'PSNR':>7s} {'inter.':>7s}")
+    for k, tk, pk, pik in sk:
+        print(f"{k:19d} {tk:8.2f} {pk:7.2f} {pik:7.2f}")
     print(
-        f"restore RL best: accelerated {max(p for _, p in acc):.2f} dB, "
-        f"plain {max(p for _, p in plain):.2f} dB; Wiener (masked) {rows[2][3]:.2f} dB"
+        f"\n{'RL: time to reach skimage best':34s} {'skimage':>20s} {'restore acc.':>20s} "
+        f"{'ratio':>7s} {'restore plain':>20s} {'ratio':>7s}"
     )
+    verdict = {}
+    for col, label in ((2, "full frame"), (3, "interior")):
+        kb, tb, pb = max(((r[0], r[1], r[col]) for r in sk), key=lambda r: r[2])
+        cells = []
+        for curve in (acc, plain):
+            hit = next(((i + 1, r[0]) for i, r in enumerate(curve) if r[col - 1] >= pb), None)
+            if hit is None:
+                cells.append((f"not in {rl_it} it.", math.nan))
+            else:
+                cells.append((f"it. {hit[0]}, {hit[1]:.2f} s", tb / hit[1]))
+        verdict[label] = cells[0][1]
+        print(
+            f"{label + f' ({pb:.2f} dB)':34s} {f'num_iter={kb}, {tb:.2f} s':>20s} "
+            f"{cells[0][0]:>20s} {cells[0][1]:7.1f} {cells[1][0]:>20s} {cells[1][1]:7.1f}"
+        )
+    if p_blur >= max(r[2] for r in sk):
+        print(
+            f"  full frame: skimage's best is below the blurred frame's own {p_blur:.2f} dB "
+            f"(its zero boundary wrecks the border); the earliest RL result is after iteration 1"
+        )
+    for label, ratio in verdict.items():
+        met = "MET" if ratio >= 5 else "NOT met"
+        print(f"target (b), {label}: accelerated RL {ratio:.1f}x sooner than skimage: {met}")
     print(
-        f"Wiener reflect / pair = {rows[0][2]:.2f}, periodic / pair = {rows[1][2]:.2f} "
-        f"(target <= 2.5); masked / pair = {rows[2][2]:.2f}"
+        f"restore RL best: accelerated {max(r[1] for r in acc):.2f} dB "
+        f"(interior {max(r[2] for r in acc):.2f}), plain {max(r[1] for r in plain):.2f} dB "
+        f"(interior {max(r[2] for r in plain):.2f}); Wiener (masked) {rows[2][3]:.2f} dB "
+        f"(interior {rows[2][4]:.2f})"
     )
+    met = "MET" if rows[0][2] <= 2.5 else "NOT met"
+    split = rows[0][2] / res["pair_split"][1]
+    print(
+        f"target (a): Wiener reflect / pair = {rows[0][2]:.2f} (<= 2.5: {met}; against the split "
+        f"pair restore itself uses: {split:.2f}); periodic / pair = {rows[1][2]:.2f}; "
+        f"masked / pair = {rows[2][2]:.2f}"
+    )
+
+    out = [
+        {"method": name, "seconds": tt, "psnr": pp, "psnr_interior": pi}
+        for name, tt, _, pp, pi in rows
+    ]
+    for label, curve in (("restore RL accelerated", acc), ("restore RL plain", plain)):
+        for k in (1, 3, 8, rl_it):
+            tk, pk, pik = curve[k - 1][:3]
+            out.append(
+                {"method": f"{label}, {k} it.", "seconds": tk, "psnr": pk, "psnr_interior": pik}
+            )
+    for k, tk, pk, pik in sk:
+        out.append(
+            {"method": f"skimage RL, {k} it.", "seconds": tk, "psnr": pk, "psnr_interior": pik}
+        )
+    return out
 
 
 if __name__ == "__main__":

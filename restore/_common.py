@@ -14,6 +14,8 @@ Conventions
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from typing import NamedTuple
 
 import numba
@@ -98,6 +100,26 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
     return Frame(data, valid, channels_last, arr.dtype)
 
 
+def rfft2(x: np.ndarray) -> np.ndarray:
+    """``scipy.fft.rfft2(x)`` on all cores, as a real transform of the rows then an in-place
+    complex transform of the columns (measured faster than the 2-D call at 4096^2)."""
+    if x.ndim != 2 or min(x.shape) < 2:
+        return sfft.rfft2(x, workers=WORKERS)
+    return sfft.fft(
+        sfft.rfft(x, axis=1, workers=WORKERS), axis=0, workers=WORKERS, overwrite_x=True
+    )
+
+
+def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
+    """``scipy.fft.irfft2(spec, s)`` that consumes ``spec`` (overwritten): the column transform
+    in place, then the real inverse transform of the rows (no temporary copy of the spectrum,
+    measured ~2x faster than the 2-D call at 4096^2)."""
+    if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
+        return sfft.irfft2(spec, s=s, workers=WORKERS, overwrite_x=True)
+    t = sfft.ifft(spec, axis=0, workers=WORKERS, overwrite_x=True)
+    return sfft.irfft(t, n=s[1], axis=1, workers=WORKERS, overwrite_x=True)
+
+
 def fast_len(n: int) -> int:
     return int(sfft.next_fast_len(int(n), real=True))
 
@@ -146,25 +168,55 @@ class Transfer(NamedTuple):
     shape: tuple[int, int]
 
 
-@numba.njit(parallel=True, cache=True)
-def _otf_stats(h):  # pragma: no cover - compiled
-    """``(max |h|^2, all finite)`` in one parallel pass."""
-    m, n = h.shape
-    tops = np.zeros(m)
-    ok = np.ones(m, np.bool_)
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _otf_stats_bits(v, b):  # pragma: no cover - compiled
+    """``(max |h|^2, all finite)`` of a complex64 ``h`` seen as float32 ``v`` and uint32 ``b``
+    (``(m, 2n)``): finiteness from the exponent bits (fastmath-proof), one parallel pass."""
+    m, n = v.shape
+    tops = np.zeros(m, np.float32)
+    bad = np.zeros(m, np.uint32)
+    ex = np.uint32(0x7F800000)
     for i in numba.prange(m):
-        t = 0.0
-        good = True
-        for j in range(n):
-            re = np.float64(h[i, j].real)
-            im = np.float64(h[i, j].imag)
-            if not (np.isfinite(re) and np.isfinite(im)):
-                good = False
-            else:
-                t = max(t, re * re + im * im)
+        t = np.float32(0.0)
+        e = np.uint32(0)
+        for j in range(n // 2):
+            re = v[i, 2 * j]
+            im = v[i, 2 * j + 1]
+            t = max(t, re * re + im * im)
+            e = max(e, max(b[i, 2 * j] & ex, b[i, 2 * j + 1] & ex))
         tops[i] = t
-        ok[i] = good
-    return tops.max(), ok.all()
+        bad[i] = e
+    return tops.max(), bad.max() != ex
+
+
+def _otf_stats(h):
+    """``(max |h|^2, all finite)`` in one parallel pass."""
+    h = np.ascontiguousarray(h, dtype=np.complex64)
+    if h.ndim != 2 or h.size == 0:
+        h = h.reshape(1, -1)
+    v = h.view(np.float32)
+    top, finite = _otf_stats_bits(v, v.view(np.uint32))
+    return float(top), bool(finite)
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _all_finite_bits(b):  # pragma: no cover - compiled
+    m, n = b.shape
+    bad = np.zeros(m, np.uint32)
+    ex = np.uint32(0x7F800000)
+    for i in numba.prange(m):
+        e = np.uint32(0)
+        for j in range(n):
+            e = max(e, b[i, j] & ex)
+        bad[i] = e
+    return bad.max() != ex
+
+
+def all_finite(a: np.ndarray) -> bool:
+    """``np.isfinite(a).all()`` for float32 without a temporary (one parallel pass)."""
+    if a.dtype != np.float32 or a.ndim != 2 or a.size == 0 or a.strides[1] != 4:
+        return bool(np.isfinite(a).all())
+    return bool(_all_finite_bits(a.view(np.uint32)))
 
 
 def power_of(tr: Transfer) -> np.ndarray:
@@ -175,7 +227,38 @@ def power_of(tr: Transfer) -> np.ndarray:
     return h.real * h.real + h.imag * h.imag
 
 
+# OTFs made (and checked) by otf_for: read-only arrays, recognised by identity, not re-checked
+_CHECKED: dict[int, weakref.ref] = {}
+
+
+def _mark_checked(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    key = id(arr)
+    _CHECKED[key] = weakref.ref(arr, lambda _r, key=key: _CHECKED.pop(key, None))
+    return arr
+
+
+def _is_checked(arr: np.ndarray) -> bool:
+    ref = _CHECKED.get(id(arr))
+    return ref is not None and ref() is arr and not arr.flags.writeable
+
+
+_SCRATCH = threading.local()
+
+
+def scratch(shape: tuple[int, int], dtype=np.float32) -> np.ndarray:
+    """A per-thread working buffer of ``shape`` (reused from call to call: no fresh pages
+    to fault in). Its contents are undefined; it must not escape the caller."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
+        buf = np.empty(shape, dtype)
+        _SCRATCH.buf = buf
+    return buf
+
+
 def _check_otf_values(arr: np.ndarray, name: str) -> None:
+    if isinstance(arr, np.ndarray) and _is_checked(arr):
+        return
     arr = np.asarray(arr)
     if not np.iscomplexobj(arr):
         arr = arr.astype(np.complex64)
@@ -340,7 +423,8 @@ def otf_for(
     t = get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
     if unknown_phase:
         return t.mean, t.power
-    return t.mean
+    # checked here: a solver given this (read-only) array back skips the check pass
+    return _mark_checked(t.mean if t.mean.flags.owndata else t.mean.copy())
 
 
 def finish(chans: list[np.ndarray], frame: Frame) -> np.ndarray:
@@ -353,7 +437,7 @@ def finish(chans: list[np.ndarray], frame: Frame) -> np.ndarray:
         out = np.stack(chans, axis=-1).astype(np.float32, copy=False)
     else:
         out = np.asarray(chans[0], dtype=np.float32)
-    if not np.isfinite(out).all():  # never hand back NaN/inf
+    if not all_finite(out):  # never hand back NaN/inf
         out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
     return out
 

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import ndimage
 
@@ -80,6 +81,7 @@ def extend(
     boundary: str,
     *,
     need_mask: bool = True,
+    out: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray | None, tuple[int, int]]:
     """Place a frame on the working domain.
 
@@ -90,6 +92,8 @@ def extend(
     boundary : one of :data:`BOUNDARIES`
     need_mask : bool
         Build ``mask`` (else it is returned as None: the one-shot filters need none).
+    out : (Hp, Wp) float32, optional
+        Buffer for the mirrored extension (written once, in parallel).
 
     Returns
     -------
@@ -107,6 +111,16 @@ def extend(
     filled = fill_missing(data, valid)
     if pads == ((0, 0), (0, 0)):
         u = filled
+    elif (
+        boundary != "periodic"
+        and top <= h
+        and work[0] - h - top <= h
+        and left <= w
+        and (work[1] - w - left <= w)
+    ):
+        # mirror extension written once, in parallel (np.pad: several passes, one thread)
+        u = np.empty(work, dtype=np.float32) if out is None else out
+        _k_mirror(np.ascontiguousarray(filled, dtype=np.float32), top, left, u)
     else:
         mode = "wrap" if boundary == "periodic" else "symmetric"
         u = np.pad(filled, pads, mode=mode).astype(np.float32, copy=False)
@@ -115,6 +129,29 @@ def extend(
         mask = np.zeros(work, dtype=bool)
         mask[top : top + h, left : left + w] = valid
     return u, mask, (top, left)
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_mirror(src, top, left, out):  # pragma: no cover - compiled
+    """``out`` <- ``src`` at ``(top, left)``, mirrored (``np.pad`` mode "symmetric") around it;
+    every pad no wider than the frame."""
+    h, w = src.shape
+    m, n = out.shape
+    right = n - w - left
+    for i in numba.prange(m):
+        k = i - top
+        if k < 0:
+            k = -1 - k
+        elif k >= h:
+            k = 2 * h - 1 - k
+        row = src[k]
+        o = out[i]
+        for j in range(left):
+            o[j] = row[left - 1 - j]
+        for j in range(w):
+            o[left + j] = row[j]
+        for j in range(right):
+            o[left + w + j] = row[w - 1 - j]
 
 
 def smooth_component_spectrum(u: np.ndarray) -> np.ndarray:

@@ -63,17 +63,34 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
         return float(np.median(np.abs(d)) / 0.6745) if d.size else 0.0
     a, b = f[0:h:2, 0:w:2], f[0:h:2, 1:w:2]
     c, e = f[1:h:2, 0:w:2], f[1:h:2, 1:w:2]
-    # in float64 on the quarter-size detail only (never a float64 copy of the frame)
-    d = a.astype(np.float64)
-    d -= b
-    d -= c
-    d += e
-    np.abs(d, out=d)
+    if f.dtype == np.float32:  # one parallel pass, the detail in float32
+        d = np.empty(a.shape, np.float32)
+        _k_haar(f, d)
+    else:  # in float64 on the quarter-size detail only (never a float64 copy of the frame)
+        d = a.astype(np.float64)
+        d -= b
+        d -= c
+        d += e
+        np.abs(d, out=d)
     if valid is not None:
         v = valid[0:h:2, 0:w:2] & valid[0:h:2, 1:w:2] & valid[1:h:2, 0:w:2] & valid[1:h:2, 1:w:2]
         if not v.all():
             d = d[v]
     return float(np.median(d) / 2.0 / 0.6745) if d.size else 0.0
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_haar(f, d):  # pragma: no cover - compiled
+    """``d <- |a - b - c + e|`` over the 2 x 2 blocks of ``f`` (the unscaled diagonal detail)."""
+    m, n = d.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            d[i, j] = abs(
+                f[2 * i, 2 * j]
+                - f[2 * i, 2 * j + 1]
+                - f[2 * i + 1, 2 * j]
+                + f[2 * i + 1, 2 * j + 1]
+            )
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -195,6 +212,58 @@ def _k_extrap(x, x_prev, alpha, tiny, out):  # pragma: no cover - compiled
             out[i, j] = max(x[i, j] + alpha * (x[i, j] - x_prev[i, j]), tiny)
 
 
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_setup(u, mask, off, tiny, norm, g, x, seen):  # pragma: no cover - compiled
+    """``g <- M (u + off)``, ``x <- max(u + off, tiny)``, ``seen <- norm > 1e-2`` and
+    ``norm <- 1`` where not seen, one pass."""
+    m, n = u.shape
+    lim = np.float32(1e-2)
+    for i in numba.prange(m):
+        for j in range(n):
+            v = u[i, j] + off
+            g[i, j] = v if mask[i, j] else np.float32(0.0)
+            x[i, j] = max(v, tiny)
+            s = norm[i, j] > lim
+            seen[i, j] = s
+            if not s:
+                norm[i, j] = np.float32(1.0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_range(v):  # pragma: no cover - compiled
+    """``(min, max, sum)`` of a 2-D float32 array (the sum in float64), one parallel pass."""
+    m, n = v.shape
+    lo = np.empty(m)
+    hi = np.empty(m)
+    sm = np.empty(m)
+    for i in numba.prange(m):
+        a = np.float32(np.inf)
+        b = np.float32(-np.inf)
+        t = 0.0
+        for j in range(n):
+            x = v[i, j]
+            a = min(a, x)
+            b = max(b, x)
+            t += x
+        lo[i] = a
+        hi[i] = b
+        sm[i] = t
+    return lo.min(), hi.max(), sm.sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_power_sum(h, wts):  # pragma: no cover - compiled
+    """``sum_ij wts[j] |h_ij|^2`` (float64)."""
+    m, n = h.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        t = 0.0
+        for j in range(n):
+            t += wts[j] * (h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag)
+        acc[i] = t
+    return acc.sum()
+
+
 class _State:
     """Fixed data of one channel's RL iteration (see :func:`richardson_lucy`)."""
 
@@ -206,9 +275,9 @@ class _State:
 
     def conv(self, x, conj=False):
         """``h * x`` (``h^T x`` with ``conj``): one rfft2/irfft2 pair, the product in place."""
-        spec = sfft.rfft2(x, workers=C.WORKERS)
+        spec = C.rfft2(x)
         _k_cmul(spec, self.h, conj)
-        return sfft.irfft2(spec, s=self.work, workers=C.WORKERS, overwrite_x=True)
+        return C.irfft2(spec, self.work)
 
     def step(self, y, x, gprev, xn, gk):
         """One RL(+TV) update at ``y`` into ``xn`` (``gk = xn - y``); see :func:`_k_update`.
@@ -242,7 +311,7 @@ def _norm(h, work, mask, rect):
     a rectangle: its spectrum is then the outer product of two 1-D transforms (one irfft2
     instead of a pair)."""
     if rect is None:
-        spec = sfft.rfft2(mask.astype(np.float32), workers=C.WORKERS)
+        spec = C.rfft2(mask.astype(np.float32))
         _k_cmul(spec, h, True)
     else:
         r0, r1, c0, c1 = rect
@@ -251,7 +320,7 @@ def _norm(h, work, mask, rect):
         b = np.zeros(work[1], np.float32)
         b[c0:c1] = 1.0
         spec = _k_rect(h, sfft.fft(a).astype(np.complex64), sfft.rfft(b).astype(np.complex64))
-    return sfft.irfft2(spec, s=work, workers=C.WORKERS, overwrite_x=True)
+    return C.irfft2(spec, work)
 
 
 def richardson_lucy(
@@ -332,10 +401,7 @@ def richardson_lucy(
     wts[0] = 1.0
     if work[1] % 2 == 0:
         wts[-1] = 1.0
-    k2 = float(
-        np.einsum("ij,ij->j", h.real, h.real) @ wts + np.einsum("ij,ij->j", h.imag, h.imag) @ wts
-    )
-    k2 /= float(work[0] * work[1])
+    k2 = _k_power_sum(h, wts) / float(work[0] * work[1])
 
     info: dict = {"iterations": [], "tv": [], "sigma": [], "restarts": [], "work_shape": work}
     chans = []
@@ -353,16 +419,15 @@ def richardson_lucy(
                 mask[crop] = frame.valid[c]
             rect = (0, work[0], 0, work[1]) if all_valid else None
         vals = frame.data[c] if all_valid else frame.data[c][frame.valid[c]]
-        lo, hi = float(vals.min()), float(vals.max())
+        lo, hi, vsum = _k_range(vals.reshape(vals.shape[0], -1) if vals.ndim == 2 else vals[None])
         offset = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo), 1e-30)
         off32 = np.float32(offset)
-        g = np.where(mask, u + off32, np.float32(0.0))
         sigma = (
             noise_sigma
             if noise_sigma is not None
             else estimate_noise(frame.data[c], None if all_valid else frame.valid[c])
         )
-        mean_g = float(vals.mean(dtype=np.float64)) + offset
+        mean_g = vsum / vals.size + offset
         lam = 0.0
         if tv == "auto":
             lam = _LAM * sigma / mean_g if mean_g > 0 else 0.0
@@ -370,11 +435,14 @@ def richardson_lucy(
             lam = float(tv)
         eps = max(_EPS * sigma, 1e-3 * mean_g, 1e-12)
         norm = _norm(h, work, mask, rect)
-        seen = norm > 1e-2
-        norm[~seen] = 1.0
         top_val = np.float32(2.0 * (hi + offset) / max(k2, 1e-6))
         tiny = np.float32(1e-3 * mean_g)
-        x = np.maximum(u + off32, tiny)
+        # one fused pass: g = M (u + offset), x = max(u + offset, tiny), seen = norm > 1e-2
+        g = np.empty_like(u)
+        # x overwrites u when u is the extension's own buffer (never the caller's frame)
+        x = np.empty_like(u) if np.may_share_memory(u, frame.data) else u
+        seen = np.empty(work, dtype=bool)
+        _k_setup(u, mask, off32, tiny, norm, g, x, seen)
         del u
         nvalid = float(shape[0] * shape[1]) if all_valid else float(mask.sum())
 

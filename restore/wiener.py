@@ -48,6 +48,19 @@ PRIORS = ("spectrum", "laplacian")
 _N_FIT = 1 << 15  # frequencies used by the likelihood fit (a fixed random subset)
 
 
+def prior_factors(work: tuple[int, int], prior: str, beta: float):
+    """``Q(f) = scale (qy[row] + qx[col])^expo + const`` (and ``Q(0) = 0``): the 1-D factors
+    ``(qy, qx, expo, scale, const)`` of :func:`prior_shape`, for a fused pass."""
+    f0 = 1.0 / max(work)
+    if prior == "laplacian":
+        qy = (4 * np.sin(np.pi * sfft.fftfreq(work[0])) ** 2).astype(np.float32)
+        qx = (4 * np.sin(np.pi * sfft.rfftfreq(work[1])) ** 2).astype(np.float32)
+        return qy, qx, np.float32(2.0), np.float32(1.0 / 64.0), np.float32(f0**4)
+    fy = sfft.fftfreq(work[0]).astype(np.float32)
+    fx = sfft.rfftfreq(work[1]).astype(np.float32)
+    return fy * fy, fx * fx, np.float32(0.5 * beta), np.float32(1.0), np.float32(f0**beta)
+
+
 def prior_shape(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
     """``Q(f)`` on the rfft2 grid of ``work`` (float32, ``(Hp, Wp//2+1)``); see the module doc."""
     f0 = 1.0 / max(work)
@@ -274,9 +287,14 @@ def wiener(
         missing = not frame.valid[c].all()
         masked = boundary == "masked" or missing
         u, mask, (top, left) = extend(
-            frame.data[c], frame.valid[c], work, boundary, need_mask=masked
+            frame.data[c],
+            frame.valid[c],
+            work,
+            boundary,
+            need_mask=masked,
+            out=None if masked else C.scratch(work),  # one-shot: u dies in this loop
         )
-        spec = sfft.rfft2(u, workers=C.WORKERS)
+        spec = C.rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
             fit = fit_prior(
@@ -294,15 +312,16 @@ def wiener(
             r = reg
             b = 4.0 if prior == "laplacian" else (2.0 if beta is None else beta)
             info["sigma"].append(noise_sigma)
-        q = prior_shape(work, prior, b)
-        x_hat = _one_shot(spec, tr, sf, q, r)  # in place: spec is not needed any more
+        # Q(f) is evaluated inside the fused filter pass; the array only where it is reused
+        x_hat = _one_shot(spec, tr, sf, prior_factors(work, prior, b), r)  # in place on spec
         del spec
+        q = prior_shape(work, prior, b) if masked or return_info else None
         if masked:
             x_hat, n_it = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
             info["iterations"].append(n_it)
         if return_info:
             info["noise_gain"].append(_noise_gain(tr, q, r, work))
-        est = sfft.irfft2(x_hat, s=work, workers=C.WORKERS, overwrite_x=True)
+        est = C.irfft2(x_hat, work)
         del x_hat
         chans.append(est[top : top + shape[0], left : left + shape[1]])
         info["reg"].append(float(r))
@@ -311,9 +330,10 @@ def wiener(
     return (result, info) if return_info else result
 
 
-def _one_shot(spec, tr, sf, q, reg):
+def _one_shot(spec, tr, sf, qf, reg):
     """``conj(Hm) (U - S) / (P + reg Q) + S`` in place on ``spec`` (S: the smooth
-    component, none if ``sf`` is None), one fused parallel pass in float32."""
+    component, none if ``sf`` is None; ``Q`` from its factors ``qf``, see
+    :func:`prior_factors`), one fused parallel pass in float32."""
     if sf is None:
         zc = np.zeros(1, np.complex64)
         zr = np.ones(1, np.float32)
@@ -329,19 +349,31 @@ def _one_shot(spec, tr, sf, q, reg):
             cr.astype(np.float32),
         )
     power = tr.power if tr.power is not None else np.zeros((1, 1), np.float32)
-    _fused(spec, tr.mean, power, tr.power is not None, *f, sf is not None, q, np.float32(reg))
+    _fused(spec, tr.mean, power, tr.power is not None, *f, sf is not None, *qf, np.float32(reg))
     return spec
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _fused(u, h, p, use_p, aq, dr, dc, br, cq, cr, use_s, q, reg):  # pragma: no cover
+def _fused(u, h, p, use_p, aq, dr, dc, br, cq, cr, use_s, qy, qx, qe, qs, qc, reg):
+    # pragma: no cover - compiled
     m, n2 = u.shape
+    one = np.float32(1.0)
     for i in numba.prange(m):
         for j in range(n2):
             hr = h[i, j].real
             hi = h[i, j].imag
             pp = p[i, j] if use_p else hr * hr + hi * hi
-            inv = np.float32(1.0) / (pp + reg * q[i, j])
+            v = qy[i] + qx[j]
+            if qe == one:
+                qq = v
+            elif qe == np.float32(2.0):
+                qq = v * v
+            else:
+                qq = v**qe
+            qq = qs * qq + qc
+            if i == 0 and j == 0:
+                qq = np.float32(0.0)
+            inv = one / (pp + reg * qq)
             vr = u[i, j].real
             vi = u[i, j].imag
             sr = np.float32(0.0)
@@ -353,7 +385,7 @@ def _fused(u, h, p, use_p, aq, dr, dc, br, cq, cr, use_s, q, reg):  # pragma: no
                     d = dr[j]
                     e = dc[i]
                     b = br[j]
-                    k = np.float32(1.0) / den
+                    k = one / den
                     sr = (d.real * a.real - d.imag * a.imag + e.real * b.real - e.imag * b.imag) * k
                     si = (d.real * a.imag + d.imag * a.real + e.real * b.imag + e.imag * b.real) * k
                 vr -= sr
@@ -458,15 +490,15 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
 
     def operator(t, p):
         """``A p`` given ``t = H p`` (consumed)."""
-        y = sfft.irfft2(t, s=work, workers=C.WORKERS, overwrite_x=True)
+        y = C.irfft2(t, work)
         _k_mask(y, mask)
-        out = sfft.rfft2(y, workers=C.WORKERS)
+        out = C.rfft2(y)
         del y
         pap = _k_apply(out, h, diag, p, wts)
         return out, pap
 
     mu = np.where(mask, u, np.float32(0.0))
-    b = sfft.rfft2(mu, workers=C.WORKERS)
+    b = C.rfft2(mu)
     del mu
     b *= hc
     del hc

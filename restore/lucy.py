@@ -338,6 +338,7 @@ def richardson_lucy(
     pad: int | tuple[int, int] | None = None,
     saturation: float | None = None,
     callback=None,
+    levels: tuple[float, float, float] | None = None,
     return_info: bool = False,
 ):
     """Richardson–Lucy deconvolution of a frame blurred by ``model`` (see the module doc).
@@ -370,8 +371,15 @@ def richardson_lucy(
     callback : callable ``(k, x)`` or None
         Called after each iteration with the iteration number and the current
         estimate cropped to the frame (float32 (H, W), channel by channel).
+    levels : (lo, hi, mean), optional
+        Intensity levels of the frame's valid values, from which the positivity
+        offset, the upper bound, the floor and the TV smoothing are derived.
+        Default: measured on this frame. Fixing them (with ``accelerate=False``,
+        a fixed ``tv`` and ``stop="none"``) makes RL a local operator, so tiles
+        of a frame restore exactly like the whole frame (:mod:`restore.tiles`).
     return_info : bool
-        Also return a dict with per-channel ``iterations``, ``tv``, ``sigma``, ``restarts``.
+        Also return a dict with per-channel ``iterations``, ``tv``, ``sigma``,
+        ``restarts`` and ``levels``.
 
     Returns
     -------
@@ -403,7 +411,14 @@ def richardson_lucy(
         wts[-1] = 1.0
     k2 = _k_power_sum(h, wts) / float(work[0] * work[1])
 
-    info: dict = {"iterations": [], "tv": [], "sigma": [], "restarts": [], "work_shape": work}
+    info: dict = {
+        "iterations": [],
+        "tv": [],
+        "sigma": [],
+        "restarts": [],
+        "levels": [],
+        "work_shape": work,
+    }
     chans = []
     for c in range(frame.data.shape[0]):
         all_valid = bool(frame.valid[c].all())
@@ -419,7 +434,14 @@ def richardson_lucy(
                 mask[crop] = frame.valid[c]
             rect = (0, work[0], 0, work[1]) if all_valid else None
         vals = frame.data[c] if all_valid else frame.data[c][frame.valid[c]]
-        lo, hi, vsum = _k_range(vals.reshape(vals.shape[0], -1) if vals.ndim == 2 else vals[None])
+        if levels is None:
+            lo, hi, vsum = _k_range(
+                vals.reshape(vals.shape[0], -1) if vals.ndim == 2 else vals[None]
+            )
+        else:
+            lo, hi, mean = (float(v) for v in levels)
+            vsum = mean * vals.size
+        info["levels"].append((float(lo), float(hi), float(vsum) / max(vals.size, 1)))
         offset = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo), 1e-30)
         off32 = np.float32(offset)
         sigma = (

@@ -22,11 +22,12 @@ motion with near-zeros of its OTF is far larger than the PSF. With the default
 tiled result equals the whole-frame result to ~1e-5 of the frame's range
 beyond ~20 px of the frame's border (``tests/test_cli_tiles.py``).
 ``boundary="reflect"`` is *not* tile-local: its periodic-plus-smooth
-decomposition is global and tiles differ by ~2e-3 of the range. Richardson–Lucy
-with ``accelerate=False`` and ``tv=0`` agrees to ~6e-5 with a halo of 3 PSF
-sizes; its acceleration factor and its TV smoothing constant depend on the
-whole tile's values, so the accelerated, TV-regularised default differs by
-~5e-2 of the range (measured on a 511 x 488 mosaic).
+decomposition is global and tiles differ by ~2e-3 of the range. For
+Richardson–Lucy :func:`fixed_options` fixes every per-image scalar — iteration
+count, TV weight, noise, intensity levels (``levels``) — and turns the
+Biggs–Andrews acceleration off, since its step is a per-image scalar: tiles then
+equal the whole frame run with the same options to < 1e-4 of the range
+(``tests/test_cli_tiles.py``); accelerated tiles differ (~5e-2 on a mosaic).
 
 This module does not import :mod:`cli`.
 """
@@ -350,11 +351,15 @@ def fixed_options(
                 if info["sigma"][c] is not None:
                     opts["noise_sigma"] = float(info["sigma"][c])
         elif method == "rl":
+            # every per-image scalar fixed: RL becomes local, tiles equal the whole frame.
+            # The Biggs-Andrews step is a per-image scalar too, so tiles run unaccelerated.
             opts["iterations"] = int(info["iterations"][c])
             opts["stop"] = "none"
+            opts["accelerate"] = False
             if opts.get("tv", "auto") == "auto":
                 opts["tv"] = float(info["tv"][c])
             opts["noise_sigma"] = float(info["sigma"][c])
+            opts["levels"] = tuple(info["levels"][c])
         per.append(opts)
     return per, {"fit_box": (y0, y0 + fh, x0, x0 + fw), "fit_info": _plain(info)}
 

@@ -40,14 +40,23 @@ def test_tiled_equals_whole_frame_in_the_interior():
     assert np.abs(small - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-3
 
 
-def test_tiled_rl_fixed_iterations_matches():
+def test_tiled_rl_matches_whole_frame_with_the_fitted_options():
+    # fixed_options fits on a crop and fixes every per-image scalar (iterations, TV
+    # weight, noise, intensity levels; no acceleration): then RL is a local operator
     img = blurred(192).astype(np.float32)
     m = motion()
-    opts = {"accelerate": False, "tv": 0.0, "iterations": 15, "stop": "none"}
+    per, _fit = tiles.fixed_options(tiles.ArraySource(img), m, "rl", {}, fit_size=96)
+    opts = per[0]
+    assert opts["tv"] > 0 and opts["accelerate"] is False and len(opts["levels"]) == 3
     whole = restore.deconvolve(img, m, method="rl", **opts)
-    tiled, _info = tiles.restore_tiled(img, m, "rl", per_channel=[opts], tile=64)
+    tiled, _info = tiles.restore_tiled(img, m, "rl", per_channel=per, tile=64)
     rng = float(whole.max() - whole.min())
-    assert np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng < 2e-4
+    assert np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng < 1e-4
+    # the Biggs-Andrews step is a per-image scalar: accelerated tiles differ from the frame
+    accel = dict(opts, accelerate=True)
+    whole_a = restore.deconvolve(img, m, method="rl", **accel)
+    tiled_a, _ = tiles.restore_tiled(img, m, "rl", per_channel=[accel], tile=64)
+    assert np.abs(tiled_a - whole_a)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-4
 
 
 def test_cli_tiled_streaming_equals_whole(tmp_path):

@@ -280,6 +280,8 @@ def restore(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     console = Console(stderr=True)
+    for rec in errors:  # inputs that failed before any work (missing, colliding names)
+        console.print(f"[red]failed[/red] {rec['input']}: {rec['error']}", highlight=False)
     progress = Progress(
         "[progress.description]{task.description}",
         BarColumn(),

@@ -30,7 +30,7 @@ from scipy import ndimage
 
 import mtf
 from restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
-from restore._common import irfft2, rfft2
+from restore._common import irfft2, rfft2, row_otf
 
 
 def _median_time(fn, repeats):
@@ -64,6 +64,16 @@ def _rl_curve(g, otf, ref, accelerate, iterations, band):
 
     richardson_lucy(g, otf, accelerate=accelerate, stop="none", iterations=iterations, callback=cb)
     return rows
+
+
+def _rl_curve_median(g, otf, ref, accelerate, iterations, band, runs=3):
+    """:func:`_rl_curve` of ``runs`` runs, round-robin with nothing else: per iteration the
+    median elapsed time, the PSNRs of the first run (the runs compute the same iterates)."""
+    curves = [_rl_curve(g, otf, ref, accelerate, iterations, band) for _ in range(runs)]
+    return [
+        (statistics.median(c[k][0] for c in curves), *curves[0][k][1:])
+        for k in range(len(curves[0]))
+    ]
 
 
 def _psnrs(ref, x, band):
@@ -100,30 +110,185 @@ def _side_by_side(fns, repeats):
     }
 
 
+_PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])  # the paper's scene
+# a long drift at 30 degrees and a fast vibration across it: a 2-D blur (no row fast path)
+_ANGLED = mtf.Motion(
+    1.0,
+    mtf.Linear(20.0, math.radians(30)),
+    [mtf.Vibration(3.0, 37.0, 0.4, math.radians(120))],
+)
+
+
+_RL_CASES = {
+    "paper-noisy": ("paper", _PAPER, 4000),
+    "paper-clean": ("paper", _PAPER, 40000),
+    "angled": ("angled", _ANGLED, 40000),
+}
+
+
+def _rl_cases(names=None):
+    """(label, motion, photons per unit scene value) of the RL races: the paper's scene at a
+    noisy (SNR ~45 at mid-grey) and a clean (SNR ~140) exposure, and a 2-D blur (clean)."""
+    names = list(_RL_CASES) if names is None else names
+    unknown = [nm for nm in names if nm not in _RL_CASES]
+    if unknown:
+        raise SystemExit(f"unknown RL case(s) {unknown}; choose from {list(_RL_CASES)}")
+    return [_RL_CASES[nm] for nm in names]
+
+
+def _frame(n: int, motion, photons: float):
+    """A blurred ``n x n`` float32 frame of the benchmark scene, its sharp reference and the
+    interior band (the PSF's extent + 8 px), simulated with :func:`restore.simulate`."""
+    x0, x1, y0, y1 = motion.extent()
+    span = math.ceil(max(x1 - x0, y1 - y0))
+    scene = _scene(n + span + 8)
+    sim = simulate(scene, motion, oversample=1, photons=photons, read_noise=2.0, seed=0)
+    return sim.blurred[:n, :n].astype(np.float32), sim.sharp[:n, :n], span + 8
+
+
+def _skimage_rl(g, psf, k, pad):
+    """scikit-image's RL, ``num_iter=k``: as it is (``pad=0``: zero boundary) or on the frame
+    mirrored by ``pad`` px on every side and cropped back (its user's remedy for the border)."""
+    from skimage import restoration
+
+    if pad == 0:
+        return restoration.richardson_lucy(g, psf, num_iter=k, clip=False)
+    big = np.pad(g, pad, mode="reflect")
+    return restoration.richardson_lucy(big, psf, num_iter=k, clip=False)[pad:-pad, pad:-pad]
+
+
+_SK_ITERS = (1, 2, 3, 4, 6, 8, 11, 16, 23, 32, 45, 64)
+
+
+def _skimage_sweep(g, ref, band, psf, pad, cap):
+    """Each ``num_iter`` of ``_SK_ITERS`` (up to ``cap``) timed from scratch, until both
+    PSNRs are two points past their peak. Rows ``(k, seconds, psnr, psnr_interior)``."""
+    rows = []
+    for k in _SK_ITERS:
+        if k > cap:
+            break
+        tk, xs = _median_time(lambda k=k: _skimage_rl(g, psf, k, pad), 1)
+        rows.append((k, tk, *_psnrs(ref, xs, band)))
+        if len(rows) >= 3 and all(
+            max(r[c] for r in rows) > max(rows[-1][c], rows[-2][c]) for c in (2, 3)
+        ):
+            break
+    return rows
+
+
+def _rl_race(case, motion, title, rl_it, quick, pair):
+    """Our RL (accelerated and plain, per iteration) against scikit-image's best RL."""
+    g, ref, band, otf = case
+    psf = np.clip(motion.psf(), 0, None)
+    psf /= psf.sum()
+    gpos = np.clip(g, 0, None)
+    pad = max(psf.shape) // 2 + 1
+    # warm up (FFT plans, threads, first touch of the buffers), untimed
+    for acc in (True, "subspace", False):
+        richardson_lucy(g, otf, accelerate=acc, iterations=2, stop="none")
+    _skimage_rl(gpos[:256, :256], psf, 1, pad)
+    curves = {
+        name: _rl_curve_median(g, otf, ref, acc, rl_it, band)
+        for name, acc in (("biggs-andrews", True), ("subspace", "subspace"), ("plain", False))
+    }
+    cap = 32 if quick else 64
+    sweeps = {
+        "as is": _skimage_sweep(gpos, ref, band, psf, 0, cap),
+        f"reflect-padded {pad} px": _skimage_sweep(gpos, ref, band, psf, pad, cap),
+    }
+    t_pair, _ = _median_time(pair, 3)
+    p_blur, pi_blur = _psnrs(ref, g, band)
+    row_path = " (rows only: 1-D transforms)" if row_otf(otf) is not None else ""
+    print(
+        f"\n== {title}: blurred {p_blur:.2f} dB (interior {pi_blur:.2f}); "
+        f"working grid {otf.shape}{row_path}; the pair now {t_pair:.3f} s"
+    )
+    names = list(curves)
+    print(
+        f"{'iteration':>9s} " + " ".join(f"{nm[:13]:>13s} {'t':>5s} {'inter.':>6s}" for nm in names)
+    )
+    for k in sorted({1, 2, 3, 4, 5, 6, 8, 12, 16, 20, 24, 30, rl_it} & set(range(1, rl_it + 1))):
+        cells = (curves[nm][k - 1] for nm in names)
+        print(f"{k:9d} " + " ".join(f"{c[1]:13.2f} {c[0]:5.2f} {c[2]:6.2f}" for c in cells))
+    for name, curve in curves.items():
+        per_it = (curve[-1][0] - curve[0][0]) / max(rl_it - 1, 1)
+        print(
+            f"  {name}: {per_it:.3f} s per iteration = {per_it / t_pair:.2f} pairs; "
+            f"first result {curve[0][0]:.3f} s; best {max(r[1] for r in curve):.2f} dB "
+            f"(interior {max(r[2] for r in curve):.2f})"
+        )
+    sk_rows = []
+    for variant, sweep in sweeps.items():
+        print(
+            f"  skimage RL {variant}: "
+            + "; ".join(f"{k} it. {tk:.2f} s {pk:.2f}/{pik:.2f}" for k, tk, pk, pik in sweep)
+        )
+        sk_rows += [(variant, *r) for r in sweep]
+    print(
+        f"  {'reach skimage best':30s} {'skimage':>34s} "
+        + " ".join(f"{nm[:14]:>18s} {'ratio':>6s}" for nm in names)
+    )
+    verdict = {}
+    for col, measure in ((2, "full frame"), (3, "interior")):
+        variant, kb, tb, pb = max(
+            ((v, r[0], r[1], r[col]) for v, *r in sk_rows), key=lambda r: r[3]
+        )
+        # skimage's time for its best: the median of the sweep's run and two more
+        vpad = 0 if variant == "as is" else pad
+        runs = [tb]
+        for _ in range(2):
+            t = time.perf_counter()
+            _skimage_rl(gpos, psf, kb, vpad)
+            runs.append(time.perf_counter() - t)
+        tb = statistics.median(runs)
+        cells = []
+        for nm in names:
+            curve = curves[nm]
+            hit = next(((i + 1, r[0]) for i, r in enumerate(curve) if r[col - 1] >= pb), None)
+            if hit is None:
+                cells.append((f"not in {rl_it} it.", math.nan))
+            else:
+                cells.append((f"it. {hit[0]}, {hit[1]:.2f} s", tb / hit[1]))
+            if nm != "plain":
+                verdict[f"{measure}, {nm}"] = cells[-1][1]
+        print(
+            f"  {measure + f' ({pb:.2f} dB)':30s} {f'{variant}, {kb} it., {tb:.2f} s':>34s} "
+            + " ".join(f"{c[0]:>18s} {c[1]:6.1f}" for c in cells)
+        )
+    return curves, sk_rows, verdict
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=4096)
     ap.add_argument("--quick", action="store_true", help="1024 x 1024, fewer repeats")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--rl-iterations", type=int, default=None)
+    ap.add_argument(
+        "--rl-cases",
+        default="paper-noisy,paper-clean,angled",
+        help="RL races to run (comma-separated): paper-noisy, paper-clean, angled",
+    )
     args = ap.parse_args(argv)
-    run(args.quick, size=args.size, repeats=args.repeats, rl_iterations=args.rl_iterations)
+    run(
+        args.quick,
+        size=args.size,
+        repeats=args.repeats,
+        rl_iterations=args.rl_iterations,
+        rl_cases=args.rl_cases.split(","),
+    )
 
 
-def run(quick: bool = False, *, size: int = 4096, repeats: int = 5, rl_iterations=None):
+def run(
+    quick: bool = False, *, size: int = 4096, repeats: int = 5, rl_iterations=None, rl_cases=None
+):
     """Print the report; return rows {method, seconds, psnr, psnr_interior} for ``dynmtf bench``."""
     n = 1024 if quick else size
     reps = 3 if quick else repeats
     rl_it = rl_iterations or (16 if quick else 24)
-    model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])  # the paper's scene
+    model = _PAPER
     t = time.perf_counter()
-    x0, x1, y0, y1 = model.extent()
-    scene = _scene(n + math.ceil(max(x1 - x0, y1 - y0)) + 8)
-    sim = simulate(scene, model, oversample=1, photons=4000, read_noise=2.0, seed=0)
-    g = sim.blurred[:n, :n].astype(np.float32)
-    ref = sim.sharp[:n, :n]
-    # interior: a border band of the PSF's extent + a margin excluded on each side
-    band = math.ceil(max(x1 - x0, y1 - y0)) + 8
+    g, ref, band = _frame(n, model, 4000)
     p_blur, pi_blur = _psnrs(ref, g, band)
     print(
         f"frame {g.shape} float32, paper's motion (v=12 px/s, D=8 px, 1 Hz, te=1 s); "
@@ -213,75 +378,6 @@ def run(quick: bool = False, *, size: int = 4096, repeats: int = 5, rl_iteration
         f"interior: PSNR without a {band} px border band)"
     )
 
-    # ---------------------------------------------------------------- RL
-    otf = otfs["masked"]
-    # warm up both RLs at full size, untimed (FFT plans, threads, first-touch of the buffers):
-    # the timed runs then compare steady state to steady state
-    richardson_lucy(g, otf, iterations=1)
-    acc = _rl_curve(g, otf, ref, True, rl_it, band)
-    plain = _rl_curve(g, otf, ref, False, rl_it, band)
-    psf_pos = np.clip(psf, 0, None)
-    psf_pos /= psf_pos.sum()
-    gpos = np.clip(g, 0, None)
-    restoration.richardson_lucy(gpos, psf_pos, num_iter=1, clip=False)
-    sk = []  # the sweep; each entry is one timed run of num_iter=k from scratch
-    for k in (1, 2, 4, 8, 16) if quick else (1, 2, 4, 8, 16, 32, 64):
-        tk, xs = _median_time(
-            lambda k=k: restoration.richardson_lucy(gpos, psf_pos, num_iter=k, clip=False), 1
-        )
-        sk.append((k, tk, *_psnrs(ref, xs, band)))
-    t_pair_rl, _ = _median_time(pair, reps)
-    print(f"\nRL, boundary=masked, tv=auto (the pair now: {t_pair_rl:.3f} s); time incl. setup")
-    print(
-        f"{'iteration':>9s} {'acc t':>7s} {'PSNR':>6s} {'inter.':>6s} "
-        f"{'plain t':>7s} {'PSNR':>6s} {'inter.':>6s}"
-    )
-    for k in sorted({1, 2, 3, 5, 8, 12, 16, 20, 24, 30, rl_it} & set(range(1, rl_it + 1))):
-        a, p = acc[k - 1], plain[k - 1]
-        print(f"{k:9d} {a[0]:7.2f} {a[1]:6.2f} {a[2]:6.2f} {p[0]:7.2f} {p[1]:6.2f} {p[2]:6.2f}")
-    per_it = (plain[-1][0] - plain[0][0]) / max(rl_it - 1, 1)
-    per_it_a = (acc[-1][0] - acc[0][0]) / max(rl_it - 1, 1)
-    print(
-        f"plain RL: {per_it:.3f} s per iteration = {per_it / t_pair_rl:.2f} pairs; accelerated "
-        f"{per_it_a:.3f} s = {per_it_a / t_pair_rl:.2f} pairs "
-        f"(first result incl. setup: plain {plain[0][0]:.3f} s, accelerated {acc[0][0]:.3f} s)"
-    )
-    print(f"\n{'skimage RL num_iter':>19s} {'time s':>8s} {'PSNR':>7s} {'inter.':>7s}")
-    for k, tk, pk, pik in sk:
-        print(f"{k:19d} {tk:8.2f} {pk:7.2f} {pik:7.2f}")
-    print(
-        f"\n{'RL: time to reach skimage best':34s} {'skimage':>20s} {'restore acc.':>20s} "
-        f"{'ratio':>7s} {'restore plain':>20s} {'ratio':>7s}"
-    )
-    verdict = {}
-    for col, label in ((2, "full frame"), (3, "interior")):
-        kb, tb, pb = max(((r[0], r[1], r[col]) for r in sk), key=lambda r: r[2])
-        cells = []
-        for curve in (acc, plain):
-            hit = next(((i + 1, r[0]) for i, r in enumerate(curve) if r[col - 1] >= pb), None)
-            if hit is None:
-                cells.append((f"not in {rl_it} it.", math.nan))
-            else:
-                cells.append((f"it. {hit[0]}, {hit[1]:.2f} s", tb / hit[1]))
-        verdict[label] = cells[0][1]
-        print(
-            f"{label + f' ({pb:.2f} dB)':34s} {f'num_iter={kb}, {tb:.2f} s':>20s} "
-            f"{cells[0][0]:>20s} {cells[0][1]:7.1f} {cells[1][0]:>20s} {cells[1][1]:7.1f}"
-        )
-    if p_blur >= max(r[2] for r in sk):
-        print(
-            f"  full frame: skimage's best is below the blurred frame's own {p_blur:.2f} dB "
-            f"(its zero boundary wrecks the border); the earliest RL result is after iteration 1"
-        )
-    for label, ratio in verdict.items():
-        met = "MET" if ratio >= 5 else "NOT met"
-        print(f"target (b), {label}: accelerated RL {ratio:.1f}x sooner than skimage: {met}")
-    print(
-        f"restore RL best: accelerated {max(r[1] for r in acc):.2f} dB "
-        f"(interior {max(r[2] for r in acc):.2f}), plain {max(r[1] for r in plain):.2f} dB "
-        f"(interior {max(r[2] for r in plain):.2f}); Wiener (masked) {rows[2][3]:.2f} dB "
-        f"(interior {rows[2][4]:.2f})"
-    )
     met = "MET" if rows[0][2] <= 2.5 else "NOT met"
     split = rows[0][2] / res["pair_split"][1]
     print(
@@ -290,21 +386,53 @@ def run(quick: bool = False, *, size: int = 4096, repeats: int = 5, rl_iteration
         f"masked / pair = {rows[2][2]:.2f}"
     )
 
+    # ---------------------------------------------------------------- RL
+    rows_rl = []
+    print(
+        f"\nRL against scikit-image's richardson_lucy, {n} x {n}; "
+        f"time includes setup; 'interior' leaves out a border band of the PSF's extent + 8 px"
+    )
+    verdicts = {}
+    for label, motion, photons in _rl_cases(rl_cases):
+        if motion is model and photons == 4000:
+            case = (g, ref, band, otfs["masked"])
+        else:
+            gc, rc, bc = _frame(n, motion, photons)
+            case = (gc, rc, bc, otf_for(motion, gc.shape, boundary="masked"))
+        curves, sk_rows, verdict = _rl_race(
+            case, motion, f"{label}, photons={photons:g}", rl_it, quick, pair
+        )
+        verdicts[(label, photons)] = verdict
+        for name, curve in curves.items():
+            for k in (1, 3, 8, rl_it):
+                tk, pk, pik = curve[k - 1][:3]
+                rows_rl.append(
+                    {
+                        "method": f"restore RL {name} ({label}, {photons:g} ph), {k} it.",
+                        "seconds": tk,
+                        "psnr": pk,
+                        "psnr_interior": pik,
+                    }
+                )
+        for variant, k, tk, pk, pik in sk_rows:
+            rows_rl.append(
+                {
+                    "method": f"skimage RL {variant} ({label}, {photons:g} ph), {k} it.",
+                    "seconds": tk,
+                    "psnr": pk,
+                    "psnr_interior": pik,
+                }
+            )
+    print("\ntarget (b): accelerated RL reaching scikit-image's best RL PSNR >= 5x sooner")
+    for (label, photons), verdict in verdicts.items():
+        for measure, ratio in verdict.items():
+            met = "MET" if ratio >= 5 else "NOT met"
+            print(f"  {label}, photons={photons:g}, {measure}: {ratio:.1f}x: {met}")
     out = [
         {"method": name, "seconds": tt, "psnr": pp, "psnr_interior": pi}
         for name, tt, _, pp, pi in rows
     ]
-    for label, curve in (("restore RL accelerated", acc), ("restore RL plain", plain)):
-        for k in (1, 3, 8, rl_it):
-            tk, pk, pik = curve[k - 1][:3]
-            out.append(
-                {"method": f"{label}, {k} it.", "seconds": tk, "psnr": pk, "psnr_interior": pik}
-            )
-    for k, tk, pk, pik in sk:
-        out.append(
-            {"method": f"skimage RL, {k} it.", "seconds": tk, "psnr": pk, "psnr_interior": pik}
-        )
-    return out
+    return out + rows_rl
 
 
 if __name__ == "__main__":

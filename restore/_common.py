@@ -120,6 +120,49 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     return sfft.irfft(t, n=s[1], axis=1, workers=WORKERS, overwrite_x=True)
 
 
+@numba.njit(parallel=True, cache=True)
+def _rows_equal_bits(b):  # pragma: no cover - compiled
+    m, n = b.shape
+    differ = np.zeros(m, np.bool_)
+    for i in numba.prange(1, m):
+        for j in range(n):
+            if b[i, j] != b[0, j]:
+                differ[i] = True
+                break
+    return not differ.any()
+
+
+def row_otf(h: np.ndarray) -> np.ndarray | None:
+    """The one row of an rfft2-grid OTF that does not depend on the vertical frequency.
+
+    Motion along the rows only (drift and vibrations at angle 0, no jitter or optics
+    across) has ``H(fy, fx) = H(fx)``: every row of the grid is the same, bit for bit
+    (``mtf`` builds it so). A convolution with it is then a 1-D convolution of each
+    row, half the transforms of the 2-D one. Returns that row (complex64 ``(Wp//2+1,)``)
+    or ``None`` when the rows differ (compared exactly, bits, one parallel pass).
+    """
+    if h.ndim != 2 or h.shape[0] < 2 or h.dtype != np.complex64 or not h.flags.c_contiguous:
+        return None
+    return h[0].copy() if _rows_equal_bits(h.view(np.uint64)) else None
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_cmul_row(y, h, conj):  # pragma: no cover - compiled
+    """``y *= h[None, :]`` (or ``conj(h)``) in place."""
+    m, n = y.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            y[i, j] *= np.conj(h[j]) if conj else h[j]
+
+
+def conv_rows(x: np.ndarray, h_row: np.ndarray, conj: bool = False) -> np.ndarray:
+    """Periodic convolution of every row of ``x`` (float32 ``(Hp, Wp)``) with the kernel whose
+    rfft is ``h_row`` (its adjoint with ``conj``): one real transform pair along the rows."""
+    spec = sfft.rfft(x, axis=1, workers=WORKERS)
+    _k_cmul_row(spec, h_row, conj)
+    return sfft.irfft(spec, n=x.shape[1], axis=1, workers=WORKERS, overwrite_x=True)
+
+
 def fast_len(n: int) -> int:
     return int(sfft.next_fast_len(int(n), real=True))
 

@@ -24,6 +24,20 @@ Iteration (on the working domain, see :mod:`restore.boundary`)
   ``alpha = <g_k, g_{k-1}> / <g_{k-1}, g_{k-1}>`` (``g`` the RL steps) clipped to
   ``[0, alpha_max]``; y is clipped to be non-negative; when the RL correction
   grows after an extrapolated step the extrapolation restarts from ``alpha = 0``;
+* ``accelerate="subspace"``: each step minimises the objective
+  ``phi(x) = sum M (Hx - g log Hx) + lam sum |grad x|_eps`` over the plane
+  ``x + a d + b p`` spanned by the RL(+TV) step ``d`` at ``x`` and the previous step
+  ``p`` (a nonlinear conjugate-gradient step in the RL metric), by two Newton steps on
+  ``(a, b)`` from the RL point ``(1, 0)`` (kept when Newton does not lower ``phi``).
+  ``H x`` is tracked by linearity (``H(x + a d + b p) = Hx + a Hd + b Hp``), so a step
+  costs the two transforms of RL (``H^T`` of the ratio and ``H d``) and two fused
+  passes for ``phi``'s derivatives; the new point is clipped to ``[floor, bound]`` and
+  ``Hx`` recomputed exactly every 10 steps (the clipped pixels are left out of the
+  tracked ``Hx`` in between). Measured: the PSNR Biggs–Andrews reaches in 16 steps in
+  <= 11 (tested), the Poisson objective lower than RL's after every step (tested);
+* a blur along the rows only (the OTF has one row, e.g. drift and vibration at angle 0)
+  is applied with 1-D transforms of the rows: half the work of the 2-D pair
+  (``restore._common.row_otf``);
 * stopping: the relative change ``||x_k - x_{k-1}|| / ||x_k|| < rtol``
   (``stop="change"``) or the discrepancy principle ``sum M (g - Hx)^2 <= n sigma^2``
   (``stop="discrepancy"``), always under the cap ``iterations``.
@@ -264,17 +278,158 @@ def _k_power_sum(h, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
+@numba.njit(parallel=True, cache=True)
+def _k_ratio_of(u, g, mask, tiny, r):  # pragma: no cover - compiled
+    """``r <- M g / max(u, tiny)``; returns ``sum M (g - max(u, tiny))^2`` (``u`` untouched)."""
+    m, n = u.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            v = max(u[i, j], tiny)
+            q = np.float32(0.0)
+            if mask[i, j]:
+                e = g[i, j] - v
+                s += e * e
+                q = g[i, j] / v
+            r[i, j] = q
+        acc[i] = s
+    return acc.sum()
+
+
+@numba.njit(fastmath=True, inline="always")
+def _fd(y, i, j, m, n):  # pragma: no cover - compiled
+    """Forward differences of ``y`` at ``(i, j)`` (periodic)."""
+    c = y[i, j]
+    return y[i, j + 1 if j + 1 < n else 0] - c, y[i + 1 if i + 1 < m else 0, j] - c
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_plane(u, hd, hp, g, mask, x, d, p, a, b, lam, eps2, tiny):  # pragma: no cover
+    """Gradient and Hessian in ``(a, b)`` of the two terms of the objective
+    ``phi(a, b) = sum M (w - g log w) + lam sum |grad y|_eps`` at ``w = u + a hd + b hp``,
+    ``y = x + a d + b p``: ``(g_a, g_b, h_aa, h_ab, h_bb)`` of the data term, then of the
+    TV term (zeros when ``lam == 0``), float64, one parallel pass (``phi`` itself is never
+    needed, see :func:`_plane_step`)."""
+    m, n = u.shape
+    acc = np.zeros((m, 10))
+    af = np.float32(a)
+    bf = np.float32(b)
+    one = np.float32(1.0)
+    for i in numba.prange(m):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        s3 = 0.0
+        s4 = 0.0
+        s5 = 0.0
+        s6 = 0.0
+        s7 = 0.0
+        s8 = 0.0
+        s9 = 0.0
+        for j in range(n):
+            if mask[i, j]:
+                w = max(u[i, j] + af * hd[i, j] + bf * hp[i, j], tiny)
+                iw = one / w
+                t = one - g[i, j] * iw
+                q = g[i, j] * iw * iw
+                e = hd[i, j]
+                c = hp[i, j]
+                s0 += t * e
+                s1 += t * c
+                s2 += q * e * e
+                s3 += q * e * c
+                s4 += q * c * c
+            if lam != 0:
+                xx, xy = _fd(x, i, j, m, n)
+                dx, dy = _fd(d, i, j, m, n)
+                px, py = _fd(p, i, j, m, n)
+                yx = xx + af * dx + bf * px
+                yy = xy + af * dy + bf * py
+                k = one / np.sqrt(yx * yx + yy * yy + eps2)
+                sd = (yx * dx + yy * dy) * k
+                sp = (yx * px + yy * py) * k
+                s5 += sd
+                s6 += sp
+                s7 += k * (dx * dx + dy * dy - sd * sd)
+                s8 += k * (dx * px + dy * py - sd * sp)
+                s9 += k * (px * px + py * py - sp * sp)
+        acc[i, 0] = s0
+        acc[i, 1] = s1
+        acc[i, 2] = s2
+        acc[i, 3] = s3
+        acc[i, 4] = s4
+        acc[i, 5] = lam * s5
+        acc[i, 6] = lam * s6
+        acc[i, 7] = lam * s7
+        acc[i, 8] = lam * s8
+        acc[i, 9] = lam * s9
+    out = np.zeros(10)
+    for c in range(10):
+        out[c] = acc[:, c].sum()
+    return out
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_move(x, u, d, hd, p, hp, a, b, tiny, top, g, mask, r):  # pragma: no cover
+    """Step to ``x + a d + b p`` clipped to ``[tiny, top]`` (``u += a hd + b hp``, the
+    clipping left out of ``u``); ``p, hp`` become the step taken; ``r <- M g / max(u, tiny)``
+    at the new point. Returns ``(|x_new - x|^2, |x_new|^2, misfit, clipped pixels)``."""
+    m, n = x.shape
+    acc = np.zeros((m, 4))
+    af = np.float32(a)
+    bf = np.float32(b)
+    for i in numba.prange(m):
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        c = 0.0
+        for j in range(n):
+            x0 = x[i, j]
+            v = x0 + af * d[i, j] + bf * p[i, j]
+            if v < tiny:
+                v = tiny
+                c += 1.0
+            elif v > top:
+                v = top
+                c += 1.0
+            w = af * hd[i, j] + bf * hp[i, j]
+            uu = u[i, j] + w
+            u[i, j] = uu
+            hp[i, j] = w
+            e = v - x0
+            p[i, j] = e
+            x[i, j] = v
+            s0 += e * e
+            s1 += v * v
+            vv = max(uu, tiny)
+            q = np.float32(0.0)
+            if mask[i, j]:
+                res = g[i, j] - vv
+                s2 += res * res
+                q = g[i, j] / vv
+            r[i, j] = q
+        acc[i, 0] = s0
+        acc[i, 1] = s1
+        acc[i, 2] = s2
+        acc[i, 3] = c
+    return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum(), acc[:, 3].sum()
+
+
 class _State:
     """Fixed data of one channel's RL iteration (see :func:`richardson_lucy`)."""
 
-    def __init__(self, h, work, mask, g, norm, seen, tiny, top_val, lam, eps):
-        self.h, self.work = h, work
+    def __init__(self, h, h_row, work, mask, g, norm, seen, tiny, top_val, lam, eps):
+        self.h, self.h_row, self.work = h, h_row, work
         self.mask, self.g = mask, g
         self.norm, self.seen, self.tiny, self.top_val = norm, seen, tiny, top_val
         self.lam, self.eps2 = np.float32(lam), np.float32(eps * eps)
 
     def conv(self, x, conj=False):
-        """``h * x`` (``h^T x`` with ``conj``): one rfft2/irfft2 pair, the product in place."""
+        """``h * x`` (``h^T x`` with ``conj``): one rfft2/irfft2 pair, the product in place
+        (a pair of row transforms for a blur along the rows only)."""
+        if self.h_row is not None:
+            return C.conv_rows(x, self.h_row, conj)
         spec = C.rfft2(x)
         _k_cmul(spec, self.h, conj)
         return C.irfft2(spec, self.work)
@@ -306,10 +461,21 @@ class _State:
         return (*sums, resid)
 
 
-def _norm(h, work, mask, rect):
+def _norm(h, h_row, work, mask, rect):
     """``h^T M`` (the RL normaliser). ``rect = (r0, r1, c0, c1)`` when M is the indicator of
     a rectangle: its spectrum is then the outer product of two 1-D transforms (one irfft2
-    instead of a pair)."""
+    instead of a pair; for a blur along the rows only, the outer product of the rows'
+    indicator and one 1-D convolution)."""
+    if h_row is not None:
+        if rect is None:
+            return C.conv_rows(mask.astype(np.float32), h_row, conj=True)
+        r0, r1, c0, c1 = rect
+        b = np.zeros(work[1], np.float32)
+        b[c0:c1] = 1.0
+        row = sfft.irfft(np.conj(h_row) * sfft.rfft(b), n=work[1]).astype(np.float32)
+        out = np.zeros(work, np.float32)
+        out[r0:r1] = row
+        return out
     if rect is None:
         spec = C.rfft2(mask.astype(np.float32))
         _k_cmul(spec, h, True)
@@ -323,12 +489,111 @@ def _norm(h, work, mask, rect):
     return C.irfft2(spec, work)
 
 
+_ACCELERATIONS = {
+    True: "biggs-andrews",
+    "biggs-andrews": "biggs-andrews",
+    "subspace": "subspace",
+    False: "none",
+    "none": "none",
+    None: "none",
+}
+_REFRESH = 10  # subspace: recompute u = H x exactly every this many iterations
+
+
+def _plane_step(st, u, hd, hp, x, d, p, has_p):
+    """The minimiser ``(a, b)`` of the objective on the plane ``x + a d + b p``.
+
+    Two Newton steps from the RL point ``P0 = (1, 0)`` (``b = 0`` without a previous step):
+    the data term's derivatives are computed exactly at ``P0`` and ``P1``, the TV term's at
+    ``P0`` and carried to ``P1`` by its quadratic model (one pass less). ``phi`` is convex,
+    so ``grad phi(P1) . (P1 - P0) <= 0`` proves ``phi(P1) <= phi(P0)``: then the second
+    Newton step is taken. Otherwise the minimum along ``P0 -> P1`` lies inside the segment
+    and its secant estimate from the two directional derivatives is returned (no objective
+    value, hence no logarithm, is ever computed).
+    """
+
+    def data(a, b):
+        return _k_plane(u, hd, hp, st.g, st.mask, x, d, p, a, b, np.float32(0.0), st.eps2, st.tiny)
+
+    def newton(a, b, dv):
+        ga, gb, haa, hab, hbb = dv
+        det = haa * hbb - hab * hab
+        if has_p and haa > 0 and hbb > 0 and det > 1e-9 * haa * hbb:
+            da = -(hbb * ga - hab * gb) / det
+            db = -(haa * gb - hab * ga) / det
+        else:
+            da = -ga / haa if haa > 0 else 0.0
+            db = 0.0
+        return min(max(a + da, 1e-3), 50.0), (min(max(b + db, -1.0), 10.0) if has_p else 0.0)
+
+    full = _k_plane(u, hd, hp, st.g, st.mask, x, d, p, 1.0, 0.0, st.lam, st.eps2, st.tiny)
+    tv = full[5:]
+    d0 = full[:5] + tv
+    a1, b1 = newton(1.0, 0.0, d0)
+    da, db = a1 - 1.0, b1
+    # the TV term at P1 from its quadratic model at P0
+    tv1 = np.array(
+        [tv[0] + tv[2] * da + tv[3] * db, tv[1] + tv[3] * da + tv[4] * db, tv[2], tv[3], tv[4]]
+    )
+    d1 = data(a1, b1)[:5] + tv1
+    s0 = d0[0] * da + d0[1] * db  # directional derivatives at P0 and P1
+    s1 = d1[0] * da + d1[1] * db
+    if not (np.all(np.isfinite(d1)) and math.isfinite(s0) and math.isfinite(s1)) or s0 >= 0:
+        return 1.0, 0.0
+    if s1 <= 0:
+        a2, b2 = newton(a1, b1, d1)
+        return (a2, b2) if math.isfinite(a2) and math.isfinite(b2) else (a1, b1)
+    t = s0 / (s0 - s1)  # in (0, 1)
+    return 1.0 + t * da, t * db
+
+
+def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback):
+    """RL with a two-dimensional line search (see :func:`richardson_lucy`,
+    ``accelerate="subspace"``). ``x`` (the start, on the working domain) is updated in place;
+    returns the number of iterations."""
+    u = st.conv(x)
+    r = np.empty_like(x)
+    resid = _k_ratio_of(u, st.g, st.mask, st.tiny, r)
+    d = np.empty_like(x)
+    p = np.zeros_like(x)
+    hp = np.zeros_like(x)
+    has_p = False
+    since = 0
+    k = 0
+    for k in range(1, int(iterations) + 1):
+        back = st.conv(r, conj=True)
+        # the direction d = z - x to the RL (+TV) point z at x (z into r: consumed above)
+        _k_update(x, back, st.norm, st.seen, st.top_val, st.lam, st.eps2, x, st.norm, False, r, d)
+        del back
+        hd = st.conv(d)
+        a, b = _plane_step(st, u, hd, hp, x, d, p, has_p)
+        dx2, xn2, resid, _ = _k_move(
+            x, u, d, hd, p, hp, a, b, st.tiny, st.top_val, st.g, st.mask, r
+        )
+        del hd
+        has_p = True
+        since += 1
+        if since >= _REFRESH and k < iterations:
+            # the tracked u = H x drifts by the clipping and float32 sums: recompute it
+            u = st.conv(x)
+            resid = _k_ratio_of(u, st.g, st.mask, st.tiny, r)
+            since = 0
+        if callback is not None:
+            callback(k, x[crop] - off32)
+        change = math.sqrt(dx2) / max(math.sqrt(xn2), 1e-30)
+        if stop == "change" and k >= 3 and change < rtol:
+            break
+        if stop == "discrepancy" and resid <= nvalid * sigma * sigma:
+            break
+    return k
+
+
 def richardson_lucy(
     image,
     model,
     *,
     iterations: int = 100,
-    accelerate: bool = True,
+    accelerate: bool | str = True,
     tv: float | str | None = "auto",
     stop: str = "change",
     rtol: float = 2e-3,
@@ -351,8 +616,10 @@ def richardson_lucy(
         (see :func:`restore.otf_for`).
     iterations : int >= 1
         Iteration cap.
-    accelerate : bool
-        Biggs–Andrews vector extrapolation.
+    accelerate : bool or {"biggs-andrews", "subspace", "none"}
+        ``True`` / ``"biggs-andrews"``: Biggs–Andrews vector extrapolation;
+        ``"subspace"``: each step minimises the objective over the plane of the RL step and
+        the previous step (see the module doc); ``False`` / ``"none"``: plain RL.
     tv : float >= 0, "auto" or None
         Total-variation weight (None or 0: plain RL, no noise control).
     stop : {"change", "discrepancy", "none"}
@@ -387,6 +654,19 @@ def richardson_lucy(
     """
     C.check_choice("boundary", boundary, BOUNDARIES)
     C.check_choice("stop", stop, ("change", "discrepancy", "none"))
+    if isinstance(accelerate, np.bool_):
+        accelerate = bool(accelerate)
+    mode = (
+        _ACCELERATIONS.get(accelerate)
+        if accelerate is None or isinstance(accelerate, (bool, str))
+        else None
+    )
+    if mode is None:
+        raise ValueError(
+            "accelerate must be True / 'biggs-andrews', 'subspace' or False / 'none' / None, "
+            f"got {accelerate!r}"
+        )
+    accelerate = mode == "biggs-andrews"
     if int(iterations) != iterations or iterations < 1:
         raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
     if not (0.0 <= alpha_max < 1.0):
@@ -402,6 +682,7 @@ def richardson_lucy(
     tr = C.get_transfer(model, shape, boundary=boundary, pad=pad)
     work = tr.shape
     h = tr.mean
+    h_row = C.row_otf(h)  # blur along the rows only: 1-D transforms
     # Parseval: sum k^2 = sum |H|^2 / N <= max k for a non-negative kernel summing to 1,
     # so 2 (hi + offset) / sum k^2 bounds the estimate no tighter than the kernel's peak
     # would (no inverse transform of the kernel just for its maximum)
@@ -456,7 +737,7 @@ def richardson_lucy(
         elif tv:
             lam = float(tv)
         eps = max(_EPS * sigma, 1e-3 * mean_g, 1e-12)
-        norm = _norm(h, work, mask, rect)
+        norm = _norm(h, h_row, work, mask, rect)
         top_val = np.float32(2.0 * (hi + offset) / max(k2, 1e-6))
         tiny = np.float32(1e-3 * mean_g)
         # one fused pass: g = M (u + offset), x = max(u + offset, tiny), seen = norm > 1e-2
@@ -468,7 +749,17 @@ def richardson_lucy(
         del u
         nvalid = float(shape[0] * shape[1]) if all_valid else float(mask.sum())
 
-        st = _State(h, work, mask, g, norm, seen, tiny, top_val, lam, eps)
+        st = _State(h, h_row, work, mask, g, norm, seen, tiny, top_val, lam, eps)
+        if mode == "subspace":
+            k = _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback)
+            res = x[crop]
+            res -= off32
+            chans.append(res)
+            info["iterations"].append(k)
+            info["tv"].append(lam)
+            info["sigma"].append(sigma)
+            info["restarts"].append(0)
+            continue
         xn = np.empty_like(x)  # the next iterate (buffers rotate, nothing is reallocated)
         gk = np.empty_like(x)  # the RL step x_{k+1} - y_k
         g_prev = None

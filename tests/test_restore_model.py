@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import fft as sfft
+from scipy import ndimage
 from skimage import restoration
 
 import mtf
@@ -116,6 +117,77 @@ def test_rl_acceleration_needs_fewer_iterations(peer_case):
     assert k_fast < k_plain, (k_fast, k_plain)
 
 
+ANGLED = mtf.Motion(  # a 2-D blur: drift at 30 degrees and a fast vibration across it
+    1.0, mtf.Linear(20.0, np.radians(30)), [mtf.Vibration(3.0, 37.0, 0.4, np.radians(120))]
+)
+
+
+@pytest.mark.parametrize("motion", ["paper", "angled"])
+def test_rl_subspace_needs_fewer_iterations_than_biggs_andrews(motion):
+    """The plane search reaches what Biggs-Andrews has after 16 iterations in <= 11."""
+    model = (
+        ANGLED
+        if motion == "angled"
+        else mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    )
+    sim = simulate(scenes.camera()[:256, :256], model, photons=40000, read_noise=2.0, seed=4)
+
+    def run(acc):
+        curve = []
+        richardson_lucy(
+            sim.blurred,
+            model,
+            accelerate=acc,
+            stop="none",
+            iterations=16,
+            callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z, data_range=1)),
+        )
+        return np.array(curve)
+
+    ba, sub = run(True), run("subspace")
+    k_sub = int(np.argmax(sub >= ba[-1])) + 1
+    assert sub.max() >= ba[-1] and k_sub <= 11, (k_sub, ba, sub)
+
+
+def _poisson_objective(g, otf, x):
+    """``sum(Hx - g log Hx)`` of a periodic frame, float64, with numpy's FFT (independent of
+    restore's transforms)."""
+    hx = np.fft.irfft2(np.fft.rfft2(x.astype(np.float64)) * otf, s=x.shape)
+    return float(np.sum(hx - g * np.log(hx)))
+
+
+def test_rl_subspace_descends_the_likelihood():
+    """Each plane step lowers the Poisson objective, and more than an RL step does."""
+    model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    otf = model.otf_grid((128, 128)).astype(np.complex128)
+    rng = np.random.default_rng(5)
+    src = 0.2 + ndimage.gaussian_filter(rng.uniform(0, 1, (128, 128)), 2.0)
+    blurred = np.fft.irfft2(np.fft.rfft2(src) * otf, s=src.shape)
+    g = rng.poisson(blurred * 2000.0) / 2000.0
+    curves = {}
+    for acc in (False, "subspace"):
+        xs = []
+        _, info = richardson_lucy(
+            g,
+            otf,
+            boundary="periodic",
+            tv=None,
+            accelerate=acc,
+            stop="none",
+            iterations=25,
+            callback=lambda k, z, xs=xs: xs.append(z.copy()),
+            return_info=True,
+        )
+        # RL works on data + offset (the positivity shift, restore.lucy): the objective is
+        # that of the shifted data
+        lo, hi, _ = info["levels"][0]
+        off = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo))
+        curves[acc] = np.array([_poisson_objective(g + off, otf, x + off) for x in xs])
+    sub, plain = curves["subspace"], curves[False]
+    assert np.all(np.diff(sub) <= 1e-9 * np.abs(sub[:-1])), np.diff(sub)
+    assert np.all(sub[1:] < plain[1:])
+
+
 def test_unknown_phase_uses_expected_otf():
     """Frames of random vibration phase: E[H], E|H|^2 beat assuming phase 0."""
     # short exposure of a slow vibration: the blur depends strongly on the phase
@@ -128,3 +200,20 @@ def test_unknown_phase_uses_expected_otf():
         gains_u.append(quality.psnr(sim.sharp, wiener(sim.blurred, base, unknown_phase=True)))
         gains_0.append(quality.psnr(sim.sharp, wiener(sim.blurred, base)))
     assert np.mean(gains_u) > np.mean(gains_0) + 1.0, (gains_u, gains_0)
+
+
+@pytest.mark.parametrize("acc", [True, "subspace"])
+def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
+    """Motion along the rows has one OTF row: 1-D transforms give the 2-D result."""
+    model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    assert _common.row_otf(otf_for(model, (96, 96), boundary="masked")) is not None
+    assert _common.row_otf(otf_for(ANGLED, (96, 96), boundary="masked")) is None
+    sim = simulate(scenes.camera()[:200, :200], model, photons=4000, read_noise=2.0, seed=6)
+    g = sim.blurred.copy()
+    g[50:60, 70:90] = np.nan  # a masked patch: the general normaliser path too
+    for frame in (sim.blurred, g):
+        fast = richardson_lucy(frame, model, accelerate=acc, iterations=20, stop="none")
+        with monkeypatch.context() as mp:
+            mp.setattr(_common, "row_otf", lambda h: None)
+            full = richardson_lucy(frame, model, accelerate=acc, iterations=20, stop="none")
+        assert np.max(np.abs(fast - full)) < 1e-4

@@ -14,6 +14,14 @@ from restore.boundary import smooth_component_spectrum
 
 PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
 DRIFT = mtf.Motion(1.0, mtf.Linear(16.0))
+METHODS = ["wiener", "rl", "rl-subspace"]
+
+
+def _deconvolve(image, model, *, method, **kw):
+    """``deconvolve``, with ``"rl-subspace"`` for RL accelerated by the plane search."""
+    if method == "rl-subspace":
+        return deconvolve(image, model, method="rl", accelerate="subspace", **kw)
+    return deconvolve(image, model, method=method, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -21,7 +29,7 @@ def frame():
     return simulate(scenes.camera(), PAPER, oversample=2, photons=4000, read_noise=2.0, seed=2)
 
 
-@pytest.mark.parametrize("method", ["wiener", "rl"])
+@pytest.mark.parametrize("method", METHODS)
 def test_exact_otf_zeros_never_divide(method):
     # 128-wide periodic frame, drift of 16 px: sinc zeros exactly at fx = 8k/128
     otf = DRIFT.otf_grid((128, 128))
@@ -30,55 +38,55 @@ def test_exact_otf_zeros_never_divide(method):
     src = rng.uniform(0.2, 0.8, (128, 128))
     img = sfft.irfft2(sfft.rfft2(src) * otf, s=(128, 128))
     x = (
-        deconvolve(img, otf, method=method, reg=1e-3)
+        _deconvolve(img, otf, method=method, reg=1e-3)
         if method == "wiener"
-        else deconvolve(img, otf, method=method)
+        else _deconvolve(img, otf, method=method)
     )
     assert x.dtype == np.float32 and np.all(np.isfinite(x))
     assert quality.psnr(src, x) > quality.psnr(src, img)  # bounded, and better than blurred
 
 
-@pytest.mark.parametrize("method", ["wiener", "rl"])
+@pytest.mark.parametrize("method", METHODS)
 def test_constant_frame_stays_constant(method):
-    x = deconvolve(np.full((60, 70), 123.5), PAPER, method=method)
+    x = _deconvolve(np.full((60, 70), 123.5), PAPER, method=method)
     assert np.allclose(x, 123.5, rtol=2e-3)
 
 
-@pytest.mark.parametrize("method", ["wiener", "rl"])
+@pytest.mark.parametrize("method", METHODS)
 def test_nan_and_saturated_pixels_are_missing_data(frame, method):
     g = frame.blurred.copy()
-    clean = deconvolve(g, PAPER, method=method)
+    clean = _deconvolve(g, PAPER, method=method)
     bad = g.copy()
     bad[40:60, 50:80] = np.nan
     bad[120:140, 150:170] = 5.0  # saturated at 5.0
     hole = np.zeros(g.shape, bool)
     hole[30:70, 30:100] = True
     hole[110:150, 130:190] = True
-    x = deconvolve(bad, PAPER, method=method, saturation=5.0)
+    x = _deconvolve(bad, PAPER, method=method, saturation=5.0)
     assert np.all(np.isfinite(x))
     p_clean = quality.psnr(frame.sharp[~hole], clean[~hole], data_range=1)
     p_masked = quality.psnr(frame.sharp[~hole], x[~hole], data_range=1)
     assert p_masked > p_clean - 1.0
     # the saturated value taken as data would ruin the neighbourhood
-    naive = deconvolve(bad, PAPER, method=method, saturation=10.0)
+    naive = _deconvolve(bad, PAPER, method=method, saturation=10.0)
     margin = 1.0 if method == "wiener" else 0.3
     assert quality.psnr(frame.sharp[~hole], naive[~hole], data_range=1) < p_masked - margin
 
 
 @pytest.mark.parametrize("shape", [(64, 1), (1, 64), (1, 1)])
-@pytest.mark.parametrize("method", ["wiener", "rl"])
+@pytest.mark.parametrize("method", METHODS)
 def test_one_pixel_wide_frames(shape, method):
     rng = np.random.default_rng(1)
-    x = deconvolve(rng.uniform(0.3, 0.6, shape), PAPER, method=method)
+    x = _deconvolve(rng.uniform(0.3, 0.6, shape), PAPER, method=method)
     assert x.shape == shape and np.all(np.isfinite(x))
 
 
-@pytest.mark.parametrize("method", ["wiener", "rl"])
+@pytest.mark.parametrize("method", METHODS)
 def test_integer_and_float64_inputs_keep_their_scale(frame, method):
     g = np.clip(frame.blurred, 0, 1)
-    ref = deconvolve(g.astype(np.float64), PAPER, method=method, noise_sigma=0.01)
+    ref = _deconvolve(g.astype(np.float64), PAPER, method=method, noise_sigma=0.01)
     for dt, scale in ((np.uint8, 254.0), (np.uint16, 65000.0)):
-        x = deconvolve(
+        x = _deconvolve(
             np.round(g * scale).astype(dt), PAPER, method=method, noise_sigma=0.01 * scale
         )
         assert x.dtype == np.float32
@@ -115,6 +123,8 @@ def test_no_silent_clip(frame):
         (np.zeros((8, 8)), PAPER, {"reg": float("nan")}, "reg"),
         (np.zeros((8, 8)), PAPER, {"boundary": "zero"}, "boundary"),
         (np.zeros((8, 8)), PAPER, {"method": "rl", "iterations": 0}, "iterations"),
+        (np.zeros((8, 8)), PAPER, {"method": "rl", "accelerate": "fast"}, "accelerate.*'fast'"),
+        (np.zeros((8, 8)), PAPER, {"method": "rl", "accelerate": 2}, "accelerate"),
         (np.array([["a"]]), PAPER, {}, "numeric"),
     ],
 )

@@ -4,14 +4,21 @@ Usage::
 
     python benchmarks/bench_restore.py            # 4096 x 4096 float32 frame
     python benchmarks/bench_restore.py --quick    # 1024 x 1024, fewer repeats
+    python benchmarks/bench_restore.py --rl-cases angled   # one RL race
 
-One frame is simulated with :func:`restore.simulate` (linear 'valid'
+Frames are simulated with :func:`restore.simulate` (linear 'valid'
 convolution with the time-integrated path, Poisson-Gaussian noise; on the
 big frame at ``oversample=1`` to keep the simulation itself short), then
 restored by every method on the same data with the same PSF (the model's
 kernel for scikit-image, clipped non-negative for its RL). Times are medians
 of repeats, wall clock, this machine; the model OTF is precomputed once per
 working shape and its cost is printed separately.
+
+Wiener is timed on the paper's frame (noisy). RL races on three frames
+(``--rl-cases``): the paper's motion at 4000 and 40000 photons per unit and a
+2-D blur (drift at 30 degrees + a fast vibration across). scikit-image's
+``richardson_lucy`` runs as it is and reflect-padded (its user's remedy for
+the border), swept over ``num_iter``; its best PSNR over both is the target.
 
 Targets (issue 3): Wiener within 2.5x of one rfft2 + irfft2 pair of the frame;
 accelerated RL reaching scikit-image's best RL PSNR at least 5x sooner.
@@ -403,12 +410,14 @@ def run(
             case, motion, f"{label}, photons={photons:g}", rl_it, quick, pair
         )
         verdicts[(label, photons)] = verdict
+        panel = f"RL, {label}, {photons:g} ph"
         for name, curve in curves.items():
-            for k in (1, 3, 8, rl_it):
-                tk, pk, pik = curve[k - 1][:3]
+            for k, (tk, pk, pik) in enumerate(curve, start=1):
                 rows_rl.append(
                     {
                         "method": f"restore RL {name} ({label}, {photons:g} ph), {k} it.",
+                        "series": f"restore RL {name}",
+                        "panel": panel,
                         "seconds": tk,
                         "psnr": pk,
                         "psnr_interior": pik,
@@ -418,6 +427,8 @@ def run(
             rows_rl.append(
                 {
                     "method": f"skimage RL {variant} ({label}, {photons:g} ph), {k} it.",
+                    "series": f"skimage RL {variant}",
+                    "panel": panel,
                     "seconds": tk,
                     "psnr": pk,
                     "psnr_interior": pik,
@@ -429,7 +440,7 @@ def run(
             met = "MET" if ratio >= 5 else "NOT met"
             print(f"  {label}, photons={photons:g}, {measure}: {ratio:.1f}x: {met}")
     out = [
-        {"method": name, "seconds": tt, "psnr": pp, "psnr_interior": pi}
+        {"method": name, "panel": "Wiener", "seconds": tt, "psnr": pp, "psnr_interior": pi}
         for name, tt, _, pp, pi in rows
     ]
     return out + rows_rl

@@ -53,30 +53,59 @@ def run_suite(mod, quick: bool) -> tuple[list[dict], str]:
     return rows, buf.getvalue()
 
 
+def _panels(results: dict[str, list[dict]]) -> list[tuple[str, list[dict]]]:
+    """One panel per suite, or per ``row["panel"]`` within a suite that names panels."""
+    out: list[tuple[str, list[dict]]] = []
+    for suite, rows in results.items():
+        groups: dict[str, list[dict]] = {}
+        for r in rows:
+            groups.setdefault(str(r.get("panel", "")), []).append(r)
+        out += [(f"{suite}: {p}" if p else suite, g) for p, g in groups.items() if g]
+    return out
+
+
 def _plot(path: Path, results: dict[str, list[dict]]) -> None:
+    """Speed against error: rows with a ``series`` are drawn as lines (one per series, in row
+    order, with a legend), the others as labelled points."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    panels = [(k, v) for k, v in results.items() if v]
-    fig, axes = plt.subplots(
-        1, max(1, len(panels)), figsize=(6 * max(1, len(panels)), 4.5), squeeze=False
-    )
-    for ax, (name, rows) in zip(axes[0], panels, strict=False):
+    panels = _panels(results)
+    ncol = min(3, max(1, len(panels)))
+    nrow = max(1, math.ceil(len(panels) / ncol))
+    fig, axes = plt.subplots(nrow, ncol, figsize=(6 * ncol, 4.5 * nrow), squeeze=False)
+    for ax in axes.flat[len(panels) :]:
+        ax.set_visible(False)
+    for ax, (name, rows) in zip(axes.flat, panels, strict=False):
         ykey = "max_error" if any("max_error" in r for r in rows) else "psnr"
-        for r in rows:
+
+        def ok(r, ykey=ykey):
             x, y = r.get("seconds"), r.get(ykey)
-            if x is None or y is None or not (x > 0) or not math.isfinite(float(y)):
-                continue
-            ax.scatter([x], [max(float(y), 1e-17) if ykey == "max_error" else y], s=30)
-            ax.annotate(
-                str(r.get("method", "?")),
-                (x, y),
-                fontsize=7,
-                xytext=(3, 3),
-                textcoords="offset points",
-            )
+            return x is not None and y is not None and x > 0 and math.isfinite(float(y))
+
+        def yval(r, ykey=ykey):
+            return max(float(r[ykey]), 1e-17) if ykey == "max_error" else float(r[ykey])
+
+        series: dict[str, list[dict]] = {}
+        for r in rows:
+            if ok(r) and r.get("series"):
+                series.setdefault(str(r["series"]), []).append(r)
+        for label, pts in series.items():  # in the suite's order (e.g. by iteration count)
+            ax.plot([r["seconds"] for r in pts], [yval(r) for r in pts], "o-", ms=3, label=label)
+        for r in rows:
+            if ok(r) and not r.get("series"):
+                ax.scatter([r["seconds"]], [yval(r)], s=30)
+                ax.annotate(
+                    str(r.get("method", "?")),
+                    (r["seconds"], yval(r)),
+                    fontsize=7,
+                    xytext=(3, 3),
+                    textcoords="offset points",
+                )
+        if series:
+            ax.legend(fontsize=7)
         ax.set_xscale("log")
         if ykey == "max_error":
             ax.set_yscale("log")
@@ -89,7 +118,7 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
 
 
 @click.command()
-@click.option("--quick", is_flag=True, help="Small sizes, few repeats (under a minute).")
+@click.option("--quick", is_flag=True, help="Small sizes, few repeats (about two minutes here).")
 @click.option(
     "--suite",
     "suites",

@@ -506,10 +506,12 @@ def _plane_step(st, u, hd, hp, x, d, p, has_p):
     Two Newton steps from the RL point ``P0 = (1, 0)`` (``b = 0`` without a previous step):
     the data term's derivatives are computed exactly at ``P0`` and ``P1``, the TV term's at
     ``P0`` and carried to ``P1`` by its quadratic model (one pass less). ``phi`` is convex,
-    so ``grad phi(P1) . (P1 - P0) <= 0`` proves ``phi(P1) <= phi(P0)``: then the second
-    Newton step is taken. Otherwise the minimum along ``P0 -> P1`` lies inside the segment
-    and its secant estimate from the two directional derivatives is returned (no objective
-    value, hence no logarithm, is ever computed).
+    so ``grad phi(P1) . (P1 - P0) <= 0`` implies ``phi(P1) <= phi(P0)`` (exactly for the data
+    term, to the model's accuracy for TV): then the second Newton step is taken. Otherwise
+    the minimum along ``P0 -> P1`` lies inside the segment and its secant estimate from the
+    two directional derivatives is returned. No objective value, hence no logarithm, is ever
+    computed. A non-descent RL direction (``grad phi(P0) . (P1 - P0) >= 0``) or a non-finite
+    derivative gives the RL point itself.
     """
 
     def data(a, b):

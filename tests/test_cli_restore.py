@@ -306,3 +306,41 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
     # a reference of another shape is a per-file failure, exit 1
     res = run(["evaluate", tmp_path / "out" / "b_restored.tif", "--reference", sharp])
     assert res.exit_code == 1
+
+
+def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatch):
+    """dynmtf bench's picture: rows with a series become one line each, per named panel."""
+    from matplotlib.figure import Figure
+
+    from cli import bench_cmd
+
+    rows = [{"method": "wiener", "panel": "Wiener", "seconds": 0.5, "psnr": 40.0}]
+    for k in range(1, 4):
+        for series, p0 in (("ours", 30.0), ("peer", 25.0)):
+            rows.append(
+                {
+                    "method": f"{series} {k}",
+                    "series": series,
+                    "panel": "RL",
+                    "seconds": 0.1 * k,
+                    "psnr": p0 + k,
+                }
+            )
+    rows.append({"method": "bad", "series": "ours", "panel": "RL", "seconds": 0.0, "psnr": 1.0})
+    results = {"restore": rows, "otf": [{"method": "s", "seconds": 1.0, "max_error": 1e-15}]}
+    panels = bench_cmd._panels(results)
+    assert [name for name, _ in panels] == ["restore: Wiener", "restore: RL", "otf"]
+    drawn = {}
+    real_save = bench_cmd.save_figure
+
+    def capture(fig: Figure, path):
+        for ax in fig.axes:
+            if ax.get_visible():
+                drawn[ax.get_title()] = [ln.get_label() for ln in ax.get_lines()]
+        real_save(fig, path)
+
+    monkeypatch.setattr(bench_cmd, "save_figure", capture)
+    bench_cmd._plot(tmp_path / "b.png", results)
+    assert (tmp_path / "b.png").stat().st_size > 1000
+    assert drawn["restore: RL: speed vs error"] == ["ours", "peer"]  # the 0 s row left out
+    assert drawn["restore: Wiener: speed vs error"] == []  # a labelled point, not a line

@@ -28,7 +28,8 @@ Iteration (on the working domain, see :mod:`restore.boundary`)
   ``phi(x) = sum M (Hx - g log Hx) + lam sum |grad x|_eps`` over the plane
   ``x + a d + b p`` spanned by the RL(+TV) step ``d`` at ``x`` and the previous step
   ``p`` (a nonlinear conjugate-gradient step in the RL metric), by two Newton steps on
-  ``(a, b)`` from the RL point ``(1, 0)`` (kept when Newton does not lower ``phi``).
+  ``(a, b)`` from the RL point ``(1, 0)``, safeguarded by the convexity of ``phi``
+  (see :func:`_plane_step`).
   ``H x`` is tracked by linearity (``H(x + a d + b p) = Hx + a Hd + b Hp``), so a step
   costs the two transforms of RL (``H^T`` of the ratio and ``H d``) and two fused
   passes for ``phi``'s derivatives; the new point is clipped to ``[floor, bound]`` and

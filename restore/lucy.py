@@ -130,36 +130,36 @@ def _k_rect(h, a, b):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(fastmath=True, cache=True)
-def _row_ratio(hy, g, mask, tiny):  # pragma: no cover - compiled
-    s = 0.0
-    for j in range(hy.size):
-        v = max(hy[j], tiny)
-        r = np.float32(0.0)
-        if mask[j]:
-            e = g[j] - v
-            s += e * e
-            r = g[j] / v
-        hy[j] = r
-    return s
-
-
 @numba.njit(parallel=True, cache=True)
-def _k_ratio(hy, g, mask, tiny):  # pragma: no cover - compiled
-    """``hy <- M g / max(hy, tiny)`` in place; returns ``sum M (g - max(hy, tiny))^2``."""
-    m = hy.shape[0]
+def _k_ratio_of(u, g, mask, tiny, r):  # pragma: no cover - compiled
+    """``r <- M g / max(u, tiny)``; returns ``sum M (g - max(u, tiny))^2`` (``r`` may be ``u``)."""
+    m, n = u.shape
     acc = np.zeros(m)
     for i in numba.prange(m):
-        acc[i] = _row_ratio(hy[i], g[i], mask[i], tiny)
+        s = 0.0
+        for j in range(n):
+            v = max(u[i, j], tiny)
+            q = np.float32(0.0)
+            if mask[i, j]:
+                e = g[i, j] - v
+                s += e * e
+                q = g[i, j] / v
+            r[i, j] = q
+        acc[i] = s
     return acc.sum()
+
+
+@numba.njit(fastmath=True, inline="always")
+def _fd(y, i, j, m, n):  # pragma: no cover - compiled
+    """Forward differences of ``y`` at ``(i, j)`` (periodic)."""
+    c = y[i, j]
+    return y[i, j + 1 if j + 1 < n else 0] - c, y[i + 1 if i + 1 < m else 0, j] - c
 
 
 @numba.njit(fastmath=True, inline="always")
 def _ngrad(y, i, j, m, n, eps2):  # pragma: no cover - compiled
     """Forward gradient of ``y`` at ``(i, j)`` (periodic) divided by its smoothed norm."""
-    c = y[i, j]
-    gx = y[i, j + 1 if j + 1 < n else 0] - c
-    gy = y[i + 1 if i + 1 < m else 0, j] - c
+    gx, gy = _fd(y, i, j, m, n)
     k = np.float32(1.0) / np.sqrt(gx * gx + gy * gy + eps2)
     return gx * k, gy * k
 
@@ -277,32 +277,6 @@ def _k_power_sum(h, wts):  # pragma: no cover - compiled
             t += wts[j] * (h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag)
         acc[i] = t
     return acc.sum()
-
-
-@numba.njit(parallel=True, cache=True)
-def _k_ratio_of(u, g, mask, tiny, r):  # pragma: no cover - compiled
-    """``r <- M g / max(u, tiny)``; returns ``sum M (g - max(u, tiny))^2`` (``u`` untouched)."""
-    m, n = u.shape
-    acc = np.zeros(m)
-    for i in numba.prange(m):
-        s = 0.0
-        for j in range(n):
-            v = max(u[i, j], tiny)
-            q = np.float32(0.0)
-            if mask[i, j]:
-                e = g[i, j] - v
-                s += e * e
-                q = g[i, j] / v
-            r[i, j] = q
-        acc[i] = s
-    return acc.sum()
-
-
-@numba.njit(fastmath=True, inline="always")
-def _fd(y, i, j, m, n):  # pragma: no cover - compiled
-    """Forward differences of ``y`` at ``(i, j)`` (periodic)."""
-    c = y[i, j]
-    return y[i, j + 1 if j + 1 < n else 0] - c, y[i + 1 if i + 1 < m else 0, j] - c
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -441,7 +415,7 @@ class _State:
         Returns ``(|gk|^2, <gk, gprev>, |xn - x|^2, |xn|^2, misfit at y)``.
         """
         ratio = self.conv(y)
-        resid = _k_ratio(ratio, self.g, self.mask, self.tiny)
+        resid = _k_ratio_of(ratio, self.g, self.mask, self.tiny, ratio)  # in place
         back = self.conv(ratio, conj=True)
         del ratio
         has_prev = gprev is not None
@@ -501,6 +475,13 @@ _ACCELERATIONS = {
 _REFRESH = 10  # subspace: recompute u = H x exactly every this many iterations
 
 
+def _stopped(stop, k, dx2, xn2, rtol, resid, nvalid, sigma) -> bool:
+    """The stopping rule after iteration ``k`` (see :func:`richardson_lucy`)."""
+    if stop == "change":
+        return k >= 3 and math.sqrt(dx2) / max(math.sqrt(xn2), 1e-30) < rtol
+    return stop == "discrepancy" and resid <= nvalid * sigma * sigma
+
+
 def _plane_step(st, u, hd, hp, x, d, p, has_p):
     """The minimiser ``(a, b)`` of the objective on the plane ``x + a d + b p``.
 
@@ -550,10 +531,56 @@ def _plane_step(st, u, hd, hp, x, d, p, has_p):
     return 1.0 + t * da, t * db
 
 
+def _extrapolated(
+    st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback, accelerate, alpha_max
+):
+    """RL from ``x`` (on the working domain), Biggs–Andrews extrapolated when ``accelerate``
+    (see :func:`richardson_lucy`). Returns ``(x, iterations, restarts)``."""
+    xn = np.empty_like(x)  # the next iterate (buffers rotate, nothing is reallocated)
+    gk = np.empty_like(x)  # the RL step x_{k+1} - y_k
+    g_prev = None
+    g_bufs = (gk, np.empty_like(x) if accelerate else gk)
+    ybuf = None
+    y = x
+    step_prev = math.inf
+    g2_prev = 0.0
+    restarts = 0
+    k = 0
+    for k in range(1, int(iterations) + 1):
+        g2, gp, dx2, xn2, resid = st.step(y, x, g_prev, xn, gk)
+        gnorm = math.sqrt(g2)
+        extrapolated = y is not x
+        x_prev, x = x, xn
+        if callback is not None:
+            callback(k, x[crop] - off32)
+        if _stopped(stop, k, dx2, xn2, rtol, resid, nvalid, sigma):
+            break
+        if accelerate and extrapolated and gnorm > step_prev:
+            # divergence: the RL correction grew after an extrapolated step; restart
+            restarts += 1
+            g_prev = None
+        step_prev = gnorm
+        if accelerate and g_prev is not None:
+            alpha = gp / max(g2_prev, 1e-30)
+            alpha = min(max(alpha, 0.0), alpha_max)
+            if ybuf is None:
+                ybuf = np.empty_like(x)
+            _k_extrap(x, x_prev, np.float32(alpha), st.tiny, ybuf)
+            y = ybuf
+        else:
+            y = x
+        if accelerate:
+            # gk becomes g_prev; the other buffer takes the next step
+            g_prev, gk = gk, (g_bufs[1] if gk is g_bufs[0] else g_bufs[0])
+            g2_prev = g2
+        xn = x_prev  # free: y is x or ybuf, never x_prev
+    return x, k, restarts
+
+
 def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback):
     """RL with a two-dimensional line search (see :func:`richardson_lucy`,
-    ``accelerate="subspace"``). ``x`` (the start, on the working domain) is updated in place;
-    returns the number of iterations."""
+    ``accelerate="subspace"``). ``x`` (the start, on the working domain) is updated in place.
+    Returns ``(x, iterations, 0)`` (no restarts)."""
     u = st.conv(x)
     r = np.empty_like(x)
     resid = _k_ratio_of(u, st.g, st.mask, st.tiny, r)
@@ -583,12 +610,9 @@ def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callbac
             since = 0
         if callback is not None:
             callback(k, x[crop] - off32)
-        change = math.sqrt(dx2) / max(math.sqrt(xn2), 1e-30)
-        if stop == "change" and k >= 3 and change < rtol:
+        if _stopped(stop, k, dx2, xn2, rtol, resid, nvalid, sigma):
             break
-        if stop == "discrepancy" and resid <= nvalid * sigma * sigma:
-            break
-    return k
+    return x, k, 0
 
 
 def richardson_lucy(
@@ -754,56 +778,24 @@ def richardson_lucy(
 
         st = _State(h, h_row, work, mask, g, norm, seen, tiny, top_val, lam, eps)
         if mode == "subspace":
-            k = _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback)
-            res = x[crop]
-            res -= off32
-            chans.append(res)
-            info["iterations"].append(k)
-            info["tv"].append(lam)
-            info["sigma"].append(sigma)
-            info["restarts"].append(0)
-            continue
-        xn = np.empty_like(x)  # the next iterate (buffers rotate, nothing is reallocated)
-        gk = np.empty_like(x)  # the RL step x_{k+1} - y_k
-        g_prev = None
-        g_bufs = (gk, np.empty_like(x) if accelerate else gk)
-        ybuf = None
-        y = x
-        step_prev = math.inf
-        g2_prev = 0.0
-        restarts = 0
-        k = 0
-        for k in range(1, int(iterations) + 1):
-            g2, gp, dx2, xn2, resid = st.step(y, x, g_prev, xn, gk)
-            gnorm = math.sqrt(g2)
-            extrapolated = y is not x
-            x_prev, x = x, xn
-            if callback is not None:
-                callback(k, x[crop] - off32)
-            change = math.sqrt(dx2) / max(math.sqrt(xn2), 1e-30)
-            if stop == "change" and k >= 3 and change < rtol:
-                break
-            if stop == "discrepancy" and resid <= nvalid * sigma * sigma:
-                break
-            if accelerate and extrapolated and gnorm > step_prev:
-                # divergence: the RL correction grew after an extrapolated step; restart
-                restarts += 1
-                g_prev = None
-            step_prev = gnorm
-            if accelerate and g_prev is not None:
-                alpha = gp / max(g2_prev, 1e-30)
-                alpha = min(max(alpha, 0.0), alpha_max)
-                if ybuf is None:
-                    ybuf = np.empty_like(x)
-                _k_extrap(x, x_prev, np.float32(alpha), tiny, ybuf)
-                y = ybuf
-            else:
-                y = x
-            if accelerate:
-                # gk becomes g_prev; the other buffer takes the next step
-                g_prev, gk = gk, (g_bufs[1] if gk is g_bufs[0] else g_bufs[0])
-                g2_prev = g2
-            xn = x_prev  # free: y is x or ybuf, never x_prev
+            x, k, restarts = _subspace(
+                st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback
+            )
+        else:
+            x, k, restarts = _extrapolated(
+                st,
+                x,
+                crop,
+                off32,
+                iterations,
+                stop,
+                rtol,
+                nvalid,
+                sigma,
+                callback,
+                accelerate,
+                alpha_max,
+            )
         res = x[crop]
         res -= off32
         chans.append(res)

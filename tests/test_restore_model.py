@@ -93,23 +93,23 @@ def test_rl_more_iterations_do_not_destroy(peer_case):
     assert curve[-1] < max(curve) - 1.0
 
 
+def _psnr_curve(sim, model, accelerate, iterations, **psnr_kw):
+    """PSNR against the sharp scene after each of ``iterations`` RL iterations (no stop)."""
+    curve = []
+    richardson_lucy(
+        sim.blurred,
+        model,
+        accelerate=accelerate,
+        stop="none",
+        iterations=iterations,
+        callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z, **psnr_kw)),
+    )
+    return np.array(curve)
+
+
 def test_rl_acceleration_needs_fewer_iterations(peer_case):
     model, sim, _, _ = peer_case
-    target = []
-
-    def run(acc):
-        curve = []
-        richardson_lucy(
-            sim.blurred,
-            model,
-            accelerate=acc,
-            stop="none",
-            iterations=40,
-            callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z)),
-        )
-        return np.array(curve)
-
-    plain, fast = run(False), run(True)
+    plain, fast = (_psnr_curve(sim, model, acc, 40) for acc in (False, True))
     target = plain[-1] - 0.05
     k_plain = int(np.argmax(plain >= target)) + 1
     k_fast = int(np.argmax(fast >= target)) + 1
@@ -131,20 +131,7 @@ def test_rl_subspace_needs_fewer_iterations_than_biggs_andrews(motion):
         else mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     )
     sim = simulate(scenes.camera()[:256, :256], model, photons=40000, read_noise=2.0, seed=4)
-
-    def run(acc):
-        curve = []
-        richardson_lucy(
-            sim.blurred,
-            model,
-            accelerate=acc,
-            stop="none",
-            iterations=16,
-            callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z, data_range=1)),
-        )
-        return np.array(curve)
-
-    ba, sub = run(True), run("subspace")
+    ba, sub = (_psnr_curve(sim, model, acc, 16, data_range=1) for acc in (True, "subspace"))
     k_sub = int(np.argmax(sub >= ba[-1])) + 1
     assert sub.max() >= ba[-1] and k_sub <= 11, (k_sub, ba, sub)
 

@@ -80,24 +80,106 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
         if math.isnan(saturation):
             raise ValueError(f"saturation must be a number or None, got {saturation!r}")
     # float32 input is used as is (never written to): no copy of a big frame
-    data = arr if arr.dtype == np.float32 else arr.astype(np.float32)
+    with np.errstate(over="ignore"):  # beyond float32's range: inf, i.e. missing
+        data = arr if arr.dtype == np.float32 else arr.astype(np.float32)
     if channels_last:
         data = np.moveaxis(data, -1, 0)
     else:
         data = data[None]
     data = np.ascontiguousarray(data)
-    with np.errstate(invalid="ignore", over="ignore"):
-        # float64 values beyond float32 range became inf: missing, like inf itself
-        valid = np.isfinite(data)
-        if saturation is not None:
-            valid &= ~(data >= saturation)
-    if not valid.all():
-        if not valid.any():
+    valid = np.empty(data.shape, dtype=bool)
+    flat = data.reshape(-1, data.shape[-1])
+    with np.errstate(over="ignore"):
+        sat = np.float32(math.inf if saturation is None else saturation)
+    n_bad = _k_valid(flat, flat.view(np.uint32), sat, valid.reshape(flat.shape))
+    if n_bad:
+        if n_bad == valid.size:
             raise ValueError(f"{name} has no valid pixel (all NaN, inf or saturated)")
         if np.shares_memory(data, arr):
             data = data.copy()
         data[~valid] = 0.0
     return Frame(data, valid, channels_last, arr.dtype)
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_valid(v, b, sat, out):  # pragma: no cover - compiled
+    """``out <- isfinite(v) & !(v >= sat)`` (finiteness from the exponent bits, so ``sat``
+    may be inf); returns the number of invalid pixels. One parallel pass over a float32
+    ``v`` (``b`` its bits)."""
+    m, n = v.shape
+    ex = np.uint32(0x7F800000)
+    bad = np.zeros(m, np.int64)
+    for i in numba.prange(m):
+        c = 0
+        for j in range(n):
+            ok = (b[i, j] & ex) != ex
+            if ok and v[i, j] >= sat:
+                ok = False
+            out[i, j] = ok
+            c += not ok
+        bad[i] = c
+    return bad.sum()
+
+
+_NBINS = 4096
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_hist(v, scale, nchunks):  # pragma: no cover - compiled
+    """Counts of ``min(int(v * scale), _NBINS - 1)`` over a 1-D ``v``, per chunk."""
+    n = v.size
+    hist = np.zeros((nchunks, _NBINS), np.int64)
+    step = (n + nchunks - 1) // nchunks
+    for c in numba.prange(nchunks):
+        for i in range(c * step, min(n, (c + 1) * step)):
+            b = int(v[i] * scale)
+            hist[c, min(b, _NBINS - 1)] += 1
+    return hist.sum(axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_gather(v, scale, b0, b1, nchunks):  # pragma: no cover - compiled
+    """The values of ``v`` whose bin (see :func:`_k_hist`) is in ``[b0, b1]`` (in any order)."""
+    n = v.size
+    out = np.empty(n, v.dtype)
+    counts = np.zeros(nchunks, np.int64)
+    step = (n + nchunks - 1) // nchunks
+    for c in numba.prange(nchunks):
+        k = c * step
+        for i in range(c * step, min(n, (c + 1) * step)):
+            b = min(int(v[i] * scale), _NBINS - 1)
+            if b0 <= b <= b1:
+                out[k] = v[i]
+                k += 1
+        counts[c] = k - c * step
+    sel = np.empty(counts.sum(), v.dtype)
+    k = 0
+    for c in range(nchunks):
+        sel[k : k + counts[c]] = out[c * step : c * step + counts[c]]
+        k += counts[c]
+    return sel
+
+
+def median_nonneg(d: np.ndarray) -> float:
+    """``np.median(d)`` (exact, float64) of finite non-negative values, in two parallel passes
+    and a selection within one histogram bin instead of a partition of the whole array."""
+    v = np.ascontiguousarray(d).ravel()
+    n = v.size
+    if n == 0:
+        return math.nan
+    top = float(v.max())
+    if n < 1 << 16 or top <= 0.0 or not math.isfinite(top):
+        return float(np.median(v.astype(np.float64)))
+    scale = _NBINS / top
+    chunks = 4 * max(numba.get_num_threads(), 1)
+    cum = np.cumsum(_k_hist(v, scale, chunks))
+    k0, k1 = (n - 1) // 2, n // 2  # the middle ranks (equal for odd n)
+    b0 = int(np.searchsorted(cum, k0, side="right"))
+    b1 = int(np.searchsorted(cum, k1, side="right"))
+    below = int(cum[b0 - 1]) if b0 else 0
+    sel = _k_gather(v, scale, b0, b1, chunks).astype(np.float64)
+    sel.partition((k0 - below, k1 - below))
+    return 0.5 * (sel[k0 - below] + sel[k1 - below])
 
 
 def rfft2(x: np.ndarray) -> np.ndarray:
@@ -143,7 +225,11 @@ def row_otf(h: np.ndarray) -> np.ndarray | None:
     """
     if h.ndim != 2 or h.shape[0] < 2 or h.dtype != np.complex64 or not h.flags.c_contiguous:
         return None
-    return h[0].copy() if _rows_equal_bits(h.view(np.uint64)) else None
+    if not _rows_equal_bits(h.view(np.uint64)):
+        return None
+    row = h[0].copy()
+    row.flags.writeable = False
+    return row
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -270,20 +356,38 @@ def power_of(tr: Transfer) -> np.ndarray:
     return h.real * h.real + h.imag * h.imag
 
 
-# OTFs made (and checked) by otf_for: read-only arrays, recognised by identity, not re-checked
-_CHECKED: dict[int, weakref.ref] = {}
+# OTFs made (and checked) by otf_for: read-only arrays, recognised by identity, not re-checked;
+# each with the quantities derived from it so far (see derived)
+_CHECKED: dict[int, tuple[weakref.ref, dict]] = {}
 
 
 def _mark_checked(arr: np.ndarray) -> np.ndarray:
     arr.flags.writeable = False
     key = id(arr)
-    _CHECKED[key] = weakref.ref(arr, lambda _r, key=key: _CHECKED.pop(key, None))
+    _CHECKED[key] = (weakref.ref(arr, lambda _r, key=key: _CHECKED.pop(key, None)), {})
     return arr
 
 
+def _checked_entry(arr) -> dict | None:
+    entry = _CHECKED.get(id(arr))
+    if entry is None or entry[0]() is not arr or arr.flags.writeable:
+        return None
+    return entry[1]
+
+
 def _is_checked(arr: np.ndarray) -> bool:
-    ref = _CHECKED.get(id(arr))
-    return ref is not None and ref() is arr and not arr.flags.writeable
+    return _checked_entry(arr) is not None
+
+
+def derived(arr: np.ndarray, name: str, fn):
+    """``fn(arr)``, computed once per OTF made by :func:`otf_for` (read-only, so the value
+    cannot go stale) and every time for any other array."""
+    cache = _checked_entry(arr)
+    if cache is None:
+        return fn(arr)
+    if name not in cache:
+        cache[name] = fn(arr)
+    return cache[name]
 
 
 _SCRATCH = threading.local()
@@ -470,17 +574,18 @@ def otf_for(
     return _mark_checked(t.mean if t.mean.flags.owndata else t.mean.copy())
 
 
-def finish(chans: list[np.ndarray], frame: Frame) -> np.ndarray:
+def finish(chans: list[np.ndarray], frame: Frame, *, finite: bool = False) -> np.ndarray:
     """Per-channel ``(H, W)`` float32 results -> the caller's layout, finite.
 
     A single channel of a 2-D frame is returned as it is, without a copy: it may be a
-    (strided) view into the solver's working buffer, which it then owns.
+    (strided) view into the solver's working buffer, which it then owns. ``finite``: the
+    caller has checked every channel (no second pass).
     """
     if frame.channels_last:
         out = np.stack(chans, axis=-1).astype(np.float32, copy=False)
     else:
         out = np.asarray(chans[0], dtype=np.float32)
-    if not all_finite(out):  # never hand back NaN/inf
+    if not finite and not all_finite(out):  # never hand back NaN/inf
         out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
     return out
 

@@ -126,9 +126,22 @@ def extend(
         u = np.pad(filled, pads, mode=mode).astype(np.float32, copy=False)
     mask = None
     if need_mask:
-        mask = np.zeros(work, dtype=bool)
-        mask[top : top + h, left : left + w] = valid
+        mask = np.empty(work, dtype=bool)
+        _k_place_mask(np.ascontiguousarray(valid), top, left, mask)
     return u, mask, (top, left)
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_place_mask(valid, top, left, out):  # pragma: no cover - compiled
+    """``out <- False`` with ``valid`` at ``(top, left)``, every element written once."""
+    h, w = valid.shape
+    m, n = out.shape
+    for i in numba.prange(m):
+        k = i - top
+        inside = 0 <= k < h
+        for j in range(n):
+            q = j - left
+            out[i, j] = valid[k, q] if inside and 0 <= q < w else False
 
 
 @numba.njit(parallel=True, cache=True)

@@ -2,7 +2,8 @@
 
 Iteration (on the working domain, see :mod:`restore.boundary`)
 -------------------------------------------------------------
-``x <- x * H^T(M g / H x) / (H^T M - lam div(grad x / |grad x|))``
+``x <- x * H^T(M g / H x) / (w (1 - lam div(grad x / |grad x|)))``, ``w = H^T M``
+(the factor in parentheses clipped to ``[0.5, 2]``)
 
 * ``H x`` and ``H^T y`` are products with the precomputed OTF (one rfft2/irfft2
   pair each, no kernel transform per iteration); the rest of an iteration is three
@@ -25,11 +26,16 @@ Iteration (on the working domain, see :mod:`restore.boundary`)
   ``[0, alpha_max]``; y is clipped to be non-negative; when the RL correction
   grows after an extrapolated step the extrapolation restarts from ``alpha = 0``;
 * ``accelerate="subspace"``: each step minimises the objective
-  ``phi(x) = sum M (Hx - g log Hx) + lam sum |grad x|_eps`` over the plane
+  ``phi(x) = sum M (Hx - g log Hx) + lam sum w |grad x|_eps`` over the plane
   ``x + a d + b p`` spanned by the RL(+TV) step ``d`` at ``x`` and the previous step
   ``p`` (a nonlinear conjugate-gradient step in the RL metric), by two Newton steps on
   ``(a, b)`` from the RL point ``(1, 0)``, safeguarded by the convexity of ``phi``
-  (see :func:`_plane_step`).
+  (see :func:`_plane_step`). The TV term is weighted by ``w = H^T M`` (0 on the pixels
+  no data sees), like the RL update above, whose gradient it is to first order: in the
+  frame's interior ``w = 1``; near the border and masked pixels TV is weighted down
+  with the data. With an unweighted TV the two methods had different fixed points and
+  the plane search stalled where ``w < 1`` covers much of the frame (tested: both now
+  end at the same restoration);
   ``H x`` is tracked by linearity (``H(x + a d + b p) = Hx + a Hd + b Hp``), so a step
   costs the two transforms of RL (``H^T`` of the ratio and ``H d``) and two fused
   passes for ``phi``'s derivatives; the new point is clipped to ``[floor, bound]`` and
@@ -91,7 +97,7 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
         v = valid[0:h:2, 0:w:2] & valid[0:h:2, 1:w:2] & valid[1:h:2, 0:w:2] & valid[1:h:2, 1:w:2]
         if not v.all():
             d = d[v]
-    return float(np.median(d) / 2.0 / 0.6745) if d.size else 0.0
+    return C.median_nonneg(d) / 2.0 / 0.6745 if d.size else 0.0
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -128,6 +134,16 @@ def _k_rect(h, a, b):  # pragma: no cover - compiled
         for j in range(n):
             out[i, j] = np.conj(h[i, j]) * (a[i] * b[j])
     return out
+
+
+@numba.njit(parallel=True, cache=True)
+def _k_rows_of(row, r0, r1, out):  # pragma: no cover - compiled
+    """``out <- 0`` with ``row`` in every row of ``[r0, r1)``, one parallel pass."""
+    m, n = out.shape
+    for i in numba.prange(m):
+        inside = r0 <= i < r1
+        for j in range(n):
+            out[i, j] = row[j] if inside else np.float32(0.0)
 
 
 @numba.njit(parallel=True, cache=True)
@@ -245,6 +261,21 @@ def _k_setup(u, mask, off, tiny, norm, g, x, seen):  # pragma: no cover - compil
 
 
 @numba.njit(parallel=True, cache=True)
+def _k_unshift(v, off):  # pragma: no cover - compiled
+    """``v -= off`` in place (a 2-D view); returns whether every result is finite."""
+    m, n = v.shape
+    bad = np.zeros(m, np.bool_)
+    for i in numba.prange(m):
+        b = False
+        for j in range(n):
+            t = v[i, j] - off
+            v[i, j] = t
+            b |= not np.isfinite(t)
+        bad[i] = b
+    return not bad.any()
+
+
+@numba.njit(parallel=True, cache=True)
 def _k_range(v):  # pragma: no cover - compiled
     """``(min, max, sum)`` of a 2-D float32 array (the sum in float64), one parallel pass."""
     m, n = v.shape
@@ -280,12 +311,13 @@ def _k_power_sum(h, wts):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _k_plane(u, hd, hp, g, mask, x, d, p, a, b, lam, eps2, tiny):  # pragma: no cover
+def _k_plane(u, hd, hp, g, mask, x, d, p, a, b, lam, eps2, tiny, norm, seen):  # pragma: no cover
     """Gradient and Hessian in ``(a, b)`` of the two terms of the objective
-    ``phi(a, b) = sum M (w - g log w) + lam sum |grad y|_eps`` at ``w = u + a hd + b hp``,
-    ``y = x + a d + b p``: ``(g_a, g_b, h_aa, h_ab, h_bb)`` of the data term, then of the
-    TV term (zeros when ``lam == 0``), float64, one parallel pass (``phi`` itself is never
-    needed, see :func:`_plane_step`)."""
+    ``phi(a, b) = sum M (v - g log v) + lam sum wt |grad y|_eps`` at ``v = u + a hd + b hp``,
+    ``y = x + a d + b p``, ``wt = norm`` on the ``seen`` pixels and 0 elsewhere (the TV
+    weight, see the module doc): ``(g_a, g_b, h_aa, h_ab, h_bb)`` of the data term, then of
+    the TV term (zeros when ``lam == 0``), float64, one parallel pass (``phi`` itself is
+    never needed, see :func:`_plane_step`)."""
     m, n = u.shape
     acc = np.zeros((m, 10))
     af = np.float32(a)
@@ -315,7 +347,8 @@ def _k_plane(u, hd, hp, g, mask, x, d, p, a, b, lam, eps2, tiny):  # pragma: no 
                 s2 += q * e * e
                 s3 += q * e * c
                 s4 += q * c * c
-            if lam != 0:
+            if lam != 0 and seen[i, j]:
+                wt = norm[i, j]
                 xx, xy = _fd(x, i, j, m, n)
                 dx, dy = _fd(d, i, j, m, n)
                 px, py = _fd(p, i, j, m, n)
@@ -324,11 +357,12 @@ def _k_plane(u, hd, hp, g, mask, x, d, p, a, b, lam, eps2, tiny):  # pragma: no 
                 k = one / np.sqrt(yx * yx + yy * yy + eps2)
                 sd = (yx * dx + yy * dy) * k
                 sp = (yx * px + yy * py) * k
-                s5 += sd
-                s6 += sp
-                s7 += k * (dx * dx + dy * dy - sd * sd)
-                s8 += k * (dx * px + dy * py - sd * sp)
-                s9 += k * (px * px + py * py - sp * sp)
+                s5 += wt * sd
+                s6 += wt * sp
+                wk = wt * k
+                s7 += wk * (dx * dx + dy * dy - sd * sd)
+                s8 += wk * (dx * px + dy * py - sd * sp)
+                s9 += wk * (px * px + py * py - sp * sp)
         acc[i, 0] = s0
         acc[i, 1] = s1
         acc[i, 2] = s2
@@ -436,6 +470,18 @@ class _State:
         return (*sums, resid)
 
 
+def _kernel_power(h, work) -> float:
+    """``sum k^2`` of the kernel whose rfft2 (on ``work``) is ``h``, by Parseval (``sum |H|^2 /
+    N``). It is ``<= max k`` for a non-negative kernel summing to 1, so ``2 (hi + offset) /
+    sum k^2`` bounds the estimate no tighter than the kernel's peak would (no inverse
+    transform of the kernel just for its maximum)."""
+    wts = np.full(h.shape[1], 2.0)
+    wts[0] = 1.0
+    if work[1] % 2 == 0:
+        wts[-1] = 1.0
+    return _k_power_sum(h, wts) / float(work[0] * work[1])
+
+
 def _norm(h, h_row, work, mask, rect):
     """``h^T M`` (the RL normaliser). ``rect = (r0, r1, c0, c1)`` when M is the indicator of
     a rectangle: its spectrum is then the outer product of two 1-D transforms (one irfft2
@@ -448,8 +494,8 @@ def _norm(h, h_row, work, mask, rect):
         b = np.zeros(work[1], np.float32)
         b[c0:c1] = 1.0
         row = sfft.irfft(np.conj(h_row) * sfft.rfft(b), n=work[1]).astype(np.float32)
-        out = np.zeros(work, np.float32)
-        out[r0:r1] = row
+        out = np.empty(work, np.float32)
+        _k_rows_of(row, r0, r1, out)
         return out
     if rect is None:
         spec = C.rfft2(mask.astype(np.float32))
@@ -497,7 +543,23 @@ def _plane_step(st, u, hd, hp, x, d, p, has_p):
     """
 
     def data(a, b):
-        return _k_plane(u, hd, hp, st.g, st.mask, x, d, p, a, b, np.float32(0.0), st.eps2, st.tiny)
+        return _k_plane(
+            u,
+            hd,
+            hp,
+            st.g,
+            st.mask,
+            x,
+            d,
+            p,
+            a,
+            b,
+            np.float32(0.0),
+            st.eps2,
+            st.tiny,
+            st.norm,
+            st.seen,
+        )
 
     def newton(a, b, dv):
         ga, gb, haa, hab, hbb = dv
@@ -510,7 +572,9 @@ def _plane_step(st, u, hd, hp, x, d, p, has_p):
             db = 0.0
         return min(max(a + da, 1e-3), 50.0), (min(max(b + db, -1.0), 10.0) if has_p else 0.0)
 
-    full = _k_plane(u, hd, hp, st.g, st.mask, x, d, p, 1.0, 0.0, st.lam, st.eps2, st.tiny)
+    full = _k_plane(
+        u, hd, hp, st.g, st.mask, x, d, p, 1.0, 0.0, st.lam, st.eps2, st.tiny, st.norm, st.seen
+    )
     tv = full[5:]
     d0 = full[:5] + tv
     a1, b1 = newton(1.0, 0.0, d0)
@@ -585,8 +649,9 @@ def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callbac
     r = np.empty_like(x)
     resid = _k_ratio_of(u, st.g, st.mask, st.tiny, r)
     d = np.empty_like(x)
-    p = np.zeros_like(x)
-    hp = np.zeros_like(x)
+    # p, hp: the previous step and its blur. Until there is one (b = 0) they alias d, hd,
+    # which _k_move reads before it overwrites them with the step (no zeroed buffers)
+    p = hp = None
     has_p = False
     since = 0
     k = 0
@@ -596,10 +661,14 @@ def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callbac
         _k_update(x, back, st.norm, st.seen, st.top_val, st.lam, st.eps2, x, st.norm, False, r, d)
         del back
         hd = st.conv(d)
+        if p is None:
+            p, hp = d, hd
         a, b = _plane_step(st, u, hd, hp, x, d, p, has_p)
         dx2, xn2, resid, _ = _k_move(
             x, u, d, hd, p, hp, a, b, st.tiny, st.top_val, st.g, st.mask, r
         )
+        if not has_p:  # d, hd became p, hp: a fresh direction buffer from now on
+            d = np.empty_like(x)
         del hd
         has_p = True
         since += 1
@@ -709,15 +778,8 @@ def richardson_lucy(
     tr = C.get_transfer(model, shape, boundary=boundary, pad=pad)
     work = tr.shape
     h = tr.mean
-    h_row = C.row_otf(h)  # blur along the rows only: 1-D transforms
-    # Parseval: sum k^2 = sum |H|^2 / N <= max k for a non-negative kernel summing to 1,
-    # so 2 (hi + offset) / sum k^2 bounds the estimate no tighter than the kernel's peak
-    # would (no inverse transform of the kernel just for its maximum)
-    wts = np.full(h.shape[1], 2.0)
-    wts[0] = 1.0
-    if work[1] % 2 == 0:
-        wts[-1] = 1.0
-    k2 = _k_power_sum(h, wts) / float(work[0] * work[1])
+    h_row = C.derived(h, "row", C.row_otf)  # blur along the rows only: 1-D transforms
+    k2 = C.derived(h, ("k2", work), lambda h: _kernel_power(h, work))
 
     info: dict = {
         "iterations": [],
@@ -728,6 +790,7 @@ def richardson_lucy(
         "work_shape": work,
     }
     chans = []
+    finite = True
     for c in range(frame.data.shape[0]):
         all_valid = bool(frame.valid[c].all())
         u, mask, (top, left) = extend(frame.data[c], frame.valid[c], work, boundary)
@@ -797,11 +860,11 @@ def richardson_lucy(
                 alpha_max,
             )
         res = x[crop]
-        res -= off32
+        finite &= _k_unshift(res, off32)
         chans.append(res)
         info["iterations"].append(k)
         info["tv"].append(lam)
         info["sigma"].append(sigma)
         info["restarts"].append(restarts)
-    result = C.finish(chans, frame)
+    result = C.finish(chans, frame, finite=finite)
     return (result, info) if return_info else result

@@ -204,3 +204,26 @@ def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
             mp.setattr(_common, "row_otf", lambda h: None)
             full = richardson_lucy(frame, model, accelerate=acc, iterations=20, stop="none")
         assert np.max(np.abs(fast - full)) < 1e-4
+
+
+@pytest.mark.parametrize("photons", [4000, 40000])
+@pytest.mark.parametrize("hole", [False, True])
+def test_rl_subspace_converges_to_the_biggs_andrews_restoration(photons, hole):
+    """Both accelerations of the same RL + TV iteration end at the same restoration, also
+    on a small frame where the pixels that see the border (``H^T M < 1``, where TV is
+    weighted down with the data) are most of the frame, with and without a masked hole.
+    (The plane search once minimised an unweighted TV there and stalled, 1.5 dB off.)"""
+    model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
+    sim = simulate(scenes.moon()[100:230, 150:340], model, photons=photons, seed=3)  # 64 x 71
+    g = sim.blurred.copy()
+    if hole:
+        g[20:30, 25:40] = np.nan
+    assert min(g.shape) >= 40 and np.isnan(g).any() == hole
+    ba, sub = (
+        richardson_lucy(g, model, accelerate=acc, iterations=200, stop="none")
+        for acc in (True, "subspace")
+    )
+    span = float(np.nanmax(g) - np.nanmin(g))
+    assert np.sqrt(np.mean((ba - sub) ** 2)) < 3e-3 * span  # measured 3e-4 to 5e-4
+    p_ba, p_sub = (quality.psnr(sim.sharp, x, data_range=1) for x in (ba, sub))
+    assert abs(p_ba - p_sub) < 0.1, (p_ba, p_sub)  # measured <= 0.016 dB

@@ -9,7 +9,7 @@ import pytest
 from scipy import fft as sfft
 
 import mtf
-from restore import deconvolve, quality, scenes, simulate
+from restore import _common, deconvolve, otf_for, quality, scenes, simulate
 from restore.boundary import smooth_component_spectrum
 
 PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
@@ -106,6 +106,39 @@ def test_color_frames_are_restored_per_channel(frame):
 def test_no_silent_clip(frame):
     x = deconvolve(frame.blurred * 1000.0 - 300.0, PAPER)
     assert x.max() > 600 and x.min() < -200
+
+
+def test_values_beyond_float32_range_are_missing(frame):
+    """A float64 value that float32 cannot hold is a missing pixel, exactly like a NaN."""
+    big, nan = frame.blurred.copy(), frame.blurred.copy()
+    big[30:40, 50:60] = 1e300
+    nan[30:40, 50:60] = np.nan
+    assert np.array_equal(deconvolve(big, PAPER), deconvolve(nan, PAPER))
+
+
+@pytest.mark.parametrize("n", [9, 70_001, 1_000_000])
+def test_the_noise_median_is_numpys(n):
+    """The histogram selection behind estimate_noise returns np.median exactly: continuous
+    values, heavy ties, a far outlier (one coarse bin holds the median), both dtypes."""
+    rng = np.random.default_rng(n)
+    cases = [np.abs(rng.standard_normal(n)), rng.integers(0, 4, n).astype(float)]
+    far = np.abs(rng.standard_normal(n))
+    far[:3] = 1e30
+    for v in (*cases, far):
+        for dtype in (np.float32, np.float64):
+            w = v.astype(dtype)
+            assert _common.median_nonneg(w) == np.median(w.astype(np.float64))
+
+
+def test_values_derived_from_a_precomputed_otf_follow_its_contents():
+    """What RL derives from an OTF made by otf_for (its one row for a blur along the rows) is
+    computed once; an array made writeable again is no longer trusted, so it is recomputed."""
+    otf = otf_for(PAPER, (64, 64), boundary="masked")
+    row = _common.derived(otf, "row", _common.row_otf)
+    assert row is not None and _common.derived(otf, "row", lambda h: 1 / 0) is row
+    otf.flags.writeable = True
+    otf[3] *= 0.5
+    assert _common.derived(otf, "row", _common.row_otf) is None
 
 
 @pytest.mark.parametrize(

@@ -14,9 +14,11 @@ kernel for scikit-image, clipped non-negative for its RL). Times are medians
 of repeats, wall clock, this machine; the model OTF is precomputed once per
 working shape and its cost is printed separately.
 
-Wiener is timed on the paper's frame (noisy). RL races on three frames
-(``--rl-cases``): the paper's motion at 4000 and 40000 photons per unit and a
-2-D blur (drift at 30 degrees + a fast vibration across). scikit-image's
+Wiener is timed on the paper's frame (noisy). RL races on four frames
+(``--rl-cases``): on the cameraman enlarged to the frame size, the paper's motion at
+4000 and 40000 photons per unit and a 2-D blur (drift at 30 degrees + a fast
+vibration across); on a fields-and-roads mosaic with native-size detail, the paper's
+motion at 4000 photons. scikit-image's
 ``richardson_lucy`` runs as it is and reflect-padded (its user's remedy for
 the border), swept over ``num_iter``; its best PSNR over both is the target.
 
@@ -50,7 +52,13 @@ def _median_time(fn, repeats):
     return statistics.median(ts), out
 
 
-def _scene(n: int) -> np.ndarray:
+def _scene(n: int, name: str = "camera") -> np.ndarray:
+    """The benchmark scene, ``n x n``: ``"camera"``, the cameraman enlarged to ``n`` (smooth at
+    4096, where it is enlarged 8x: its only fine detail is a faint added texture);
+    ``"mosaic"``, fields and roads with their features at native pixel size (crop rows of
+    5-14 px, roads 1-3 px wide), detail at every scale like a sensor frame of that size."""
+    if name == "mosaic":
+        return scenes.mosaic((n, n), scale=1.0)
     base = scenes.camera()
     big = ndimage.zoom(base, n / base.shape[0], order=1)
     rng = np.random.default_rng(0)
@@ -127,15 +135,17 @@ _ANGLED = mtf.Motion(
 
 
 _RL_CASES = {
-    "paper-noisy": ("paper", _PAPER, 4000),
-    "paper-clean": ("paper", _PAPER, 40000),
-    "angled": ("angled", _ANGLED, 40000),
+    "paper-noisy": ("paper", _PAPER, 4000, "camera"),
+    "paper-clean": ("paper", _PAPER, 40000, "camera"),
+    "angled": ("angled", _ANGLED, 40000, "camera"),
+    "mosaic-noisy": ("paper, mosaic", _PAPER, 4000, "mosaic"),
 }
 
 
 def _rl_cases(names=None):
-    """(label, motion, photons per unit scene value) of the RL races: the paper's scene at a
-    noisy (SNR ~45 at mid-grey) and a clean (SNR ~140) exposure, and a 2-D blur (clean)."""
+    """(label, motion, photons per unit scene value, scene) of the RL races: the paper's motion
+    at a noisy (SNR ~45 at mid-grey) and a clean (SNR ~140) exposure, a 2-D blur (clean), on
+    the enlarged cameraman; the paper's motion, noisy, on the native-detail mosaic."""
     names = list(_RL_CASES) if names is None else names
     unknown = [nm for nm in names if nm not in _RL_CASES]
     if unknown:
@@ -143,12 +153,12 @@ def _rl_cases(names=None):
     return [_RL_CASES[nm] for nm in names]
 
 
-def _frame(n: int, motion, photons: float):
-    """A blurred ``n x n`` float32 frame of the benchmark scene, its sharp reference and the
+def _frame(n: int, motion, photons: float, scene: str = "camera"):
+    """A blurred ``n x n`` float32 frame of a benchmark scene, its sharp reference and the
     interior band (the PSF's extent + 8 px), simulated with :func:`restore.simulate`."""
     x0, x1, y0, y1 = motion.extent()
     span = math.ceil(max(x1 - x0, y1 - y0))
-    scene = _scene(n + span + 8)
+    scene = _scene(n + span + 8, scene)
     sim = simulate(scene, motion, oversample=1, photons=photons, read_noise=2.0, seed=0)
     return sim.blurred[:n, :n].astype(np.float32), sim.sharp[:n, :n], span + 8
 
@@ -194,10 +204,8 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
     for acc in (True, "subspace", False):
         richardson_lucy(g, otf, accelerate=acc, iterations=2, stop="none")
     _skimage_rl(gpos[:256, :256], psf, 1, pad)
-    curves = {
-        name: _rl_curve_median(g, otf, ref, acc, rl_it, band)
-        for name, acc in (("biggs-andrews", True), ("subspace", "subspace"), ("plain", False))
-    }
+    names = {"biggs-andrews": True, "subspace": "subspace", "plain": False}
+    curves = {name: _rl_curve_median(g, otf, ref, acc, rl_it, band) for name, acc in names.items()}
     cap = 32 if quick else 64
     sweeps = {
         "as is": _skimage_sweep(gpos, ref, band, psf, 0, cap),
@@ -210,7 +218,6 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
         f"\n== {title}: blurred {p_blur:.2f} dB (interior {pi_blur:.2f}); "
         f"working grid {otf.shape}{row_path}; the pair now {t_pair:.3f} s"
     )
-    names = list(curves)
     print(
         f"{'iteration':>9s} " + " ".join(f"{nm[:13]:>13s} {'t':>5s} {'inter.':>6s}" for nm in names)
     )
@@ -240,27 +247,44 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
         variant, kb, tb, pb = max(
             ((v, r[0], r[1], r[col]) for v, *r in sk_rows), key=lambda r: r[3]
         )
-        # skimage's time for its best: the median of the sweep's run and two more
         vpad = 0 if variant == "as is" else pad
-        runs = [tb]
-        for _ in range(2):
+        hits = {
+            nm: next((i + 1 for i, r in enumerate(curve) if r[col - 1] >= pb), None)
+            for nm, curve in curves.items()
+        }
+        # the ratio of each round (scikit-image's best, then each of ours run to the iteration
+        # that reaches it, with nothing else), so a slow spell of the machine cancels; the
+        # median over the rounds is the verdict
+        rounds = {nm: [] for nm in names}
+        t_sk = []
+        for _ in range(3):
             t = time.perf_counter()
             _skimage_rl(gpos, psf, kb, vpad)
-            runs.append(time.perf_counter() - t)
-        tb = statistics.median(runs)
+            t_sk.append(time.perf_counter() - t)
+            for nm, acc in names.items():
+                if hits[nm] is not None:
+                    t = time.perf_counter()
+                    richardson_lucy(g, otf, accelerate=acc, stop="none", iterations=hits[nm])
+                    rounds[nm].append((time.perf_counter() - t, t_sk[-1]))
         cells = []
         for nm in names:
-            curve = curves[nm]
-            hit = next(((i + 1, r[0]) for i, r in enumerate(curve) if r[col - 1] >= pb), None)
-            if hit is None:
-                cells.append((f"not in {rl_it} it.", math.nan))
-            else:
-                cells.append((f"it. {hit[0]}, {hit[1]:.2f} s", tb / hit[1]))
+            if hits[nm] is None:
+                cells.append((f"not in {rl_it} it.", math.nan, ""))
+                continue
+            t_ours = statistics.median(r[0] for r in rounds[nm])
+            ratios = [b / a for a, b in rounds[nm]]
+            spread = f"{min(ratios):.1f}-{max(ratios):.1f}"
+            cells.append((f"it. {hits[nm]}, {t_ours:.2f} s", statistics.median(ratios), spread))
             if nm != "plain":
-                verdict[f"{measure}, {nm}"] = cells[-1][1]
+                verdict[f"{measure}, {nm}"] = (statistics.median(ratios), spread)
+        tb = statistics.median(t_sk)
         print(
             f"  {measure + f' ({pb:.2f} dB)':30s} {f'{variant}, {kb} it., {tb:.2f} s':>34s} "
             + " ".join(f"{c[0]:>18s} {c[1]:6.1f}" for c in cells)
+        )
+        print(
+            f"  {'':30s} {'ratio per round, min-max:':>34s} "
+            + " ".join(f"{'':>18s} {c[2]:>6s}" for c in cells)
         )
     return curves, sk_rows, verdict
 
@@ -273,8 +297,8 @@ def main(argv=None) -> None:
     ap.add_argument("--rl-iterations", type=int, default=None)
     ap.add_argument(
         "--rl-cases",
-        default="paper-noisy,paper-clean,angled",
-        help="RL races to run (comma-separated): paper-noisy, paper-clean, angled",
+        default=",".join(_RL_CASES),
+        help=f"RL races to run (comma-separated): {', '.join(_RL_CASES)} (default: all)",
     )
     args = ap.parse_args(argv)
     run(
@@ -400,11 +424,11 @@ def run(
         f"time includes setup; 'interior' leaves out a border band of the PSF's extent + 8 px"
     )
     verdicts = {}
-    for label, motion, photons in _rl_cases(rl_cases):
-        if motion is model and photons == 4000:
+    for label, motion, photons, scene in _rl_cases(rl_cases):
+        if motion is model and photons == 4000 and scene == "camera":
             case = (g, ref, band, otfs["masked"])
         else:
-            gc, rc, bc = _frame(n, motion, photons)
+            gc, rc, bc = _frame(n, motion, photons, scene)
             case = (gc, rc, bc, otf_for(motion, gc.shape, boundary="masked"))
         curves, sk_rows, verdict = _rl_race(
             case, motion, f"{label}, photons={photons:g}", rl_it, quick, pair
@@ -435,10 +459,11 @@ def run(
                 }
             )
     print("\ntarget (b): accelerated RL reaching scikit-image's best RL PSNR >= 5x sooner")
+    print("  (the median of three interleaved rounds' ratios; min-max in brackets)")
     for (label, photons), verdict in verdicts.items():
-        for measure, ratio in verdict.items():
+        for measure, (ratio, spread) in verdict.items():
             met = "MET" if ratio >= 5 else "NOT met"
-            print(f"  {label}, photons={photons:g}, {measure}: {ratio:.1f}x: {met}")
+            print(f"  {label}, photons={photons:g}, {measure}: {ratio:.1f}x ({spread}): {met}")
     out = [
         {"method": name, "panel": "Wiener", "seconds": tt, "psnr": pp, "psnr_interior": pi}
         for name, tt, _, pp, pi in rows

@@ -29,19 +29,33 @@ def camera() -> np.ndarray:
     return data.camera().astype(float) / 255.0
 
 
-def mosaic(shape: tuple[int, int] = (512, 512), *, seed: int = 7, fields: int = 40) -> np.ndarray:
+def mosaic(
+    shape: tuple[int, int] = (512, 512),
+    *,
+    seed: int = 7,
+    fields: int | None = None,
+    scale: float | None = None,
+) -> np.ndarray:
     """Fields-and-roads mosaic of ``shape`` (float64 in [0.03, 0.97]).
 
-    Features scale with ``min(shape) / 512`` so a larger canvas is the same
-    scene sampled more finely.
+    ``scale`` (pixels per unit of the 512-px scene): by default ``min(shape) / 512``, so a
+    larger canvas is the same scene sampled more finely (40 fields, 9 roads, 12 buildings).
+    Given, the features keep that size (``scale=1``: crop rows of 5-14 px, roads 1-3 px
+    wide, at any canvas size) and their numbers grow with the canvas: a wider area seen at
+    the same resolution, as a big sensor frame is. ``fields`` overrides the field count.
     """
     from scipy.spatial import cKDTree
 
     h, w = (int(s) for s in shape)
     if h < 8 or w < 8:
         raise ValueError(f"mosaic shape must be at least 8 x 8, got {shape!r}")
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        raise ValueError(f"mosaic scale must be a positive number, got {scale!r}")
     rng = np.random.default_rng(seed)
-    s = min(h, w) / 512.0
+    s = min(h, w) / 512.0 if scale is None else float(scale)
+    area = 1.0 if scale is None else h * w / (512.0 * s) ** 2  # in default scenes
+    if fields is None:
+        fields = max(1, round(40 * area))
     pts = rng.uniform(0, 1, (fields, 2)) * [h, w]
     yy, xx = np.mgrid[0:h, 0:w].astype(float)
     _, lab = cKDTree(pts).query(np.column_stack([yy.ravel(), xx.ravel()]))
@@ -53,7 +67,7 @@ def mosaic(shape: tuple[int, int] = (512, 512), *, seed: int = 7, fields: int = 
     phase = (xx * np.cos(ang[lab]) + yy * np.sin(ang[lab])) / period[lab]
     img = level[lab] + depth[lab] * np.sign(np.sin(2 * math.pi * phase))
     # roads (bright) and canals (dark): straight lines across the scene
-    for i in range(9):
+    for i in range(max(1, round(9 * math.sqrt(area)))):
         a = rng.uniform(0, math.pi)
         c = rng.uniform(0.1, 0.9) * np.array([h, w])
         dist = np.abs((xx - c[1]) * math.sin(a) - (yy - c[0]) * math.cos(a))
@@ -61,7 +75,7 @@ def mosaic(shape: tuple[int, int] = (512, 512), *, seed: int = 7, fields: int = 
         val = 0.97 if i % 3 else 0.03
         img = np.where(dist < width, val, img)
     # a few bright buildings
-    for _ in range(12):
+    for _ in range(max(1, round(12 * area))):
         y0, x0 = rng.uniform(0, 1, 2) * [h, w]
         sy, sx = rng.uniform(3, 12, 2) * s
         img[int(y0) : int(y0 + sy), int(x0) : int(x0 + sx)] = 0.9

@@ -166,6 +166,21 @@ def test_clear_errors(image, model, kw, match):
         deconvolve(image, model, **kw)
 
 
+def test_mosaic_scale_keeps_the_feature_size():
+    """scale=1: a bigger canvas is a wider area at the same resolution (the same density of
+    edges per pixel); by default it is the same scene sampled more finely (half the density
+    at twice the size)."""
+
+    def edge_density(img):
+        return float(np.mean(np.abs(np.diff(img, axis=1)) > 0.05))
+
+    base = edge_density(scenes.mosaic((512, 512)))
+    assert edge_density(scenes.mosaic((1024, 1024), scale=1.0)) == pytest.approx(base, rel=0.3)
+    assert edge_density(scenes.mosaic((1024, 1024))) == pytest.approx(base / 2, rel=0.3)
+    with pytest.raises(ValueError, match="scale"):
+        scenes.mosaic((64, 64), scale=0.0)
+
+
 # ------------------------------------------------------------------ simulation
 def test_simulate_is_deterministic_and_noise_is_poisson_gaussian():
     scene = scenes.moon()

@@ -118,7 +118,7 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
 
 
 @click.command()
-@click.option("--quick", is_flag=True, help="Small sizes, few repeats (about two minutes here).")
+@click.option("--quick", is_flag=True, help="Small sizes, few repeats (about 2.5 minutes here).")
 @click.option(
     "--suite",
     "suites",

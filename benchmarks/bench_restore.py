@@ -270,6 +270,8 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
         for nm in names:
             if hits[nm] is None:
                 cells.append((f"not in {rl_it} it.", math.nan, ""))
+                if nm != "plain":
+                    verdict[f"{measure}, {nm}"] = (math.nan, f"not reached in {rl_it} it.")
                 continue
             t_ours = statistics.median(r[0] for r in rounds[nm])
             ratios = [b / a for a, b in rounds[nm]]
@@ -462,7 +464,7 @@ def run(
     print("  (the median of three interleaved rounds' ratios; min-max in brackets)")
     for (label, photons), verdict in verdicts.items():
         for measure, (ratio, spread) in verdict.items():
-            met = "MET" if ratio >= 5 else "NOT met"
+            met = "MET" if ratio >= 5 else "NOT met"  # NaN (never reached): not met
             print(f"  {label}, photons={photons:g}, {measure}: {ratio:.1f}x ({spread}): {met}")
     out = [
         {"method": name, "panel": "Wiener", "seconds": tt, "psnr": pp, "psnr_interior": pi}

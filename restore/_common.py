@@ -124,16 +124,22 @@ def _k_valid(v, b, sat, out):  # pragma: no cover - compiled
 _NBINS = 4096
 
 
+@numba.njit(inline="always")
+def _bin(x, scale):  # pragma: no cover - compiled
+    """The histogram bin of ``x``: ``int(x * scale)`` clamped to ``[0, _NBINS - 1]`` (monotone
+    in ``x``, so the median's rank lies in a known bin; values below 0 share bin 0)."""
+    return min(max(int(x * scale), 0), _NBINS - 1)
+
+
 @numba.njit(parallel=True, cache=True)
 def _k_hist(v, scale, nchunks):  # pragma: no cover - compiled
-    """Counts of ``min(int(v * scale), _NBINS - 1)`` over a 1-D ``v``, per chunk."""
+    """Counts per bin (:func:`_bin`) of a 1-D ``v``, summed over chunks done in parallel."""
     n = v.size
     hist = np.zeros((nchunks, _NBINS), np.int64)
     step = (n + nchunks - 1) // nchunks
     for c in numba.prange(nchunks):
         for i in range(c * step, min(n, (c + 1) * step)):
-            b = int(v[i] * scale)
-            hist[c, min(b, _NBINS - 1)] += 1
+            hist[c, _bin(v[i], scale)] += 1
     return hist.sum(axis=0)
 
 
@@ -147,7 +153,7 @@ def _k_gather(v, scale, b0, b1, nchunks):  # pragma: no cover - compiled
     for c in numba.prange(nchunks):
         k = c * step
         for i in range(c * step, min(n, (c + 1) * step)):
-            b = min(int(v[i] * scale), _NBINS - 1)
+            b = _bin(v[i], scale)
             if b0 <= b <= b1:
                 out[k] = v[i]
                 k += 1
@@ -161,8 +167,9 @@ def _k_gather(v, scale, b0, b1, nchunks):  # pragma: no cover - compiled
 
 
 def median_nonneg(d: np.ndarray) -> float:
-    """``np.median(d)`` (exact, float64) of finite non-negative values, in two parallel passes
-    and a selection within one histogram bin instead of a partition of the whole array."""
+    """``np.median(d)`` (exact, float64) of finite values, mostly non-negative (the noise
+    detail ``|d|``), in two parallel passes and a selection within the histogram bin of the
+    middle rank instead of a partition of the whole array (NaN in, NaN out)."""
     v = np.ascontiguousarray(d).ravel()
     n = v.size
     if n == 0:

@@ -119,12 +119,14 @@ def test_values_beyond_float32_range_are_missing(frame):
 @pytest.mark.parametrize("n", [9, 70_001, 1_000_000])
 def test_the_noise_median_is_numpys(n):
     """The histogram selection behind estimate_noise returns np.median exactly: continuous
-    values, heavy ties, a far outlier (one coarse bin holds the median), both dtypes."""
+    values, heavy ties, a far outlier (one coarse bin holds the median), negatives (in the
+    lowest bin), both dtypes."""
     rng = np.random.default_rng(n)
     cases = [np.abs(rng.standard_normal(n)), rng.integers(0, 4, n).astype(float)]
     far = np.abs(rng.standard_normal(n))
     far[:3] = 1e30
-    for v in (*cases, far):
+    mixed = rng.standard_normal(n) + 0.5  # negatives share the lowest bin
+    for v in (*cases, far, mixed):
         for dtype in (np.float32, np.float64):
             w = v.astype(dtype)
             assert _common.median_nonneg(w) == np.median(w.astype(np.float64))

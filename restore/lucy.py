@@ -154,15 +154,22 @@ def _k_ratio_of(u, g, mask, tiny, r):  # pragma: no cover - compiled
     for i in numba.prange(m):
         s = 0.0
         for j in range(n):
-            v = max(u[i, j], tiny)
-            q = np.float32(0.0)
-            if mask[i, j]:
-                e = g[i, j] - v
-                s += e * e
-                q = g[i, j] / v
+            q, e2 = _ratio_at(u[i, j], g[i, j], mask[i, j], tiny)
+            s += e2
             r[i, j] = q
         acc[i] = s
     return acc.sum()
+
+
+@numba.njit(inline="always")
+def _ratio_at(u, g, valid, tiny):  # pragma: no cover - compiled
+    """RL's ratio ``g / max(u, tiny)`` at one pixel and its squared misfit (both 0 where the
+    pixel is not valid data)."""
+    v = max(u, tiny)
+    if not valid:
+        return np.float32(0.0), 0.0
+    e = g - v
+    return g / v, e * e
 
 
 @numba.njit(fastmath=True, inline="always")
@@ -411,12 +418,8 @@ def _k_move(x, u, d, hd, p, hp, a, b, tiny, top, g, mask, r):  # pragma: no cove
             x[i, j] = v
             s0 += e * e
             s1 += v * v
-            vv = max(uu, tiny)
-            q = np.float32(0.0)
-            if mask[i, j]:
-                res = g[i, j] - vv
-                s2 += res * res
-                q = g[i, j] / vv
+            q, e2 = _ratio_at(uu, g[i, j], mask[i, j], tiny)
+            s2 += e2
             r[i, j] = q
         acc[i, 0] = s0
         acc[i, 1] = s1

@@ -1,15 +1,16 @@
-"""The OTF on a frame's FFT grid, and the spatial kernel (PSF).
+"""The OTF on a frame's FFT grid.
 
 Convention: a frame blurred by the motion is ``g = f * psf`` (convolution),
 ``psf`` being the density of the image positions ``r(t)`` over the exposure,
 so ``G = F . H`` with H exactly :meth:`mtf.Motion.otf` sampled at the DFT
-frequencies. Rows of a frame are y, columns x.
+frequencies. Rows of a frame are y, columns x. The kernels on the pixel grid are
+in :mod:`mtf.kernel`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import replace
+from dataclasses import is_dataclass, replace
 
 import numba as nb
 import numpy as np
@@ -17,7 +18,7 @@ from scipy import fft as sfft
 
 from . import series as series_mod
 
-__all__ = ["fft_frequencies", "otf_grid", "psf", "psf_shape"]
+__all__ = ["fft_frequencies", "otf_grid", "psf_shape"]
 
 
 def _check_shape(shape) -> tuple[int, int]:
@@ -39,8 +40,10 @@ def fft_frequencies(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     """OTF of ``model`` on the rfft2 grid of a frame of ``shape`` (complex128, ``(H, W//2+1)``).
 
-    ``model`` is a :class:`mtf.Motion`, a :class:`mtf.Trajectory` or anything
-    with ``otf(fx, fy, tol=...)`` (and ``extent()`` for the fast path).
+    ``model`` is a :class:`mtf.Motion`, a :class:`mtf.Trajectory`, a :class:`mtf.System`
+    (the motion's grid times the static parts' closed forms: an Airy pattern or a Gaussian
+    is not compact, so the interpolation below would not be exact for it) or anything with
+    ``otf(fx, fy, tol=...)`` (and ``extent()`` for the fast path).
 
     Method: the motion's PSF lives in a small box (:meth:`mtf.Motion.extent`),
     so its OTF is band-limited in the sense of Shannon and is fixed by exact
@@ -58,6 +61,8 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     """
     series_mod._check_tol(tol)
     h, w = _check_shape(shape)
+    if hasattr(model, "static_otf") and hasattr(model, "motion"):
+        return model.otf_grid((h, w), tol=tol)
     fy, fx = fft_frequencies((h, w))
     if hasattr(model, "extent"):
         out = _interpolated(model, fy[:, 0], fx[0], tol)
@@ -114,6 +119,8 @@ def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarr
     cy, ay = 0.5 * (y0 + y1), 0.5 * (y1 - y0) + 1e-9
     beta = math.log(1.0 / tol) + 4.0
     jitter = getattr(model, "jitter", None)
+    if jitter is not None and not is_dataclass(model):
+        return None  # no way to split the jitter off: evaluate directly
     core = replace(model, jitter=None) if jitter is not None else model
     px, kx, bx, dx = _axis_plan(ax, float(fx.min()), float(fx.max()), beta)
     flat_y = ay < 1e-6  # no motion along y: H0 does not depend on fy
@@ -161,24 +168,3 @@ def psf_shape(model, margin: int = 2) -> tuple[int, int]:
     hx = math.ceil(max(abs(x0), abs(x1)) + pad) + margin
     hy = math.ceil(max(abs(y0), abs(y1)) + pad) + margin
     return 2 * hy + 1, 2 * hx + 1
-
-
-def psf(model, shape: tuple[int, int] | None = None, *, tol: float = 1e-9) -> np.ndarray:
-    """Normalised spatial kernel (sums to 1), centred: ``psf[H//2, W//2]`` is displacement 0.
-
-    The kernel is the exact pixel-grid convolution kernel whose DFT on a
-    ``shape`` grid equals the OTF samples (the periodic, band-limited kernel
-    that FFT-based deconvolution applies). It may have small negative lobes:
-    the OTF of a sharp path is not band-limited. Odd shapes covering the path
-    by default (:func:`psf_shape`).
-
-    Returns
-    -------
-    ndarray of float64, ``shape``
-    """
-    if shape is None:
-        shape = psf_shape(model)
-    h, w = _check_shape(shape)
-    k = sfft.irfft2(otf_grid(model, (h, w), tol=tol), s=(h, w))
-    k = np.roll(k, (h // 2, w // 2), axis=(0, 1))
-    return k / k.sum()

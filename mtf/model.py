@@ -347,11 +347,12 @@ class Motion:
 
         return otf_grid(self, shape, tol=tol)
 
-    def psf(self, shape: tuple[int, int] | None = None) -> np.ndarray:
-        """Normalised, centred spatial kernel (sums to 1). See :func:`mtf.grid.psf`."""
-        from .grid import psf
+    def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
+        from .kernel import psf
 
-        return psf(self, shape)
+        return psf(self, shape, kind=kind)
 
     # -------------------------------------------------------------- simplify
     def simplify(self, tol: float = 1e-3, fmax: float = 0.5) -> Simplified:

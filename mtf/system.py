@@ -193,10 +193,12 @@ class System:
     def position(self, t):
         return self.motion.position(t)
 
-    def psf(self, shape=None) -> np.ndarray:
-        from .grid import psf
+    def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
+        from .kernel import psf
 
-        return psf(self, shape)
+        return psf(self, shape, kind=kind)
 
     def __repr__(self) -> str:
         return f"System({self.motion!r}, optics={self.optics!r}, detector={self.detector!r})"

@@ -136,10 +136,12 @@ class Trajectory:
 
         return otf_grid(self, shape, tol=tol)
 
-    def psf(self, shape: tuple[int, int] | None = None) -> np.ndarray:
-        from .grid import psf
+    def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
+        from .kernel import psf
 
-        return psf(self, shape)
+        return psf(self, shape, kind=kind)
 
     def __repr__(self) -> str:
         return f"Trajectory(n={self.t.size}, exposure={self.exposure:g} s)"

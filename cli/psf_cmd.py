@@ -42,23 +42,37 @@ def _shape(text: str | None) -> tuple[int, int] | None:
     metavar="HxW",
     help="Kernel size (default: the smallest odd box that covers the path).",
 )
+@click.option(
+    "--kind",
+    type=click.Choice(["pixel", "band-limited"]),
+    default="pixel",
+    show_default=True,
+    help="pixel: the path integrated over the pixel (non-negative, compact); "
+    "band-limited: the periodic kernel of an FFT grid of --shape.",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
-def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> None:
+def psf(scene_source, output: Path, shape_text: str | None, kind: str, overwrite: bool) -> None:
     """Export the motion blur kernel of a scene for other tools.
 
     The kernel is normalised (sums to 1) and centred: element [H//2, W//2] is
-    displacement 0; rows are y, columns x. It is the exact pixel-grid kernel
-    whose DFT equals the model's OTF (mtf.Motion.psf), so it may have tiny
-    negative lobes. TIFF/EXR store float32, NPY float64; the scene is recorded
-    in the TIFF/EXR provenance.
+    displacement 0; rows are y, columns x. By default (--kind pixel) it is the
+    path integrated over the pixel footprint (shift-and-add with bilinear
+    interpolation): non-negative, compact, its centroid the mean displacement,
+    what deconvolution tools such as scikit-image's expect. --kind band-limited
+    gives the kernel whose DFT on a --shape grid is the model's OTF (what an
+    FFT filter applies; it has negative lobes and long tails). TIFF/EXR store
+    float32, NPY float64; the scene is recorded in the TIFF/EXR provenance.
 
     \b
     Examples:
       dynmtf psf                                   # the paper's scene -> psf.tif
       dynmtf psf --scene scene.toml -o kernel.npy
       dynmtf psf --velocity 12 --vibration 8,1 --shape 65x65 -o k.tif
+      dynmtf psf --velocity 12 --kind band-limited --shape 256x256 -o bl.npy
     """
     shape = _shape(shape_text)
+    if kind == "band-limited" and shape is None:
+        raise click.UsageError("--kind band-limited needs --shape (the FFT grid of the kernel)")
     ext = output.suffix.lower()
     if ext not in (".tif", ".tiff", ".npy", ".exr"):
         raise click.BadParameter(
@@ -71,11 +85,9 @@ def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> 
     scene = scene_source.for_frame(None)
     model = scene.model
     try:
-        kernel = np.asarray(model.psf(shape), dtype=np.float64)
-    except (AttributeError, TypeError):
-        from mtf.grid import psf as grid_psf
-
-        kernel = grid_psf(model, shape)
+        kernel = np.asarray(model.psf(shape, kind=kind), dtype=np.float64)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
     if ext == ".npy":
 
         def write(tmp: Path) -> None:
@@ -92,6 +104,7 @@ def psf(scene_source, output: Path, shape_text: str | None, overwrite: bool) -> 
             dtype=np.float32,
             provenance={
                 "tool": "dynmtf psf",
+                "kind": kind,
                 "scene": scene.provenance(),
                 "centre_row_col": [kernel.shape[0] // 2, kernel.shape[1] // 2],
             },

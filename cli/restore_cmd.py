@@ -206,11 +206,18 @@ def restore(
         options["iterations"] = iterations
     if boundary is not None:
         options["boundary"] = boundary
-    for k in ("return_info", "callback"):
+    for k in ("return_info", "callback", "unknown_phase"):
         if k in options:
+            why = ' (a scene sets it: phase_deg = "random")' if k == "unknown_phase" else ""
             raise click.BadParameter(
-                f"{k} cannot be set from the command line", param_hint="--option"
+                f"{k} cannot be set from the command line{why}", param_hint="--option"
             )
+    from restore.options import validate
+
+    try:  # names and ranges, once, before any file is touched
+        validate(method, options)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), param_hint="--option") from None
 
     scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
     try:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from . import quality, scenes
 from ._common import otf_for
 from .lucy import estimate_noise, richardson_lucy
+from .options import validate
 from .simulate import Simulated, simulate
 from .wiener import wiener
 
@@ -41,8 +42,9 @@ def deconvolve(image, model, method: str = "wiener", **options):
     method : {"wiener", "rl"}
         :func:`restore.wiener.wiener` or :func:`restore.lucy.richardson_lucy`.
     **options
-        Passed to the method (e.g. ``reg``, ``boundary``, ``iterations``, ``tv``,
-        ``return_info``).
+        The method's options (:class:`restore.options.WienerOptions`,
+        :class:`restore.options.RLOptions`; checked by :func:`restore.options.validate`,
+        which names the valid ones), and ``return_info``.
 
     Returns
     -------
@@ -50,4 +52,6 @@ def deconvolve(image, model, method: str = "wiener", **options):
     """
     if method not in _METHODS:
         raise ValueError(f"method must be 'wiener' or 'rl', got {method!r}")
+    api_only = {"return_info", "callback"} if method == "rl" else {"return_info"}
+    validate(method, {k: v for k, v in options.items() if k not in api_only})
     return _METHODS[method](image, model, **options)

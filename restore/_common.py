@@ -14,6 +14,7 @@ Conventions
 from __future__ import annotations
 
 import math
+import os
 import threading
 import weakref
 from typing import NamedTuple
@@ -368,10 +369,11 @@ def power_of(tr: Transfer) -> np.ndarray:
 _CHECKED: dict[int, tuple[weakref.ref, dict]] = {}
 
 
-def _mark_checked(arr: np.ndarray) -> np.ndarray:
+def _mark_checked(arr: np.ndarray, work: tuple[int, int]) -> np.ndarray:
     arr.flags.writeable = False
     key = id(arr)
-    _CHECKED[key] = (weakref.ref(arr, lambda _r, key=key: _CHECKED.pop(key, None)), {})
+    entry = {"work_shape": tuple(work)}
+    _CHECKED[key] = (weakref.ref(arr, lambda _r, key=key: _CHECKED.pop(key, None)), entry)
     return arr
 
 
@@ -425,15 +427,31 @@ def _check_otf_values(arr: np.ndarray, name: str) -> None:
         )
 
 
-def model_transfer(
-    model, work: tuple[int, int], *, unknown_phase: bool = False, tol: float = 1e-6
-) -> Transfer:
-    """OTF of ``model`` on the rfft2 grid of the working shape ``work``, as complex64/float32.
+KERNELS = ("band-limited", "pixel")
 
-    ``unknown_phase=True`` uses ``model.expected_otf`` and ``model.otf_second_moment``
-    (vibrations of unknown phase: the Wiener filter for the phase-averaged blur).
+
+def model_transfer(
+    model,
+    work: tuple[int, int],
+    *,
+    unknown_phase: bool = False,
+    tol: float = 1e-6,
+    kernel: str = "band-limited",
+) -> Transfer:
+    """Transfer function of ``model`` on the rfft2 grid of the working shape ``work``
+    (complex64 / float32).
+
+    ``kernel="band-limited"`` (Wiener): the model's exact OTF, ``model.otf_grid``;
+    ``unknown_phase=True`` then uses ``model.expected_otf`` and
+    ``model.otf_second_moment`` (vibrations of unknown phase: the Wiener filter for the
+    phase-averaged blur). ``kernel="pixel"`` (Richardson–Lucy): the DFT of the model's
+    non-negative pixel kernel (:func:`mtf.kernel.pixel_kernel`, phase-averaged with
+    ``unknown_phase``), so that ``H x >= 0`` for every ``x >= 0``.
     """
     hp, wp = work
+    check_choice("kernel", kernel, KERNELS)
+    if kernel == "pixel":
+        return pixel_transfer(model, work, unknown_phase=unknown_phase)
     if unknown_phase:
         if not (hasattr(model, "expected_otf") and hasattr(model, "otf_second_moment")):
             raise ValueError(
@@ -449,15 +467,86 @@ def model_transfer(
         if not np.all(np.isfinite(power)):
             raise ValueError("model: E|H|^2 has non-finite values")
         power = np.maximum(power, np.abs(mean) ** 2)
-        return Transfer(mean.astype(np.complex64), power.astype(np.float32), (hp, wp))
+        mean = hermitian(mean.astype(np.complex64), wp)
+        return Transfer(mean, hermitian(power.astype(np.float32), wp), (hp, wp))
     mean = np.asarray(model.otf_grid((hp, wp), tol=tol))
     if mean.shape != (hp, wp // 2 + 1):
         raise ValueError(
             f"model.otf_grid({(hp, wp)}) returned shape {mean.shape}, expected {(hp, wp // 2 + 1)}"
         )
-    mean = mean.astype(np.complex64, copy=False)
+    mean = hermitian(mean.astype(np.complex64), wp)
     _check_otf_values(mean, "model")
     return Transfer(mean, None, (hp, wp))
+
+
+def hermitian(h: np.ndarray, wp: int) -> np.ndarray:
+    """``h`` (an rfft2 half grid of width ``wp``) made the DFT of a real kernel, in place.
+
+    Samples of an OTF at the DFT frequencies are not quite that: in the column ``fx = 0``
+    and, for an even ``wp``, the Nyquist column ``fx = 1/2`` (which stands for both
+    ``+1/2`` and ``-1/2``), a real kernel's DFT satisfies ``H[-q] = conj(H[q])``, but a
+    sub-pixel displacement's phase does not. Used as they are, the blur and its adjoint
+    (``conj(H)``) would not be the transposes of one real operator, and the masked solver
+    would converge to a different solution (2 % of the range on a 20 x 22 frame, tested).
+    Each of those columns is replaced by its Hermitian part, ``(H[q] + conj(H[-q])) / 2``:
+    exactly what ``irfft2`` keeps of it.
+    """
+    cols = [0] + ([wp // 2] if wp % 2 == 0 and h.shape[1] > 1 else [])
+    for c in cols:
+        col = h[:, c]
+        flip = np.conj(np.roll(col[::-1], 1))  # conj(H[-q])
+        h[:, c] = 0.5 * (col + flip)
+    return h
+
+
+def pixel_transfer(model, work: tuple[int, int], *, unknown_phase: bool = False) -> Transfer:
+    """The DFT, on the rfft2 grid of ``work``, of the model's pixel kernel wrapped round the
+    periodic working domain (:func:`mtf.kernel.wrapped`): non-negative in space by
+    construction. A kernel along the rows only gives bit-identical rows (the row fast path
+    of :func:`row_otf`)."""
+    from mtf.kernel import pixel_kernel, wrapped
+
+    try:
+        k = pixel_kernel(model, unknown_phase=unknown_phase)
+    except AttributeError:
+        raise ValueError(
+            f"model must be an mtf.Motion, mtf.Trajectory or mtf.System (a path to integrate "
+            f"over the pixel), got {type(model).__name__}"
+        ) from None
+    hp, wp = work
+    if k.weights.shape[0] == 1 and k.origin[0] == 0:
+        row = sfft.rfft(wrapped(k, (1, wp))[0]).astype(np.complex64)
+        mean = np.empty((hp, wp // 2 + 1), np.complex64)
+        mean[:] = row
+    else:
+        mean = rfft2(wrapped(k, work).astype(np.float32)).astype(np.complex64, copy=False)
+    return Transfer(mean, None, (hp, wp))
+
+
+def check_nonnegative_kernel(tr: Transfer, name: str = "otf") -> None:
+    """Raise unless the kernel of ``tr.mean`` is non-negative (to float32 rounding): the
+    condition of Richardson–Lucy's multiplicative update. One inverse transform, done once
+    for an OTF made by :func:`otf_for`."""
+
+    def neg(h):
+        k = irfft2(np.array(h, dtype=np.complex64), tr.shape)
+        return float(k.min()), float(k.max()), float(np.minimum(k, 0).sum())
+
+    lo, hi, mass = derived(tr.mean, ("kernel_range", tr.shape), neg)
+    if lo < -1e-4 * max(hi, 1e-30):
+        raise ValueError(
+            f"{name}: the kernel of this OTF has negative weights (min {lo:.3g} against a "
+            f"peak of {hi:.3g}, negative mass {mass:.3g}); Richardson-Lucy needs a "
+            "non-negative blur. Pass the model itself, or otf_for(model, shape, method='rl') "
+            "(the non-negative pixel kernel)"
+        )
+
+
+def _is_full_grid(h: np.ndarray) -> bool:
+    """Whether ``h`` is a full fft2 grid of a real kernel (``H[-q, -r] = conj H[q, r]``);
+    an rfft2 half grid is not, except by accident."""
+    flip = np.roll(np.roll(h[::-1, ::-1], 1, axis=0), 1, axis=1)
+    return bool(np.max(np.abs(h - np.conj(flip))) <= 1e-5 * max(float(np.max(np.abs(h))), 1e-30))
 
 
 def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
@@ -465,10 +554,13 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
 
     Accepted layouts: the full ``fft2`` grid ``(Hp, Wp)`` or the ``rfft2`` half
     grid ``(Hp, Wp//2+1)`` of a working domain with ``Hp >= H``, ``Wp >= W``.
-    For the half grid ``Wp`` is ambiguous (``2n-2`` or ``2n-1``): ``W`` itself
-    when it fits, else ``2n-2``. The extension ``(Hp - H, Wp - W)`` is the room
+    An array of ``n >= W`` columns is read as a full grid when it has a full grid's
+    Hermitian symmetry. For the half grid ``Wp`` is ambiguous (``2n-2`` or ``2n-1``): the
+    recorded domain for an array made by :func:`otf_for`, else ``W`` itself when it fits,
+    else ``2n-2``. The extension ``(Hp - H, Wp - W)`` is the room
     for the boundary treatment (none: periodic). A complex64 C-contiguous half
-    grid (what :func:`otf_for` returns) is used as is, without a copy.
+    grid made by :func:`otf_for` is used as is, without a copy; any other array is
+    copied and made the DFT of a real kernel (:func:`hermitian`).
     """
     if isinstance(otf, tuple):
         if len(otf) != 2:
@@ -486,7 +578,12 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
     hp, n = mean.shape
     if hp < h:
         raise ValueError(f"OTF has {hp} rows, fewer than the frame's {h}")
-    if n >= w:  # full fft2 grid
+    known = _checked_entry(mean)
+    if known is not None:  # made by otf_for: its working shape is recorded
+        wp = known["work_shape"][1]
+        if wp < w:
+            raise ValueError(f"OTF made for a domain {wp} columns wide, frame is {w} wide")
+    elif n >= w and _is_full_grid(mean):  # full fft2 grid
         wp = n
         mean = mean[:, : wp // 2 + 1]
         if power is not None:
@@ -502,7 +599,8 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
                 f"OTF of shape {mean.shape} is too narrow for a frame of width {w} "
                 f"(rfft2 half grid of width {n} means {cands[0]} or {cands[1]} columns)"
             )
-    mean = np.ascontiguousarray(mean, dtype=np.complex64)
+    if not _is_checked(mean):  # a copy, symmetrised (never the caller's array)
+        mean = hermitian(np.array(mean, dtype=np.complex64), wp)
     _check_otf_values(mean, "otf")
     if power is None:
         return Transfer(mean, None, (hp, wp))
@@ -511,7 +609,7 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
     if not np.all(np.isfinite(power)):
         raise ValueError("otf: E|H|^2 has non-finite values")
     mpow = mean.real * mean.real + mean.imag * mean.imag
-    power = np.maximum(power.real.astype(np.float32), mpow)
+    power = np.maximum(hermitian(power.real.astype(np.float32), wp), mpow)
     return Transfer(mean, power, (hp, wp))
 
 
@@ -522,8 +620,10 @@ def get_transfer(
     boundary: str,
     unknown_phase: bool = False,
     pad: int | tuple[int, int] | None = None,
+    kernel: str = "band-limited",
 ) -> Transfer:
-    """The transfer function on the working domain used by the solvers."""
+    """The transfer function on the working domain used by the solvers (see
+    :func:`model_transfer` for ``kernel``)."""
     if isinstance(model, np.ndarray | tuple | list):
         return array_transfer(model if not isinstance(model, list) else tuple(model), frame_shape)
     if not hasattr(model, "otf_grid"):
@@ -532,7 +632,7 @@ def get_transfer(
             f"got {type(model).__name__}"
         )
     work = work_shape_for(model, frame_shape, boundary=boundary, pad=pad)
-    return model_transfer(model, work, unknown_phase=unknown_phase)
+    return model_transfer(model, work, unknown_phase=unknown_phase, kernel=kernel)
 
 
 def pad_for(model, boundary: str, pad) -> tuple[int, int]:
@@ -558,40 +658,113 @@ def pad_for(model, boundary: str, pad) -> tuple[int, int]:
 
 
 def work_shape_for(model, frame_shape, *, boundary: str, pad=None) -> tuple[int, int]:
+    """The working shape for a frame: the frame plus the pad, at fast FFT lengths. The blur
+    is checked against the frame and the domain against the memory first."""
+    check_blur_fits(model, frame_shape)
     py, px = pad_for(model, boundary, pad)
     if boundary == "periodic" and pad is None:
-        return tuple(frame_shape)
-    return working_shape(frame_shape, (py, px))
+        work = tuple(frame_shape)
+    else:
+        work = working_shape(frame_shape, (py, px))
+    check_memory(work, frame_shape, pad=pad)
+    return work
+
+
+#: Bytes per working-domain pixel a solver holds at once (float32 frames, complex64 half
+#: spectra: about a dozen buffers), per channel in flight.
+BYTES_PER_WORK_PIXEL = 56
+
+
+def available_memory() -> int:
+    """Bytes of memory available to a new allocation (``MemAvailable``; 1 TiB if unknown)."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 1 << 40
+
+
+def check_memory(work: tuple[int, int], frame_shape: tuple[int, int], *, pad=None) -> None:
+    """Raise before allocating when the working domain cannot fit in the available memory."""
+    need = BYTES_PER_WORK_PIXEL * work[0] * work[1]
+    avail = available_memory()
+    if need > avail:
+        why = f" (pad={pad!r})" if pad is not None else " (the frame plus the blur's span)"
+        raise ValueError(
+            f"the working domain of {work[0]} x {work[1]} pixels{why} for a "
+            f"{frame_shape[0]} x {frame_shape[1]} frame needs about {need / 2**30:.1f} GiB, "
+            f"more than the {avail / 2**30:.1f} GiB available: restore in tiles or give a "
+            "smaller pad"
+        )
+
+
+def check_blur_fits(model, frame_shape: tuple[int, int]) -> None:
+    """Raise when the blur spans more pixels than the frame along an axis: nothing in the
+    frame then constrains the deconvolution along it (the result would be meaningless)."""
+    sy, sx = psf_span(model)
+    h, w = frame_shape
+    for span, size, axis in ((sx, w, "columns (x)"), (sy, h, "rows (y)")):
+        if span > size:
+            raise ValueError(
+                f"the blur spans {span:.4g} px along the {axis}, more than the frame's "
+                f"{size} px ({h} x {w} frame): it cannot be restored from this frame; check "
+                "the motion's units (pixels, pixels/s, seconds)"
+            )
+
+
+_KERNEL_OF = {"wiener": "band-limited", "rl": "pixel"}
 
 
 def otf_for(
-    model, image_shape, *, boundary: str = "reflect", unknown_phase: bool = False, pad=None
+    model,
+    image_shape,
+    *,
+    method: str = "wiener",
+    boundary: str = "reflect",
+    unknown_phase: bool = False,
+    pad=None,
 ) -> np.ndarray:
     """The OTF (complex64, rfft2 half grid) that :func:`restore.deconvolve` uses for a frame.
 
-    Precompute it once to restore many frames of the same shape and motion:
-    pass the result as ``model``. ``image_shape`` is ``(H, W)`` or ``(H, W, C)``.
-    With ``unknown_phase=True`` the result is the pair ``(E[H], E|H|^2)``.
+    Precompute it once to restore many frames of the same shape and motion: pass the result
+    as ``model``. ``image_shape`` is ``(H, W)`` or ``(H, W, C)``. ``method="wiener"``: the
+    model's exact (band-limited) OTF, with ``unknown_phase=True`` the pair
+    ``(E[H], E|H|^2)``; ``method="rl"``: the DFT of the non-negative pixel kernel
+    (:func:`mtf.kernel.pixel_kernel`), phase-averaged with ``unknown_phase``.
     """
+    check_choice("method", method, tuple(_KERNEL_OF))
     shape = tuple(int(s) for s in image_shape[:2])
-    t = get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
-    if unknown_phase:
-        return t.mean, t.power
+    kernel = _KERNEL_OF[method]
+    t = get_transfer(
+        model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad, kernel=kernel
+    )
+    mean = _mark_checked(t.mean if t.mean.flags.owndata else t.mean.copy(), t.shape)
+    if unknown_phase and kernel == "band-limited":
+        return mean, t.power
     # checked here: a solver given this (read-only) array back skips the check pass
-    return _mark_checked(t.mean if t.mean.flags.owndata else t.mean.copy())
+    return mean
 
 
 def finish(chans: list[np.ndarray], frame: Frame, *, finite: bool = False) -> np.ndarray:
     """Per-channel ``(H, W)`` float32 results -> the caller's layout, finite.
 
-    A single channel of a 2-D frame is returned as it is, without a copy: it may be a
-    (strided) view into the solver's working buffer, which it then owns. ``finite``: the
-    caller has checked every channel (no second pass).
+    The result is a compact array of its own: a channel that is a view into a solver's
+    working buffer is copied out, so the buffer is freed. ``finite``: the caller has checked
+    every channel (no second pass).
     """
     if frame.channels_last:
         out = np.stack(chans, axis=-1).astype(np.float32, copy=False)
     else:
         out = np.asarray(chans[0], dtype=np.float32)
+        base = out.base
+        if not out.flags.c_contiguous or (base is not None and base.nbytes > out.nbytes):
+            out = out.copy()
     if not finite and not all_finite(out):  # never hand back NaN/inf
         out = np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
     return out

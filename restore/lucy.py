@@ -62,7 +62,8 @@ import numpy as np
 from scipy import fft as sfft
 
 from . import _common as C
-from .boundary import BOUNDARIES, extend
+from .boundary import extend
+from .options import validate
 
 __all__ = ["estimate_noise", "richardson_lucy"]
 _EPS = 3.0  # smoothing of |grad x| in units of the noise sigma
@@ -513,14 +514,6 @@ def _norm(h, h_row, work, mask, rect):
     return C.irfft2(spec, work)
 
 
-_ACCELERATIONS = {
-    True: "biggs-andrews",
-    "biggs-andrews": "biggs-andrews",
-    "subspace": "subspace",
-    False: "none",
-    "none": "none",
-    None: "none",
-}
 _REFRESH = 10  # subspace: recompute u = H x exactly every this many iterations
 
 
@@ -701,6 +694,7 @@ def richardson_lucy(
     boundary: str = "masked",
     pad: int | tuple[int, int] | None = None,
     saturation: float | None = None,
+    unknown_phase: bool = False,
     callback=None,
     levels: tuple[float, float, float] | None = None,
     return_info: bool = False,
@@ -751,34 +745,40 @@ def richardson_lucy(
     -------
     ndarray float32 of the input's shape (and the info dict if asked).
     """
-    C.check_choice("boundary", boundary, BOUNDARIES)
-    C.check_choice("stop", stop, ("change", "discrepancy", "none"))
-    if isinstance(accelerate, np.bool_):
-        accelerate = bool(accelerate)
-    mode = (
-        _ACCELERATIONS.get(accelerate)
-        if accelerate is None or isinstance(accelerate, (bool, str))
-        else None
+    o = validate(
+        "rl",
+        {
+            "iterations": iterations,
+            "accelerate": accelerate,
+            "tv": tv,
+            "stop": stop,
+            "rtol": rtol,
+            "alpha_max": alpha_max,
+            "noise_sigma": noise_sigma,
+            "boundary": boundary,
+            "pad": pad,
+            "saturation": saturation,
+            "unknown_phase": unknown_phase,
+            "levels": levels,
+        },
     )
-    if mode is None:
-        raise ValueError(
-            "accelerate must be True / 'biggs-andrews', 'subspace' or False / 'none' / None, "
-            f"got {accelerate!r}"
-        )
+    mode = o.accelerate
     accelerate = mode == "biggs-andrews"
-    if int(iterations) != iterations or iterations < 1:
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
-    if not (0.0 <= alpha_max < 1.0):
-        raise ValueError(f"alpha_max must be in [0, 1), got {alpha_max!r}")
-    C.check_positive("rtol", rtol)
-    noise_sigma = C.check_positive("noise_sigma", noise_sigma, strict=False)
-    if isinstance(tv, str):
-        C.check_choice("tv", tv, ("auto",))
-    elif tv is not None:
-        C.check_positive("tv", tv, strict=False)
+    iterations, tv, noise_sigma, pad, levels = o.iterations, o.tv, o.noise_sigma, o.pad, o.levels
+    if callback is not None and not callable(callback):
+        raise ValueError(f"rl: callback must be callable or None, got {callback!r}")
     frame = C.as_frame(image, saturation=saturation)
     shape = frame.data.shape[1:]
-    tr = C.get_transfer(model, shape, boundary=boundary, pad=pad)
+    tr = C.get_transfer(
+        model, shape, boundary=boundary, pad=pad, unknown_phase=unknown_phase, kernel="pixel"
+    )
+    if tr.power is not None:
+        raise ValueError(
+            "Richardson-Lucy takes one OTF, not a pair (E[H], E|H|^2): pass the model with "
+            "unknown_phase=True, or otf_for(model, shape, method='rl', unknown_phase=True)"
+        )
+    if isinstance(model, np.ndarray | tuple | list):  # an explicit OTF: is its kernel >= 0?
+        C.check_nonnegative_kernel(tr)
     work = tr.shape
     h = tr.mean
     h_row = C.derived(h, "row", C.row_otf)  # blur along the rows only: 1-D transforms

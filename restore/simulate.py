@@ -38,47 +38,99 @@ class Simulated(NamedTuple):
 
 
 def path_kernel(model, oversample: int, samples: int | None = None):
-    """Time-integrated path of ``model`` on a grid ``oversample`` times finer than pixels.
+    """The blur of ``model`` on a grid ``oversample`` times finer than pixels.
+
+    The path ``model.position(t)`` at ``samples`` instants (midpoint rule) splatted
+    bilinearly; then, each convolved in on the fine grid, Gaussian jitter (isotropic, or
+    along its direction), the optics of a :class:`mtf.System` (Gaussian, or the Airy pattern
+    out to 99 % of its energy) and its detector aperture (a square of side
+    ``sqrt(fill_factor)`` pixels, on top of the pixel binning of :func:`simulate`).
 
     Returns
     -------
     kernel : (ky, kx) float64, sums to 1
     origin : (cy, cx) index of displacement 0 in ``kernel``
     """
-    te = float(model.exposure)
-    x0, x1, y0, y1 = model.extent()
+    motion = getattr(model, "motion", model)
+    te = float(motion.exposure)
+    x0, x1, y0, y1 = motion.extent()
     length = math.hypot(x1 - x0, y1 - y0)
     if samples is None:
         samples = int(min(max(4000, 40 * length * oversample), 400000))
     t = (np.arange(samples) + 0.5) / samples * te
-    t0 = float(getattr(model, "t", [0.0])[0]) if hasattr(model, "t") else 0.0
-    px, py = model.position(t + t0)
-    px = np.asarray(px, dtype=float) * oversample
-    py = np.asarray(py, dtype=float) * oversample
-    cx = math.ceil(max(0.0, -px.min())) + 1
-    cy = math.ceil(max(0.0, -py.min())) + 1
-    kx = cx + math.ceil(max(0.0, px.max())) + 2
-    ky = cy + math.ceil(max(0.0, py.max())) + 2
+    t0 = float(motion.t[0]) if hasattr(motion, "t") else 0.0
+    px, py = motion.position(t + t0)
+    k, (cy, cx) = _splat(np.asarray(px, float) * oversample, np.asarray(py, float) * oversample)
+    for part, (oy, ox) in _static_kernels(model, oversample):
+        k = signal.fftconvolve(k, part)
+        cy, cx = cy + oy, cx + ox
+    k = np.maximum(k, 0.0)
+    return k / k.sum(), (cy, cx)
+
+
+def _splat(gx: np.ndarray, gy: np.ndarray, weights=None):
+    """Points ``(gx, gy)`` (fine-grid units) splatted bilinearly; returns the array and the
+    index of displacement 0."""
+    w = np.ones_like(gx) if weights is None else weights
+    cx = math.ceil(max(0.0, -gx.min())) + 1
+    cy = math.ceil(max(0.0, -gy.min())) + 1
+    kx = cx + math.ceil(max(0.0, gx.max())) + 2
+    ky = cy + math.ceil(max(0.0, gy.max())) + 2
     k = np.zeros((ky, kx))
-    gx, gy = px + cx, py + cy
+    gx, gy = gx + cx, gy + cy
     ix, iy = np.floor(gx).astype(int), np.floor(gy).astype(int)
     fx, fy = gx - ix, gy - iy
     for dy, wy in ((0, 1 - fy), (1, fy)):
         for dx, wx in ((0, 1 - fx), (1, fx)):
-            np.add.at(k, (iy + dy, ix + dx), wy * wx)
-    jit = getattr(model, "jitter", None)
-    if jit is not None and jit.sigma > 0:
-        from scipy import ndimage
+            np.add.at(k, (iy + dy, ix + dx), w * wy * wx)
+    return k, (cy, cx)
 
+
+def _static_kernels(model, oversample: int):
+    """Fine-grid kernels of jitter, optics and detector, each ``(kernel, origin)``."""
+    from scipy import special
+
+    out = []
+    motion = getattr(model, "motion", model)
+    jit = getattr(motion, "jitter", None)
+    if jit is not None and jit.sigma > 0:
         s = jit.sigma * oversample
         if jit.angle is None:
-            k = ndimage.gaussian_filter(np.pad(k, int(4 * s) + 1), s)
-        else:  # anisotropic: rotate-free approximation by separable axes
-            sx, sy = abs(s * math.cos(jit.angle)), abs(s * math.sin(jit.angle))
-            k = ndimage.gaussian_filter(np.pad(k, int(4 * s) + 1), (sy, sx))
-        cy += int(4 * s) + 1
-        cx += int(4 * s) + 1
-    return k / k.sum(), (cy, cx)
+            out.append(_gaussian2d(s))
+        else:  # a Gaussian along the jitter's direction: a line of weights
+            u = np.linspace(-6 * s, 6 * s, max(64, int(24 * s)))
+            w = np.exp(-0.5 * (u / s) ** 2)
+            out.append(_splat(u * math.cos(jit.angle), u * math.sin(jit.angle), w))
+    optics = getattr(model, "optics", None)
+    if optics is not None and hasattr(optics, "sigma_px") and optics.sigma_px > 0:
+        out.append(_gaussian2d(optics.sigma_px * oversample))
+    elif optics is not None and hasattr(optics, "f_number"):
+        # Airy pattern of first zero r0 = 1.22 lambda N; its encircled energy
+        # 1 - J0^2 - J1^2 reaches 99 % near k r = 64
+        r0 = 1.22 * optics.wavelength_um * optics.f_number / optics.pixel_pitch_um * oversample
+        kk = 3.8317059702075125 / r0
+        rad = math.ceil(64.0 / kk)
+        g = np.arange(-rad, rad + 1)
+        r = np.hypot(g[:, None], g[None, :]) * kk
+        with np.errstate(invalid="ignore", divide="ignore"):
+            a = np.where(r > 1e-12, (2 * special.j1(r) / r) ** 2, 1.0)
+        a[r > 64.0] = 0.0
+        out.append((a, (rad, rad)))
+    det = getattr(model, "detector", None)
+    if det is not None:
+        half = 0.5 * math.sqrt(det.fill_factor) * oversample
+        n = math.ceil(half + 0.5)
+        i = np.arange(-n, n + 1)
+        # overlap of the fine cell [i - 1/2, i + 1/2] with the aperture [-half, half]
+        w1 = np.clip(np.minimum(i + 0.5, half) - np.maximum(i - 0.5, -half), 0.0, None)
+        out.append((np.outer(w1, w1), (n, n)))
+    return out
+
+
+def _gaussian2d(s: float):
+    r = math.ceil(5 * s) + 1
+    g = np.exp(-0.5 * (np.arange(-r, r + 1) / s) ** 2)
+    return np.outer(g, g), (r, r)
 
 
 def _bin(a: np.ndarray, n: int) -> np.ndarray:
@@ -105,8 +157,9 @@ def simulate(
         Scene radiance on the fine canvas: ``oversample`` samples per output
         pixel along each axis (e.g. a 512 x 512 image with ``oversample=2``
         gives a frame of about 256 x 256 minus the blur's extent).
-    model : mtf.Motion or mtf.Trajectory (``exposure``, ``position(t)``, ``extent()``)
-        Motion in *output* pixels.
+    model : mtf.Motion, mtf.Trajectory or mtf.System
+        Motion in *output* pixels; a System's optics and detector are applied too
+        (see :func:`path_kernel`).
     oversample : int >= 1
     photons : float or None
         Expected photo-electrons for a scene value of 1 (Poisson noise).

@@ -108,20 +108,14 @@ class TilePlan:
 
 
 def _psf_size(model) -> tuple[int, int]:
+    """The odd kernel box ``(ky, kx)`` covering the blur: the path, jitter and, for a
+    :class:`mtf.System`, the optics and detector (its ``extent()`` includes their radii)."""
     from mtf.grid import psf_shape
 
-    motion = model
-    if not hasattr(motion, "extent") and hasattr(motion, "motion"):
-        motion = motion.motion
     try:
-        ky, kx = psf_shape(motion)
+        return psf_shape(model)
     except (AttributeError, TypeError):
-        ky = kx = 2 * MIN_HALO + 1
-    optics = getattr(model, "optics", None)  # an mtf.system.System: optics blur beyond the path
-    sigma = getattr(optics, "sigma", None) if optics is not None else None
-    if isinstance(sigma, int | float):
-        ky, kx = ky + math.ceil(8 * sigma), kx + math.ceil(8 * sigma)
-    return ky, kx
+        return 2 * MIN_HALO + 1, 2 * MIN_HALO + 1
 
 
 def _prior64(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
@@ -193,6 +187,7 @@ def halo_for(
     options: Mapping[str, Any] | None = None,
     tol: float = 1e-4,
     max_halo: int = 2048,
+    frame_shape: tuple[int, int] | None = None,
 ) -> tuple[int, int]:
     """Halo ``(hy, hx)`` in pixels for restoring tiles of a frame blurred by ``model``.
 
@@ -206,15 +201,23 @@ def halo_for(
       :data:`HALO_FACTOR`) times the PSF's full size along each axis
       (:func:`mtf.grid.psf_shape`), and at least :data:`MIN_HALO`.
 
-    An explicit OTF array has no known extent: a quarter of its grid.
+    An explicit OTF array has no known extent: a quarter of its grid along each axis (an
+    rfft2 half grid of ``n`` columns, the layout :func:`restore.otf_for` returns, spans
+    ``2 (n - 1)`` columns; pass ``frame_shape`` to resolve it as the solvers do).
     """
     if factor is None:
         factor = HALO_FACTOR.get(method, 3.0)
     if not (factor > 0 and math.isfinite(factor)):
         raise ValueError(f"halo factor must be a positive number, got {factor!r}")
     if isinstance(model, np.ndarray | tuple | list):
-        arr = np.asarray(model[0] if isinstance(model, tuple | list) else model)
-        return max(MIN_HALO, arr.shape[0] // 4), max(MIN_HALO, arr.shape[0] // 4)
+        if frame_shape is not None:
+            from ._common import array_transfer
+
+            hp, wp = array_transfer(model, tuple(frame_shape[:2])).shape
+        else:
+            arr = np.asarray(model[0] if isinstance(model, tuple | list) else model)
+            hp, wp = arr.shape[0], 2 * (arr.shape[1] - 1)
+        return max(MIN_HALO, hp // 4), max(MIN_HALO, wp // 4)
     ky, kx = _psf_size(model)
     opts = dict(options or {})
     if method == "wiener" and opts.get("reg") is not None and hasattr(model, "otf_grid"):

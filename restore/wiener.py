@@ -40,12 +40,16 @@ from scipy import fft as sfft
 from scipy import optimize
 
 from . import _common as C
-from .boundary import BOUNDARIES, extend, smooth_at, smooth_factors
+from .boundary import extend, smooth_at, smooth_factors
+from .options import PRIORS, validate
 
 __all__ = ["PRIORS", "fit_prior", "prior_shape", "wiener"]
 
-PRIORS = ("spectrum", "laplacian")
 _N_FIT = 1 << 15  # frequencies used by the likelihood fit (a fixed random subset)
+#: The prior exponent's range in the fit: natural scenes have power spectra ~|f|^-beta
+#: with beta of 1.5-3.5; fits steeper than 3.5 appeared only on frames dominated by their
+#: border band (a 60 px blur on a 200 px frame), where they cost up to 2.5 dB.
+_BETA_MAX = 3.5
 
 
 def prior_factors(work: tuple[int, int], prior: str, beta: float):
@@ -101,10 +105,10 @@ def fit_prior(
 
     Parameters
     ----------
-    spectrum : (Hp, Wp//2+1) complex, rfft2 of the (extended) frame
-    power : (Hp, Wp//2+1) float, ``|H|^2`` or ``E|H|^2``; or the OTF itself (complex),
-        whose ``|H|^2`` is then taken at the sampled frequencies only
-    work : (Hp, Wp)
+    spectrum : (Hp, Wp//2+1) complex, rfft2 of the frame
+    power : (Hp, Wp//2+1) float ``|H|^2`` or ``E|H|^2``, or the OTF itself (complex), or a
+        function ``power(fx, fy)`` of frequency arrays: taken at the sampled frequencies only
+    work : (Hp, Wp), the shape whose rfft2 ``spectrum`` is
     prior, beta, noise_sigma : see :func:`wiener`; given values are held fixed.
     smooth : factors from :func:`restore.boundary.smooth_factors`, optional
         Subtracted from ``spectrum`` (the periodogram of the periodic component).
@@ -121,10 +125,13 @@ def fit_prior(
         qi, ri = np.divmod(idx, spectrum.shape[1])
         vals = vals - smooth_at(smooth, qi, ri)
     per = (np.abs(vals) ** 2) / npix
-    pw = power.ravel()[idx]
+    qi, ri = np.divmod(idx, spectrum.shape[1])
+    if callable(power):
+        pw = np.asarray(power(sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]))
+    else:
+        pw = power.ravel()[idx]
     pw = (np.abs(pw) ** 2 if np.iscomplexobj(pw) else pw).astype(np.float64)
     f0 = 1.0 / max(work)
-    qi, ri = np.divmod(idx, spectrum.shape[1])
     if prior == "laplacian":
         fy = sfft.fftfreq(work[0])[qi]
         fx = sfft.rfftfreq(work[1])[ri]
@@ -192,7 +199,7 @@ def fit_prior(
     bounds = [(math.log(a0) - 40, math.log(a0) + 40)]
     if free_b:
         th0.append(b0)
-        bounds.append((0.5, 5.0))
+        bounds.append((0.5, _BETA_MAX))
     if free_s:
         th0.append(math.log(s0))
         bounds.append((math.log(s0) - 30, math.log(s0) + 15))
@@ -221,7 +228,7 @@ def wiener(
     pad: int | tuple[int, int] | None = None,
     unknown_phase: bool = False,
     saturation: float | None = None,
-    iterations: int = 300,
+    iterations: int = 1000,
     rtol: float = 2e-5,
     return_info: bool = False,
 ):
@@ -254,22 +261,35 @@ def wiener(
     saturation : float, optional
         Pixels ``>=`` this are missing. Default: the integer dtype's maximum.
     iterations, rtol : int, float
-        With ``boundary="masked"`` or missing pixels: the cap on, and the relative
-        residual that stops, the preconditioned conjugate gradients that solve the
-        masked problem (see :func:`_masked_pcg`).
+        With ``boundary="masked"`` or missing pixels: the cap on the preconditioned
+        conjugate gradients that solve the masked problem, and their tolerance (the
+        relative residual, and 15 ``rtol`` on the last step's size relative to the estimate;
+        see :func:`_masked_pcg`).
     return_info : bool
-        Also return a dict (per channel lists of ``reg``, ``beta``, ``sigma``, the
-        working shape and the filter's white-noise gain).
+        Also return a dict (per channel lists of ``reg``, ``beta``, ``sigma``, the CG
+        ``iterations`` and whether they ``converged`` within the cap, the working shape and
+        the filter's white-noise gain).
 
     Returns
     -------
     ndarray float32 of the input's shape (and the info dict if asked).
     """
-    C.check_choice("prior", prior, PRIORS)
-    C.check_choice("boundary", boundary, BOUNDARIES)
-    reg = C.check_positive("reg", reg)
-    beta = C.check_positive("beta", beta)
-    noise_sigma = C.check_positive("noise_sigma", noise_sigma, strict=False)
+    o = validate(
+        "wiener",
+        {
+            "reg": reg,
+            "prior": prior,
+            "beta": beta,
+            "noise_sigma": noise_sigma,
+            "boundary": boundary,
+            "pad": pad,
+            "unknown_phase": unknown_phase,
+            "saturation": saturation,
+            "iterations": iterations,
+            "rtol": rtol,
+        },
+    )
+    reg, beta, noise_sigma, pad = o.reg, o.beta, o.noise_sigma, o.pad
     frame = C.as_frame(image, saturation=saturation)
     shape = frame.data.shape[1:]
     tr = C.get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
@@ -281,6 +301,7 @@ def wiener(
         "work_shape": work,
         "noise_gain": [],
         "iterations": [],
+        "converged": [],
     }
     chans = []
     for c in range(frame.data.shape[0]):
@@ -297,14 +318,17 @@ def wiener(
         spec = C.rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
+            # fitted on the frame itself: the mirrored extension is blurred by the mirrored
+            # PSF, a different blur for an oblique drift, and misled the fit
+            fr = np.ascontiguousarray(u[top : top + shape[0], left : left + shape[1]])
             fit = fit_prior(
-                spec,
-                tr.mean if tr.power is None else tr.power,
-                work,
+                C.rfft2(fr),
+                _frame_power(model, tr, shape, unknown_phase),
+                shape,
                 prior=prior,
                 beta=beta,
                 noise_sigma=noise_sigma,
-                smooth=sf,
+                smooth=smooth_factors(fr),
             )
             r, b = fit["reg"], fit["beta"]
             info["sigma"].append(fit["sigma"])
@@ -317,8 +341,9 @@ def wiener(
         del spec
         q = prior_shape(work, prior, b) if masked or return_info else None
         if masked:
-            x_hat, n_it = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
+            x_hat, n_it, done = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
             info["iterations"].append(n_it)
+            info["converged"].append(done)
         if return_info:
             info["noise_gain"].append(_noise_gain(tr, q, r, work))
         est = C.irfft2(x_hat, work)
@@ -328,6 +353,37 @@ def wiener(
         info["beta"].append(float(b))
     result = C.finish(chans, frame)
     return (result, info) if return_info else result
+
+
+#: The conjugate gradients stop when the preconditioned residual is below ``rtol`` and the
+#: last step moved the estimate by less than ``_STEP_RTOL * rtol`` of its norm: on a plateau
+#: of a badly conditioned problem (a long oblique blur over much of a small frame) the
+#: residual alone fell below 2e-5 while the estimate was still 6 dB from the solution.
+_STEP_RTOL = 15.0
+
+
+def _frame_power(model, tr, shape, unknown_phase):
+    """``|H|^2`` (``E|H|^2`` for unknown phase) on the frequencies of the frame's own grid:
+    a function of ``(fx, fy)`` for a model (evaluated at the sampled frequencies only), an
+    array on the frame's rfft2 grid for an explicit OTF (its kernel folded onto the frame's
+    period)."""
+    if isinstance(model, np.ndarray | tuple | list):
+        k = C.irfft2(np.array(tr.mean, np.complex64), tr.shape)
+        folded = np.zeros(shape, np.float64)
+        ys = np.arange(tr.shape[0]) % shape[0]
+        xs = np.arange(tr.shape[1]) % shape[1]
+        np.add.at(folded, (ys[:, None], xs[None, :]), k)
+        h = sfft.rfft2(folded)
+        p = h.real * h.real + h.imag * h.imag
+        if tr.power is not None:  # plus the phase variance at the nearest working frequency
+            var = tr.power - (tr.mean.real**2 + tr.mean.imag**2)
+            qi = np.round(sfft.fftfreq(shape[0]) * tr.shape[0]).astype(int) % tr.shape[0]
+            ri = np.round(sfft.rfftfreq(shape[1]) * tr.shape[1]).astype(int)
+            p = p + var[np.ix_(qi, ri)]
+        return p.astype(np.float32)
+    if unknown_phase:
+        return lambda fx, fy: model.otf_second_moment(fx, fy, tol=1e-6)
+    return lambda fx, fy: model.otf(fx, fy, tol=1e-6)
 
 
 def _one_shot(spec, tr, sf, qf, reg):
@@ -435,18 +491,27 @@ def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
 def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
-    """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``."""
+    """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``, ``<p, p>`` and
+    ``<x, x>`` (the last two for the size of the step relative to the estimate)."""
     m, n = x.shape
-    acc = np.zeros(m)
+    acc = np.zeros((m, 3))
     for i in numba.prange(m):
         s = 0.0
+        sp = 0.0
+        sx = 0.0
         for j in range(n):
-            x[i, j] += alpha * p[i, j]
+            xx = x[i, j] + alpha * p[i, j]
+            x[i, j] = xx
             rr = r[i, j] - alpha * ap[i, j]
             r[i, j] = rr
-            s += wts[j] * pinv[i, j] * (rr.real * rr.real + rr.imag * rr.imag)
-        acc[i] = s
-    return acc.sum()
+            w = wts[j]
+            s += w * pinv[i, j] * (rr.real * rr.real + rr.imag * rr.imag)
+            sp += w * (p[i, j].real * p[i, j].real + p[i, j].imag * p[i, j].imag)
+            sx += w * (xx.real * xx.real + xx.imag * xx.imag)
+        acc[i, 0] = s
+        acc[i, 1] = sp
+        acc[i, 2] = sx
+    return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum()
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -472,9 +537,10 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
     ``x_hat`` its result. For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase
     variance enters as the diagonal term ``P - |E[H]|^2``.
 
-    Stops when ``<r, M^-1 r> <= rtol^2 <b, M^-1 b>`` (preconditioned residual).
-    ``x_hat`` is updated in place. Returns the spectrum of the solution and the
-    number of iterations.
+    Stops when ``<r, M^-1 r> <= rtol^2 <b, M^-1 b>`` (preconditioned residual) and the
+    last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`), or at the cap.
+    ``x_hat`` is updated in place. Returns the spectrum of the solution, the number of
+    iterations and whether the tolerance was met.
     """
     h = tr.mean
     hc = np.conj(h)
@@ -512,15 +578,22 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
     t = np.empty_like(r)  # H p: the irfft2 input, reused (overwritten by the transform)
     _k_direction(p, r, pinv, np.float32(0.0), h, t)  # p = pinv r, t = H p
     it = 0
-    while it < iterations and rz > (rtol**2) * rz0:
+    step = math.inf  # the last step's size relative to the estimate
+    xtol = _STEP_RTOL * rtol
+    while it < iterations and (rz > (rtol**2) * rz0 or step > xtol):
         ap, pap = operator(t, p)
         alpha = rz / max(pap, 1e-300)
-        rz_new = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
+        rz_new, pp, xx = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
+        step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
+        if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
+            rz = rz_new if math.isfinite(rz_new) else rz
+            it += 1
+            break
         del ap
         _k_direction(p, r, pinv, np.float32(rz_new / rz), h, t)
         rz = rz_new
         it += 1
-    return x_hat, it
+    return x_hat, it, rz <= (rtol**2) * rz0 and step <= xtol
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)

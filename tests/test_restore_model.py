@@ -146,7 +146,8 @@ def _poisson_objective(g, otf, x):
 def test_rl_subspace_descends_the_likelihood():
     """Each plane step lowers the Poisson objective, and more than an RL step does."""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    otf = model.otf_grid((128, 128)).astype(np.complex128)
+    # RL's own (non-negative, pixel) kernel on the periodic 128 x 128 frame
+    otf = otf_for(model, (128, 128), method="rl", boundary="periodic").astype(np.complex128)
     rng = np.random.default_rng(5)
     src = 0.2 + ndimage.gaussian_filter(rng.uniform(0, 1, (128, 128)), 2.0)
     blurred = np.fft.irfft2(np.fft.rfft2(src) * otf, s=src.shape)

@@ -31,9 +31,13 @@ def frame():
 
 @pytest.mark.parametrize("method", METHODS)
 def test_exact_otf_zeros_never_divide(method):
-    # 128-wide periodic frame, drift of 16 px: sinc zeros exactly at fx = 8k/128
-    otf = DRIFT.otf_grid((128, 128))
-    assert np.min(np.abs(otf[0, 1:])) < 1e-12
+    # 128-wide periodic frame, drift of 16 px: zeros exactly at fx = 8k/128, in the exact OTF
+    # and in RL's pixel kernel alike (sum_k sinc(16 (f + k)) sinc^2(f + k) = 0 there)
+    if method == "wiener":
+        otf = DRIFT.otf_grid((128, 128))
+    else:
+        otf = otf_for(DRIFT, (128, 128), method="rl", boundary="periodic")
+    assert np.min(np.abs(otf[0, 1:])) < 1e-6
     rng = np.random.default_rng(0)
     src = rng.uniform(0.2, 0.8, (128, 128))
     img = sfft.irfft2(sfft.rfft2(src) * otf, s=(128, 128))
@@ -76,9 +80,18 @@ def test_nan_and_saturated_pixels_are_missing_data(frame, method):
 @pytest.mark.parametrize("shape", [(64, 1), (1, 64), (1, 1)])
 @pytest.mark.parametrize("method", METHODS)
 def test_one_pixel_wide_frames(shape, method):
+    """A one-row frame is restored along its row; a blur (28 px along x) wider than the frame
+    is a clear error, not a meaningless result."""
     rng = np.random.default_rng(1)
+    if shape[1] == 1:
+        with pytest.raises(ValueError, match=r"blur spans 28 px along the columns.*frame's 1 px"):
+            _deconvolve(rng.uniform(0.3, 0.6, shape), PAPER, method=method)
+        return
     x = _deconvolve(rng.uniform(0.3, 0.6, shape), PAPER, method=method)
     assert x.shape == shape and np.all(np.isfinite(x))
+    along_y = mtf.Motion(1.0, mtf.Linear(5.0, math.pi / 2))  # a 1-row frame, blur across it
+    with pytest.raises(ValueError, match="rows"):
+        _deconvolve(rng.uniform(0.3, 0.6, shape), along_y, method=method)
 
 
 @pytest.mark.parametrize("method", METHODS)

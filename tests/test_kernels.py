@@ -1,0 +1,482 @@
+"""The compiled kernels against the plain-numpy references of ``tests/plain.py``.
+
+Small frames (tens of pixels), with missing pixels and with channels; every reference is
+float64 numpy written from the formula, so a disagreement is a bug in the kernel (or in
+the formula as documented). Tolerances are a few times the float32 rounding measured on
+these frames.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import mtf
+from mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
+from mtf.system import Detector, DiffractionOptics, GaussianOptics, System
+from restore import _common, otf_for, richardson_lucy, wiener
+from restore import lucy as L
+from restore.boundary import extend
+from tests import plain
+
+SMALL = mtf.Motion(1.0, mtf.Linear(5.0, 0.6), [mtf.Vibration(1.2, 3.0, 0.3, 2.2)])
+ROW = mtf.Motion(1.0, mtf.Linear(6.0), [mtf.Vibration(1.5, 2.0)])
+
+
+def _frame(shape=(24, 28), seed=0, channels=None):
+    rng = np.random.default_rng(seed)
+    base = rng.uniform(0.2, 0.9, shape)
+    if channels:
+        return np.stack([base * (1 + 0.3 * c) for c in range(channels)], axis=-1)
+    return base
+
+
+def _holes(shape):
+    valid = np.ones(shape, bool)
+    valid[5:9, 6:11] = False
+    valid[-3:, 2] = False
+    return valid
+
+
+# ------------------------------------------------------------------ domains
+@pytest.mark.parametrize("shape", [(24, 28), (17, 9), (5, 40)])
+def test_mirror_extension_and_mask_are_np_pad(shape):
+    data = _frame(shape).astype(np.float32)
+    work = (shape[0] + 11, shape[1] + 14)
+    u, mask, (top, left) = extend(data, np.ones(shape, bool), work, "masked")
+    ref, (t0, l0) = plain.mirror_extend(data, work)
+    assert (top, left) == (t0, l0)
+    assert np.array_equal(u, ref.astype(np.float32))
+    valid = _holes(shape) if min(shape) > 10 else np.ones(shape, bool)
+    _, mask, _ = extend(data, valid, work, "masked")
+    assert np.array_equal(mask, plain.frame_mask(valid, work, top, left))
+
+
+# ------------------------------------------------------------------ Wiener
+@pytest.mark.parametrize("channels", [None, 2])
+def test_one_shot_wiener_is_the_formula(channels):
+    g = _frame(channels=channels)
+    shape = g.shape[:2]
+    otf = otf_for(SMALL, shape, boundary="reflect")
+    work = _common.array_transfer(otf, shape).shape
+    reg, beta = 3e-3, 2.4
+    x = wiener(g, otf, reg=reg, beta=beta, boundary="reflect")
+    q = plain.spectrum_prior(work, beta)
+    chans = [g] if channels is None else [g[..., c] for c in range(channels)]
+    for c, ch in enumerate(chans):
+        u, (top, left) = plain.mirror_extend(ch.astype(np.float32), work)
+        ref = plain.wiener_one_shot(u, otf.astype(complex), reg, q)[
+            top : top + shape[0], left : left + shape[1]
+        ]
+        got = x if channels is None else x[..., c]
+        assert np.max(np.abs(got - ref)) < 1e-6 * np.ptp(ref)  # measured 1.6e-7 (float32)
+
+
+@pytest.mark.parametrize("holes", [False, True])
+def test_masked_wiener_is_the_dense_least_squares_solution(holes):
+    g = _frame((20, 22), seed=3)
+    valid = _holes(g.shape) if holes else np.ones(g.shape, bool)
+    img = np.where(valid, g, np.nan)
+    otf = otf_for(SMALL, g.shape, boundary="masked")
+    work = _common.array_transfer(otf, g.shape).shape
+    reg, beta = 1e-3, 2.0
+    x = wiener(img, otf, reg=reg, beta=beta, rtol=1e-7, iterations=5000)
+    u, (top, left) = plain.mirror_extend(np.where(valid, g, 0.0), work)
+    mask = plain.frame_mask(valid, work, top, left)
+    ref = plain.masked_wiener_dense(
+        u, mask, otf.astype(complex), reg, plain.spectrum_prior(work, beta)
+    )
+    ref = ref[top : top + g.shape[0], left : left + g.shape[1]]
+    err = np.max(np.abs(x - ref)[valid])
+    assert err < 1e-3 * np.ptp(ref), err  # measured 2.4e-4: float32 CG, ill-conditioned
+
+
+def test_masked_wiener_unknown_phase_is_the_dense_solution():
+    g = _frame((18, 20), seed=4)
+    model = mtf.Motion(1.0, mtf.Linear(3.0, 0.4), [mtf.Vibration(1.5, 0.7, 0.0, 1.9)])
+    mean, power = otf_for(model, g.shape, boundary="masked", unknown_phase=True)
+    work = _common.array_transfer((mean, power), g.shape).shape
+    reg, beta = 2e-3, 2.0
+    x = wiener(g, (mean, power), reg=reg, beta=beta, rtol=1e-7, iterations=5000)
+    u, (top, left) = plain.mirror_extend(g, work)
+    mask = plain.frame_mask(np.ones(g.shape, bool), work, top, left)
+    ref = plain.masked_wiener_dense(
+        u,
+        mask,
+        mean.astype(complex),
+        reg,
+        plain.spectrum_prior(work, beta),
+        power=power.astype(float),
+    )[top : top + g.shape[0], left : left + g.shape[1]]
+    assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured 1.2e-6
+
+
+# ------------------------------------------------------------------ Richardson–Lucy
+def _rl_reference(g, valid, model, boundary, lam, sigma, levels):
+    shape = g.shape
+    otf = otf_for(model, shape, method="rl", boundary=boundary)
+    work = _common.array_transfer(otf, shape).shape
+    u, _, (top, left) = extend(np.where(valid, g, 0).astype(np.float32), valid, work, boundary)
+    u = u.astype(np.float64)
+    if boundary == "masked":
+        mask = plain.frame_mask(valid, work, top, left)
+    else:
+        mask = np.ones(work, bool)
+        mask[top : top + shape[0], left : left + shape[1]] = valid
+    lo, hi, mean = levels
+    off = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo), 1e-30)
+    mean_g = mean + off
+    tiny = 1e-3 * mean_g
+    eps = max(3.0 * sigma, 1e-3 * mean_g, 1e-12)
+    k = plain.kernel_of(otf, work)
+    top_val = 2 * (hi + off) / np.sum(k * k)
+    x0 = np.maximum(u + off, tiny)
+    x1 = plain.rl_step(
+        x0,
+        np.where(mask, u + off, 0.0),
+        mask,
+        otf.astype(complex),
+        lam=lam,
+        eps=eps,
+        tiny=tiny,
+        top=top_val,
+    )
+    return otf, x1[top : top + shape[0], left : left + shape[1]] - off
+
+
+@pytest.mark.parametrize("boundary", ["masked", "reflect", "periodic"])
+@pytest.mark.parametrize("lam", [0.0, 0.05])
+@pytest.mark.parametrize("model", [SMALL, ROW], ids=["oblique", "rows"])
+def test_one_rl_and_rl_tv_step_is_the_formula(boundary, lam, model):
+    g = _frame((26, 30), seed=5)
+    valid = _holes(g.shape)
+    levels = (0.2, 0.9, 0.55)
+    sigma = 0.01
+    otf, ref = _rl_reference(g, valid, model, boundary, lam, sigma, levels)
+    x = richardson_lucy(
+        np.where(valid, g, np.nan),
+        otf,
+        boundary=boundary,
+        iterations=1,
+        accelerate=False,
+        stop="none",
+        tv=lam,
+        noise_sigma=sigma,
+        levels=levels,
+    )
+    assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured <= 2.6e-6
+
+
+def test_rl_channels_are_the_formula_each():
+    g = _frame((22, 24), seed=6, channels=2)
+    valid = np.ones(g.shape[:2], bool)
+    levels = (0.2, 1.2, 0.6)
+    x = richardson_lucy(
+        g,
+        otf_for(SMALL, g.shape, method="rl"),
+        iterations=1,
+        accelerate=False,
+        stop="none",
+        tv=0.02,
+        noise_sigma=0.01,
+        levels=levels,
+    )
+    for c in range(2):
+        _, ref = _rl_reference(g[..., c], valid, SMALL, "masked", 0.02, 0.01, levels)
+        assert np.max(np.abs(x[..., c] - ref)) < 1e-5 * np.ptp(ref)
+
+
+def test_rl_normaliser_is_the_adjoint_of_the_mask():
+    shape = (21, 25)
+    for model in (SMALL, ROW):
+        otf = otf_for(model, shape, method="rl")
+        work = _common.array_transfer(otf, shape).shape
+        h_row = _common.row_otf(otf)
+        assert (h_row is not None) == (model is ROW)
+        for valid in (np.ones(shape, bool), _holes(shape)):
+            _, mask, (top, left) = extend(np.ones(shape, np.float32), valid, work, "masked")
+            rect = (top, top + shape[0], left, left + shape[1]) if valid.all() else None
+            got = L._norm(otf, h_row, work, mask, rect)
+            ref = plain.circular(mask.astype(float), otf.astype(complex), conj=True)
+            assert np.max(np.abs(got - ref)) < 1e-6
+
+
+def test_plane_step_derivatives_are_the_objectives():
+    """``_k_plane``'s gradient and Hessian in (a, b) against central differences of the
+    Poisson + weighted-TV objective written out in numpy."""
+    rng = np.random.default_rng(7)
+    work = (20, 24)
+    otf = otf_for(SMALL, (12, 14), method="rl", boundary="periodic", pad=(4, 5))
+    assert _common.array_transfer(otf, (12, 14)).shape == work
+    x = rng.uniform(0.5, 1.0, work).astype(np.float32)
+    d = rng.normal(0, 0.05, work).astype(np.float32)
+    p = rng.normal(0, 0.05, work).astype(np.float32)
+    g = rng.uniform(0.5, 1.0, work).astype(np.float32)
+    mask = rng.uniform(size=work) > 0.2
+    norm = rng.uniform(0.5, 1.0, work).astype(np.float32)
+    seen = rng.uniform(size=work) > 0.1
+    lam, eps, tiny = 0.3, 0.05, 1e-3
+    cplx = otf.astype(complex)
+    u = plain.circular(x, cplx).astype(np.float32)
+    hd = plain.circular(d, cplx).astype(np.float32)
+    hp = plain.circular(p, cplx).astype(np.float32)
+    a0, b0 = 0.8, 0.3
+    out = L._k_plane(
+        u,
+        hd,
+        hp,
+        g,
+        mask,
+        x,
+        d,
+        p,
+        a0,
+        b0,
+        np.float32(lam),
+        np.float32(eps * eps),
+        np.float32(tiny),
+        norm,
+        seen,
+    )
+    weight = np.where(seen, norm, 0.0)
+
+    def phi(a, b):
+        y = x.astype(float) + a * d.astype(float) + b * p.astype(float)  # float64 steps
+        return plain.poisson_objective(
+            y, g.astype(float), mask, cplx, lam=lam, eps=eps, tiny=tiny, weight=weight
+        )
+
+    h = 1e-3
+    ga = (phi(a0 + h, b0) - phi(a0 - h, b0)) / (2 * h)
+    gb = (phi(a0, b0 + h) - phi(a0, b0 - h)) / (2 * h)
+    haa = (phi(a0 + h, b0) - 2 * phi(a0, b0) + phi(a0 - h, b0)) / h**2
+    hbb = (phi(a0, b0 + h) - 2 * phi(a0, b0) + phi(a0, b0 - h)) / h**2
+    hab = (
+        phi(a0 + h, b0 + h) - phi(a0 + h, b0 - h) - phi(a0 - h, b0 + h) + phi(a0 - h, b0 - h)
+    ) / (4 * h * h)
+    total = out[:5] + out[5:]
+    for got, ref in zip(total, (ga, gb, haa, hab, hbb), strict=True):
+        assert got == pytest.approx(ref, rel=2e-3, abs=2e-3)
+
+
+def test_small_rl_kernels_against_numpy():
+    rng = np.random.default_rng(8)
+    a = rng.uniform(-1, 2, (13, 17)).astype(np.float32)
+    lo, hi, sm = L._k_range(a)
+    assert (lo, hi) == (a.min(), a.max()) and sm == pytest.approx(a.astype(float).sum(), rel=1e-12)
+    b = a.copy()
+    assert L._k_unshift(b, np.float32(0.25)) and np.array_equal(b, a - np.float32(0.25))
+    b[3, 4] = np.inf
+    assert not L._k_unshift(b, np.float32(0.0))
+    prev = rng.uniform(0, 1, a.shape).astype(np.float32)
+    out = np.empty_like(a)
+    L._k_extrap(a, prev, np.float32(0.7), np.float32(0.1), out)
+    assert np.allclose(out, np.maximum(a + 0.7 * (a - prev), 0.1), atol=1e-6)
+    h = otf_for(SMALL, (16, 18), method="rl")
+    work = _common.array_transfer(h, (16, 18)).shape
+    k = plain.kernel_of(h, work)
+    assert L._kernel_power(h, work) == pytest.approx(np.sum(k * k), rel=1e-5)
+    y = rng.normal(size=h.shape).astype(np.complex64)
+    z = y.copy()
+    L._k_cmul(z, h, True)
+    assert np.allclose(z, y * np.conj(h), atol=1e-6)
+
+
+def test_noise_estimate_kernel_is_the_formula():
+    rng = np.random.default_rng(9)
+    f = rng.normal(0.5, 0.02, (65, 70))
+    ref = plain.haar_mad_sigma(f)
+    assert L.estimate_noise(f) == pytest.approx(ref, rel=1e-12)
+    assert L.estimate_noise(f.astype(np.float32)) == pytest.approx(ref, rel=1e-5)
+
+
+# ------------------------------------------------------------------ _common
+def test_validity_finiteness_and_row_kernels_against_numpy():
+    rng = np.random.default_rng(10)
+    a = rng.uniform(0, 300, (15, 19, 2))
+    a[2, 3, 0] = np.nan
+    a[4, 5, 1] = np.inf
+    a[6, 7, 0] = 255.0
+    fr = _common.as_frame(a, saturation=255.0)
+    ref = np.moveaxis(np.isfinite(a) & (a < 255.0), -1, 0)
+    assert np.array_equal(fr.valid, ref)
+    f32 = rng.uniform(size=(9, 11)).astype(np.float32)
+    assert _common.all_finite(f32)
+    f32[3, 3] = np.nan
+    assert not _common.all_finite(f32)
+    h = otf_for(SMALL, (16, 18))
+    top, finite = _common._otf_stats(h)
+    assert finite and top == pytest.approx(float(np.max(np.abs(h) ** 2)), rel=1e-6)
+    hr = otf_for(ROW, (16, 18), method="rl")
+    row = _common.row_otf(hr)
+    assert row is not None and np.array_equal(row, hr[0])
+    assert _common.row_otf(otf_for(SMALL, (16, 18), method="rl")) is None
+    x = rng.uniform(size=(_common.array_transfer(hr, (16, 18)).shape)).astype(np.float32)
+    assert np.allclose(_common.conv_rows(x, row), plain.circular(x, hr.astype(complex)), atol=1e-5)
+
+
+def test_kaiser_bessel_window_transform_is_the_formula():
+    from mtf.grid import _kb_window_ft
+
+    xi = np.linspace(-2, 2, 41)
+    b, delta, beta = 3.0, 2.5, 12.0
+    got = _kb_window_ft(xi, b, delta, beta)
+    arg = beta**2 - (2 * math.pi * delta * xi) ** 2
+    r = np.sqrt(np.abs(arg).astype(complex)).real
+    kb = np.where(arg >= 0, np.sinh(r) / np.where(r == 0, 1, r), np.sin(r) / np.where(r == 0, 1, r))
+    kb = np.where(r < 1e-8, 1.0, kb)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        box = np.where(xi == 0, 2 * b, np.sin(2 * math.pi * b * xi) / (math.pi * xi))
+    assert np.allclose(got, box * kb * beta / math.sinh(beta), rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------------------------ the pixel kernel
+def _path_samples(motion, n):
+    t = (np.arange(n) + 0.5) / n * motion.exposure
+    t0 = motion.t[0] if hasattr(motion, "t") else 0.0
+    return motion.position(t + t0)
+
+
+def _brute_kernel(model, n=400_000, static=None):
+    """Shift-and-add of the path at n instants (midpoint), each instant spread over the
+    static displacements ``static = (dx, dy, w)`` (a quadrature of their density)."""
+    motion = getattr(model, "motion", model)
+    x, y = _path_samples(motion, n)
+    w = None
+    if static is not None:
+        dx, dy, ws = static
+        x = (x[:, None] + dx[None, :]).ravel()
+        y = (y[:, None] + dy[None, :]).ravel()
+        w = np.tile(ws / n, n)
+    return Kernel(plain.shift_and_add((x, y), (90, 110), (45, 55), w), (45, 55), 0.0)
+
+
+def _gauss_nodes(sigma, m):
+    s = np.linspace(-5 * sigma, 5 * sigma, m)
+    w = np.exp(-0.5 * (s / sigma) ** 2)
+    return s, w / w.sum()
+
+
+def _iso(sigma, m=41):
+    s, w = _gauss_nodes(sigma, m)
+    return np.repeat(s, m), np.tile(s, m), np.outer(w, w).ravel()
+
+
+def _along(s, w, angle):
+    return s * math.cos(angle), s * math.sin(angle), w
+
+
+PATHS = {
+    "long oblique drift": (mtf.Motion(1.0, mtf.Linear(30.0, math.radians(30))), None, 1e-9),
+    "drift + vibration across": (
+        mtf.Motion(1.0, mtf.Linear(30.0, math.radians(30)), [mtf.Vibration(3.0, 37.0, 0.4, 2.1)]),
+        None,
+        3e-5,  # measured 8e-6: the vibration sampled to 1e-5 px
+    ),
+    "two vibrations": (
+        mtf.Motion(
+            1.0, None, [mtf.Vibration(6.0, 0.3, 1.0, 0.5), mtf.Vibration(2.0, 23.0, 0.2, 2.0)]
+        ),
+        None,
+        3e-5,
+    ),
+    "trajectory": (
+        mtf.Trajectory(
+            np.linspace(0, 1, 41), 3 * np.sin(np.linspace(0, 4, 41)), np.linspace(0, 5, 41) ** 1.2
+        ),
+        None,
+        1e-9,
+    ),
+}
+
+
+@pytest.mark.parametrize("name", list(PATHS))
+def test_pixel_kernel_is_shift_and_add(name):
+    model, _, tol = PATHS[name]
+    got = centred(pixel_kernel(model), (61, 81))
+    ref = centred(_brute_kernel(model, 1_000_000), (61, 81))
+    assert np.max(np.abs(got - ref)) <= tol * ref.max() + 1e-9
+
+
+STATIC = {
+    "isotropic jitter": (mtf.Motion(1.0, mtf.Linear(10.0, 0.3), [], mtf.Jitter(0.7)), _iso(0.7)),
+    "jitter along 52 degrees": (
+        mtf.Motion(1.0, mtf.Linear(10.0, 0.3), [], mtf.Jitter(0.7, 0.9)),
+        _along(*_gauss_nodes(0.7, 301), 0.9),
+    ),
+    "gaussian optics + detector": (
+        System(mtf.Motion(1.0, mtf.Linear(10.0, 0.3)), GaussianOptics(0.8), Detector(0.64)),
+        None,
+    ),
+    "diffraction optics": (
+        System(mtf.Motion(1.0, mtf.Linear(10.0, 0.3)), DiffractionOptics(2.0, 0.55, 1.1)),
+        "airy",
+    ),
+}
+
+
+def _airy_nodes(optics, step=1 / 16):
+    """The Airy pattern ``(2 J1(v)/v)^2``, ``v = pi r / (lambda N)`` (first zero at
+    ``1.22 lambda N``), on a grid of ``step`` pixels out to the kernel's documented
+    truncation radius, normalised."""
+    from scipy import special
+
+    r0 = 1.22 * optics.wavelength_um * optics.f_number / optics.pixel_pitch_um
+    g = np.arange(-3 * r0, 3 * r0 + step / 2, step)
+    xx, yy = np.meshgrid(g, g)
+    r = np.hypot(xx, yy)
+    v = 3.8317059702075125 * r / r0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = np.where(v > 1e-12, (2 * special.j1(v) / v) ** 2, 1.0)
+    a[r > 3 * r0] = 0.0
+    keep = a > 0
+    return xx[keep], yy[keep], a[keep] / a[keep].sum()
+
+
+@pytest.mark.parametrize("name", list(STATIC))
+def test_pixel_kernel_with_static_parts_is_shift_and_add(name):
+    model, static = STATIC[name]
+    if static == "airy":
+        static = _airy_nodes(model.optics)
+    if static is None:  # a Gaussian (0.8 px) convolved with the 0.8 px aperture square
+        s, w = _gauss_nodes(0.8, 31)
+        u = (np.arange(8) + 0.5) / 8 * 0.8 - 0.4
+        sx = (s[:, None] + u[None, :]).ravel()
+        wx = np.repeat(w, 8) / 8
+        static = (np.repeat(sx, sx.size), np.tile(sx, sx.size), np.outer(wx, wx).ravel())
+    got = centred(pixel_kernel(model), (61, 81))
+    ref = centred(_brute_kernel(model, 2000, static), (61, 81))
+    # measured 1.6e-4, 2.6e-4 and 6.7e-4 (the last limited by the reference's 8-point aperture)
+    assert np.max(np.abs(got - ref)) < (1.5e-3 if "detector" in name else 6e-4) * ref.max()
+
+
+def test_pixel_kernel_of_an_unknown_phase_averages_the_phase():
+    model = mtf.Motion(1.0, mtf.Linear(10.0, 0.3), [mtf.Vibration(4.0, 3.0, 0.0, 1.2)])
+    drift = mtf.Motion(1.0, mtf.Linear(10.0, 0.3))
+    x, y = _path_samples(drift, 3000)
+    ph = (np.arange(2000) + 0.5) / 2000 * 2 * math.pi
+    d = 4.0 * np.cos(ph)
+    ref = Kernel(
+        plain.shift_and_add(
+            ((x[:, None] + d * math.cos(1.2)).ravel(), (y[:, None] + d * math.sin(1.2)).ravel()),
+            (90, 110),
+            (45, 55),
+        ),
+        (45, 55),
+        0.0,
+    )
+    got = centred(pixel_kernel(model, unknown_phase=True), (61, 81))
+    assert np.max(np.abs(got - centred(ref, (61, 81)))) < 6e-4 * got.max()  # measured 2.3e-4
+
+
+def test_psf_band_limited_is_the_dirichlet_average():
+    model = mtf.Motion(1.0, mtf.Linear(9.0, math.radians(35)), [mtf.Vibration(2.0, 1.3, 0.2, 2.0)])
+    shape = (33, 41)
+    got = psf(model, shape, kind="band-limited")
+    ref = plain.dirichlet_kernel(_path_samples(model, 20000), shape)
+    assert np.max(np.abs(got - ref)) < 1e-7 * ref.max()  # measured 1.2e-8
+    assert np.array_equal(
+        got, band_limited_kernel(model, shape) / band_limited_kernel(model, shape).sum()
+    )

@@ -23,11 +23,11 @@ names; angles are given in degrees in files (``*_deg``) or radians
     sigma_px = 0.3                     # standard deviation, pixels (>= 0)
     angle_deg = 90.0                   # omit for isotropic jitter
 
-    [optics]                           # optional (needs mtf.system)
+    [optics]                           # optional
     type = "diffraction"               # f_number, wavelength_um, pixel_pitch_um
     # type = "gaussian"                # sigma_px
 
-    [detector]                         # optional (needs mtf.system)
+    [detector]                         # optional
     fill_factor = 1.0                  # in (0, 1]
 
     # instead of exposure_s / drift / vibrations, a measured path:
@@ -432,20 +432,12 @@ def _build(ctx: _Ctx, table: dict[str, Any], frame: str | None) -> Scene:
 def _build_system(ctx: _Ctx, table: dict[str, Any], motion: Any) -> Any:
     optics_t = table.get("optics") if _present(table, "optics") else None
     detector_t = table.get("detector") if _present(table, "detector") else None
-    # check completeness before importing, so that errors in the file come first
+    # check completeness first, so that errors in the file come first
     if optics_t is not None:
         kind = _require(ctx, "optics", optics_t, "type")
         for key in _OPTICS_KEYS[kind][1:]:
             _require(ctx, "optics", optics_t, key)
-    try:
-        from mtf import system
-    except ImportError as exc:
-        part = "optics" if optics_t is not None else "detector"
-        raise ctx.error(
-            part,
-            table[part],
-            f"optics/detector models need mtf.system, which cannot be imported here ({exc})",
-        ) from None
+    from mtf import system
     optics = None
     if optics_t is not None:
         if optics_t["type"] == "diffraction":

@@ -61,9 +61,10 @@ def simulate(
 ) -> None:
     """Blur SHARP by a scene's motion, as a camera would, and write OUTPUT.
 
-    The trajectory is integrated in time on the fine canvas, binned to pixels
-    and cropped to the valid part (no wrap-around), then Poisson + read noise
-    is added (restore.simulate): data that does not commit the inverse crime.
+    The trajectory is integrated in time on the fine canvas (with the scene's
+    jitter, optics and detector aperture), binned to pixels and cropped to the
+    valid part (no wrap-around), then Poisson + read noise is added
+    (restore.simulate): data that does not commit the inverse crime.
     Intensities are scaled so that the input's full scale (the integer type's
     maximum, or 1 for float files) receives PHOTONS electrons. The OUTPUT is
     smaller than SHARP/OVERSAMPLE by the blur's extent. Channels are blurred
@@ -90,9 +91,11 @@ def simulate(
     except FrameIOError as exc:
         raise click.UsageError(str(exc)) from None
     scene = scene_source.for_frame(str(sharp))
-    motion = scene.motion if hasattr(scene, "motion") else scene.model
-    if not hasattr(motion, "position"):
-        motion = getattr(motion, "motion", motion)
+    if scene.random_phase:
+        raise click.UsageError(
+            "a scene with random vibration phases describes many blurs: give the phases "
+            "(phase_deg) to simulate one"
+        )
     full = float(np.iinfo(frame.dtype).max) if np.issubdtype(frame.dtype, np.integer) else 1.0
     chans = (
         [frame.pixels]
@@ -104,7 +107,7 @@ def simulate(
         for c, ch in enumerate(chans):
             sim = restore.simulate(
                 ch / full,
-                motion,
+                scene.model,  # the motion, and a System's optics and detector
                 oversample=oversample,
                 photons=photons if photons > 0 else None,
                 read_noise=read_noise,

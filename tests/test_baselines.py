@@ -79,10 +79,13 @@ def test_average_relative_error_is_eq27():
 
 
 def test_table1_findings_hold():
-    # the paper: its method within 5% of the simulation, the former method far off
-    for rows in (paper.table1(), paper.table1(samples_per_period=12)):
+    # the paper: its method within 5% of the simulation, the former method far off. Ours:
+    # 1.8e-4 .. 5.4e-4 % with the default sampling, 0.39 % (2.34 % at te = 0.5 s) with the
+    # paper's 12 samples per period
+    for rows, limit in ((paper.table1(), 2e-3), (paper.table1(samples_per_period=12), 0.6)):
         for r in rows:
-            assert r["exact_error_pct"] < 5.0
+            lim = 3.5 if (limit == 0.6 and r["exposure_s"] == 0.5) else limit
+            assert r["exact_error_pct"] < lim, r
             assert r["former_error_pct"] > 10 * r["exact_error_pct"]
             if r["exposure_s"] >= 1.0:
                 assert r["former_error_pct"] > 100.0

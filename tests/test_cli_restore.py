@@ -15,6 +15,7 @@ import pytest
 import tifffile
 from click.testing import CliRunner
 
+import restore
 from cli.main import main
 from restore.io import probe, read_frame, write_frame
 from tests.cli_helpers import SCENE_ARGS, blurred
@@ -62,9 +63,12 @@ def test_uint16_tiff_comes_back_16bit_with_metadata(tmp_path):
     assert rec["mtf_nyquist_x_before"] < 1.0  # the motion is along x
     csv_text = (out / "report.csv").read_text().splitlines()
     assert csv_text[0].startswith("input,output,status") and len(csv_text) == 2
-    # restoration changed the frame (it is not a copy) and stayed close to it
-    g = read_frame(src).pixels
-    assert 0 < np.abs(f.pixels - g).mean() < 0.2 * g.mean()
+    # the output is the API's restoration of the same pixels, rounded to 16 bits
+    from tests.cli_helpers import motion
+
+    api = restore.deconvolve(read_frame(src).pixels, motion())
+    expect = np.clip(np.round(api), 0, 65535)
+    assert np.max(np.abs(f.pixels.astype(float) - expect)) <= 1.0
 
 
 def test_dng_is_read_through_rawpy(tmp_path):
@@ -77,8 +81,11 @@ def test_dng_is_read_through_rawpy(tmp_path):
     assert res.exit_code == 0, res.output
     f = read_frame(out / "shot_restored.tif")
     assert f.dtype == np.uint16 and f.shape == (64, 64, 3)
-    g = read_frame(src)  # the input as rawpy decodes it: restoration changed it, kept its scale
-    assert 0 < np.abs(f.pixels - g.pixels).mean() < 0.2 * g.pixels.mean()
+    from tests.cli_helpers import motion
+
+    g = read_frame(src)  # the input as rawpy decodes it: the output is its API restoration
+    expect = np.clip(np.round(restore.deconvolve(g.pixels, motion())), 0, 65535)
+    assert np.max(np.abs(f.pixels.astype(float) - expect)) <= 1.0
     rec = report(out)["files"][0]
     assert rec["status"] == "ok" and rec["shape"] == [64, 64, 3]
     assert f.provenance["input"].endswith("shot.dng")
@@ -176,6 +183,46 @@ def test_usage_errors_exit_2(tmp_path):
     assert res.exit_code == 2
 
 
+@pytest.mark.parametrize(
+    ("option", "method", "expect"),
+    [
+        ("iteratons=5", "rl", "did you mean 'iterations'"),
+        ("tv=0.1", "wiener", "'tv' is an option of 'rl'"),
+        ("iterations=100000000", "rl", "iterations must be <= 100000"),
+        ("boundary=zero", "wiener", "boundary must be one of"),
+        ("rtol=-1", "rl", "rtol must be > 0"),
+        ("unknown_phase=true", "wiener", "scene sets it"),
+    ],
+)
+def test_options_are_checked_once_before_any_file(tmp_path, option, method, expect):
+    """A misspelt or out-of-range --option is a usage error at once (exit 2), naming the
+    option and the valid ones: no file is read, nothing is written."""
+    src = tmp_path / "in"
+    src.mkdir()
+    for i in range(3):
+        write_frame(src / f"f{i}.tif", blurred(48, seed=i), dtype=np.uint16)
+    out = tmp_path / "out"
+    res = run(["restore", src, *SCENE_ARGS, "--method", method, "--option", option, "-o", out])
+    assert res.exit_code == 2, res.output
+    assert expect in res.output, res.output
+    if "no option" in res.output:
+        assert "its options: iterations" in res.output or "its options: reg" in res.output
+    assert not out.exists()
+
+
+def test_random_phase_scene_restores_with_rl(tmp_path):
+    """RL restores a scene of unknown vibration phase with the phase-averaged pixel kernel
+    (it used to fail every file with a TypeError)."""
+    src = tmp_path / "f.tif"
+    write_frame(src, blurred(64), dtype=np.uint16)
+    out = tmp_path / "out"
+    args = ["--exposure", "0.5", "--velocity", "8", "--vibration", "1.5,3,random"]
+    res = run(["restore", src, *args, "--method", "rl", "-o", out, "--no-preview"])
+    assert res.exit_code == 0, res.output
+    rec = report(out)["files"][0]
+    assert rec["status"] == "ok" and rec["parameters"]["iterations"][0] >= 1
+
+
 @pytest.mark.parametrize("cmd", ["restore", "psf", "simulate", "evaluate", "bench", "mtf"])
 def test_help_has_examples(cmd):
     res = CliRunner().invoke(main, [cmd, "--help"])
@@ -257,7 +304,7 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
     t = (np.arange(20000) + 0.5) / 20000 * 0.5
     mean_x = float(np.mean(motion().position(t)[0]))
     cx = float((k.sum(axis=0) * (np.arange(k.shape[1]) - k.shape[1] // 2)).sum())
-    assert abs(cx - mean_x) < 0.05, (cx, mean_x)
+    assert abs(cx - mean_x) < 1e-3, (cx, mean_x)  # the pixel kernel's centroid is exact
     res = run(["psf", *SCENE_ARGS, "-o", tmp_path / "k.tif", "--shape", "33x41"])
     assert res.exit_code == 0
     kt = read_frame(tmp_path / "k.tif")
@@ -265,7 +312,6 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
     assert run(["psf", *SCENE_ARGS, "-o", tmp_path / "k.tif"]).exit_code == 2  # no overwrite
 
     sharp = tmp_path / "sharp.tif"
-    import restore
 
     write_frame(sharp, restore.scenes.moon()[:300, :300] * 60000, dtype=np.uint16)
     res = run(
@@ -283,6 +329,16 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
     assert res.exit_code == 0, res.output
     b = read_frame(tmp_path / "b.tif")
     assert b.dtype == np.uint16 and b.shape == read_frame(tmp_path / "ref.tif").shape
+    # the scene's optics are simulated too (they used to be dropped): a Gaussian of 1.5 px
+    frames = []
+    for extra in ([], ["--optics-sigma", "1.5"]):
+        dst = tmp_path / f"clean{len(extra)}.tif"
+        res = run(["simulate", sharp, dst, *SCENE_ARGS, *extra, "--photons", "0"])
+        assert res.exit_code == 0, res.output
+        frames.append(read_frame(dst))
+    assert frames[1].provenance["scene"]["scene_table"]["optics"]["sigma_px"] == 1.5
+    lap = [float(np.abs(np.diff(f.pixels.astype(float), 2, axis=0)).mean()) for f in frames]
+    assert lap[1] < 0.6 * lap[0], lap  # the optics' blur is in the frame
     res = run(["restore", tmp_path / "b.tif", *SCENE_ARGS, "-o", tmp_path / "out"])
     assert res.exit_code == 0, res.output
     res = run(

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+import mtf
 import restore
 from cli.main import main
 from restore import tiles
@@ -38,6 +39,19 @@ def test_tiled_equals_whole_frame_in_the_interior():
     # a halo that is too small shows at the seams: the check can fail
     small, _ = tiles.restore_tiled(img, m, "wiener", per_channel=per, tile=64, halo=(2, 2))
     assert np.abs(small - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-3
+
+
+def test_halo_axes_and_system_extent():
+    """Two former bugs: the halo of an explicit OTF took both axes from its rows, and a
+    System's optics were read from a field that does not exist (optics.sigma)."""
+    from mtf.system import GaussianOptics, System
+
+    otf = restore.otf_for(mtf.Motion(1.0, mtf.Linear(8.0)), (64, 300))
+    hy, hx = tiles.halo_for(otf, "rl")
+    assert (hy, hx) == (max(tiles.MIN_HALO, otf.shape[0] // 4), 2 * (otf.shape[1] - 1) // 4)
+    m = mtf.Motion(1.0, mtf.Linear(8.0))
+    assert tiles._psf_size(System(m, GaussianOptics(3.0)))[0] >= 2 * 12 + 1  # 4 sigma each side
+    assert tiles._psf_size(System(m, GaussianOptics(3.0)))[1] > tiles._psf_size(m)[1] + 20
 
 
 def test_tiled_rl_matches_whole_frame_with_the_fitted_options():

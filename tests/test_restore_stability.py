@@ -53,7 +53,7 @@ def test_exact_otf_zeros_never_divide(method):
 @pytest.mark.parametrize("method", METHODS)
 def test_constant_frame_stays_constant(method):
     x = _deconvolve(np.full((60, 70), 123.5), PAPER, method=method)
-    assert np.allclose(x, 123.5, rtol=2e-3)
+    assert np.allclose(x, 123.5, rtol=3e-6, atol=0)  # measured <= 6.6e-7 (float32)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -174,11 +174,22 @@ def test_values_derived_from_a_precomputed_otf_follow_its_contents():
         (np.zeros((8, 8)), PAPER, {"method": "rl", "accelerate": "fast"}, "accelerate.*'fast'"),
         (np.zeros((8, 8)), PAPER, {"method": "rl", "accelerate": 2}, "accelerate"),
         (np.array([["a"]]), PAPER, {}, "numeric"),
+        (np.zeros((64, 70)), PAPER, {"pad": 100000}, "working domain of .* GiB"),
+        (np.zeros((64, 70)), PAPER, {"method": "rl", "iteratons": 3}, "did you mean 'iterations'"),
+        (np.zeros((8, 8)), PAPER, {"method": "rl", "iterations": 10**8}, "<= 100000"),
+        (np.zeros((64, 70)), otf_for(PAPER, (64, 70)), {"method": "rl"}, "negative weights"),
     ],
 )
 def test_clear_errors(image, model, kw, match):
     with pytest.raises(ValueError, match=match):
         deconvolve(image, model, **kw)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_the_result_is_a_compact_array(method):
+    """The restored frame owns its memory (it was a view keeping the working buffer alive)."""
+    x = _deconvolve(np.random.default_rng(0).uniform(0.2, 0.8, (60, 70)), PAPER, method=method)
+    assert x.flags.c_contiguous and x.flags.owndata
 
 
 def test_mosaic_scale_keeps_the_feature_size():
@@ -240,6 +251,70 @@ def test_simulate_blur_matches_the_model_otf():
     h_model = np.abs(PAPER.otf(fxx, 0 * fxx))
     h_meas = np.abs(cross[sel]) / power[sel]
     assert np.median(np.abs(h_meas - h_model)) < 0.05
+
+
+def test_simulate_angled_jitter_has_its_covariance():
+    """Jitter of sigma along 45 degrees: the kernel's x-y covariance is sigma^2 / 2 (it was 0:
+    the simulator filtered the axes separately)."""
+    from restore.simulate import path_kernel
+
+    sigma = 1.5
+    k, (cy, cx) = path_kernel(mtf.Motion(1.0, jitter=mtf.Jitter(sigma, math.pi / 4)), 4)
+    ys, xs = np.indices(k.shape)
+    dx, dy = (xs - cx) / 4, (ys - cy) / 4  # output pixels
+    cov = np.array([[np.sum(k * dx * dx), np.sum(k * dx * dy)], [0, np.sum(k * dy * dy)]])
+    assert cov[0, 1] == pytest.approx(sigma**2 / 2, rel=0.02)
+    assert cov[0, 0] == pytest.approx(sigma**2 / 2, rel=0.02)
+
+
+def _binned_transfer(model, fx, fy, os_):
+    """What a frame binned from an ``os_``-times finer white canvas shows of ``model``: the
+    model's OTF averaged over the fine grid's aliases, weighted by the binning box's power,
+    ``sum_j |B(f + j)|^2 H(f + j) / sum_j |B(f + j)|^2`` (the sharp reference holds aliases
+    that the blur removes). A closed form: independent of the simulator."""
+
+    def box(nu):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v = np.sin(np.pi * nu) / (os_ * np.sin(np.pi * nu / os_))
+        return np.where(np.abs(nu) < 1e-12, 1.0, v)
+
+    num = den = 0.0
+    for jy in range(1 - os_, os_):
+        for jx in range(1 - os_, os_):
+            w = (np.abs(fx + jx) < os_ / 2) & (np.abs(fy + jy) < os_ / 2)
+            w = w * (box(fx + jx) * box(fy + jy)) ** 2
+            num = num + w * np.real(model.otf(fx + jx, fy + jy))
+            den = den + w
+    return num / den
+
+
+@pytest.mark.parametrize("part", ["gaussian optics", "detector aperture", "jitter at 40 deg"])
+def test_simulate_applies_the_static_parts(part):
+    """The blur measured from a simulated white-noise frame (cross-spectrum over radial bands)
+    is the model's, optics, aperture and angled jitter included (simulate used to drop a
+    System's optics and detector, and to filter angled jitter along the axes)."""
+    from mtf.system import Detector, GaussianOptics, System
+
+    still = mtf.Motion(1.0)
+    model = {
+        "gaussian optics": System(still, GaussianOptics(0.8)),
+        "detector aperture": System(still, None, Detector(0.5)),
+        "jitter at 40 deg": mtf.Motion(1.0, jitter=mtf.Jitter(0.8, 0.7)),
+    }[part]
+    os_ = 4
+    scene = np.random.default_rng(9).uniform(0, 1, (384 * os_, 384 * os_))
+    sim = simulate(scene, model, oversample=os_, photons=None)
+    g, f = sfft.rfft2(sim.blurred), sfft.rfft2(sim.sharp)
+    fy = np.broadcast_to(sfft.fftfreq(sim.sharp.shape[0])[:, None], g.shape)
+    fx = np.broadcast_to(sfft.rfftfreq(sim.sharp.shape[1])[None, :], g.shape)
+    r = np.hypot(fx, fy)
+    for lo, hi in ((0.05, 0.1), (0.1, 0.2), (0.2, 0.3), (0.3, 0.45)):
+        sel = (r > lo) & (r < hi)
+        w = np.abs(f[sel]) ** 2
+        meas = float(np.real(np.sum(g[sel] * np.conj(f[sel]))) / np.sum(w))
+        pred = float(np.sum(_binned_transfer(model, fx[sel], fy[sel], os_) * w) / np.sum(w))
+        assert meas == pytest.approx(pred, abs=0.025), (lo, meas, pred)  # measured <= 0.015
+    assert pred < 0.8  # the static part does blur near Nyquist: the check can fail
 
 
 def test_simulate_errors():

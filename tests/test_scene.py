@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import math
 import pickle
 import textwrap
@@ -15,7 +14,6 @@ import mtf
 from cli.scene import SceneError, load_scene, options_table, scene_from_options
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples" / "scenes"
-HAVE_SYSTEM = importlib.util.find_spec("mtf.system") is not None
 
 
 def _scene(tmp_path, text, name="scene.toml"):
@@ -79,12 +77,8 @@ def test_example_scene_shows_every_key():
         '"none"',
     ):
         assert key in text, key
-    if HAVE_SYSTEM:
-        s = load_scene(SAMPLES / "example.toml").for_frame("frame_0002.tif")
-        assert s.motion.exposure == 0.5 and s.motion.linear.velocity == 10.0
-    else:
-        with pytest.raises(SceneError, match=r"example\.toml: optics.*mtf\.system"):
-            load_scene(SAMPLES / "example.toml")
+    s = load_scene(SAMPLES / "example.toml").for_frame("frame_0002.tif")
+    assert s.motion.exposure == 0.5 and s.motion.linear.velocity == 10.0
 
 
 def test_valid_scene_units_converted(tmp_path):
@@ -372,15 +366,13 @@ def test_optics_and_detector(tmp_path):
         fill_factor = 0.8
     """,
     )
-    if HAVE_SYSTEM:
-        from mtf import system
+    from mtf import system
 
-        s = load_scene(path).for_frame("a.tif")
-        assert isinstance(s.model, system.System)
-        assert s.motion == mtf.Motion(1.0)
-    else:
-        with pytest.raises(SceneError, match=r"optics = .*need mtf\.system"):
-            load_scene(path)
+    s = load_scene(path).for_frame("a.tif")
+    assert isinstance(s.model, system.System)
+    assert s.motion == mtf.Motion(1.0)
+    assert s.model.optics == system.GaussianOptics(0.7)
+    assert s.model.detector == system.Detector(0.8)
 
 
 def test_scene_from_options():

@@ -1,0 +1,52 @@
+"""The fitted figures recover what made the data: the prior's A and beta, the noise sigma."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+import mtf
+from restore import estimate_noise, scenes
+from restore.wiener import fit_prior
+
+WORK = (512, 512)
+BLUR = mtf.Motion(1.0, mtf.Linear(9.0, 0.5), [mtf.Vibration(2.0, 3.0, 0.2, 2.0)])
+
+
+@pytest.mark.parametrize(
+    ("a", "beta", "sigma", "seed"),
+    [(1e-3, 2.0, 0.01, 0), (5e-4, 2.8, 0.003, 1), (2e-3, 1.6, 0.03, 2)],
+)
+def test_fit_prior_recovers_a_power_law_field(a, beta, sigma, seed):
+    """A Gaussian field of spectrum A / (|f|^beta + f0^beta), blurred (periodically) by a
+    known OTF, plus white noise sigma: the Whittle fit returns A, beta and sigma (measured
+    within 3.2 %, 0.011 and 1.6 %)."""
+    rng = np.random.default_rng(seed)
+    fy = np.fft.fftfreq(WORK[0])[:, None]
+    fx = np.fft.rfftfreq(WORK[1])[None, :]
+    q = (fx**2 + fy**2) ** (beta / 2) + (1 / max(WORK)) ** beta
+    x = np.fft.rfft2(rng.standard_normal(WORK)) * np.sqrt(a / q)
+    x[0, 0] = 0.0
+    h = BLUR.otf_grid(WORK)
+    g = np.fft.irfft2(x * h, s=WORK) + sigma * rng.standard_normal(WORK)
+    fit = fit_prior(np.fft.rfft2(g), np.abs(h) ** 2, WORK)
+    assert fit["A"] == pytest.approx(a, rel=0.08)
+    assert fit["beta"] == pytest.approx(beta, abs=0.03)
+    assert fit["sigma"] == pytest.approx(sigma, rel=0.04)
+    assert fit["reg"] == pytest.approx(fit["sigma"] ** 2 / fit["A"])
+
+
+@pytest.mark.parametrize("sigma", [0.005, 0.02])
+@pytest.mark.parametrize("smooth", [True, False])
+def test_estimate_noise_recovers_sigma(sigma, smooth):
+    """Donoho's MAD on a lunar frame plus white noise (measured within 1.1 %: the texture of
+    the unsmoothed frame adds its own detail)."""
+    img = scenes.moon()
+    if smooth:
+        img = ndimage.gaussian_filter(img, 2.0)
+    noisy = img + sigma * np.random.default_rng(3).standard_normal(img.shape)
+    assert estimate_noise(noisy) == pytest.approx(sigma, rel=0.03)
+    valid = np.ones(img.shape, bool)
+    valid[100:200, 50:300] = False
+    assert estimate_noise(noisy, valid) == pytest.approx(sigma, rel=0.03)

@@ -1,5 +1,5 @@
-"""Round trips on hard motions: long drifts at 0, 30, 45 and 120 degrees, with and without a
-vibration across them, on a fields-and-roads mosaic with native-size detail and low noise;
+"""Round trips on hard motions: drifts of 5 to 60 px at 0, 30, 45 and 120 degrees, with and
+without a vibration across them, on a fields-and-roads mosaic with native-size detail and low noise;
 both methods (and RL's plane search), every boundary.
 
 Frames come from :func:`restore.simulate` (a 2x canvas, the path integrated in time, a
@@ -21,7 +21,7 @@ import mtf
 from restore import deconvolve, quality, scenes, simulate
 
 N = 160
-LENGTHS = (12, 60)
+LENGTHS = (5, 12, 60)  # short oblique drifts made the old RL diverge (5 px at 30 deg: -139 dB)
 ANGLES = (0, 30, 45, 120)
 CASES = [(length, ang, vib) for length in LENGTHS for ang in ANGLES for vib in (False, True)]
 CONFIGS = {
@@ -75,8 +75,9 @@ def test_masked_restorations_improve_and_agree(canvas, case):
         isnr, xmin, xmax = out[name]
         assert isnr >= 2.5, f"{name}: ISNR {isnr:.2f} dB"  # measured >= 3.4 dB
         assert lo - 1.5 * rng <= xmin and xmax <= hi + 2.0 * rng, (name, xmin, xmax)
-    # automatic RL within 2 dB of automatic Wiener (measured: within 1.3 dB)
-    assert abs(out["rl-masked"][0] - out["wiener-masked"][0]) <= 2.0, out
+    # automatic RL within 2 dB of automatic Wiener, or better (measured -1.7 .. +4.1 dB: on
+    # short oblique drifts over this piecewise-constant scene RL's TV prior wins)
+    assert out["rl-masked"][0] >= out["wiener-masked"][0] - 2.0, out
 
 
 @pytest.mark.parametrize("case", CASES, ids=_id)
@@ -93,19 +94,20 @@ def test_rl_is_non_negative_and_bounded_on_every_boundary(canvas, case):
 
 @pytest.mark.parametrize("case", CASES, ids=_id)
 def test_the_masked_boundary_is_what_makes_it_right(canvas, case):
-    """Periodic and reflect boundaries lose to the masked one: by >= 6 dB (periodic) and
-    >= 2.2 dB (reflect) measured; on oblique drifts the one-shot reflect Wiener is worse than
-    the blurred frame (to -17 dB), which the docs and ``dynmtf restore`` say."""
+    """Periodic and reflect boundaries lose to the masked one: by >= 6.1 dB (periodic) and
+    >= 2.2 dB (reflect; 0.7 dB for the 5 px drifts) measured; on oblique drifts the one-shot
+    reflect Wiener is worse than the blurred frame (to -17 dB), which the docs and
+    ``dynmtf restore`` say."""
     out, lo, hi = _results(canvas, case)
     rng = hi - lo
+    length, ang, _ = case
     for method in ("wiener", "rl"):
         masked = out[f"{method}-masked"][0]
         assert masked >= out[f"{method}-periodic"][0] + 3.0, (method, out)
-        assert masked >= out[f"{method}-reflect"][0] + 1.0, (method, out)
+        assert masked >= out[f"{method}-reflect"][0] + (0.3 if length < 12 else 1.0), (method, out)
         for b in ("reflect", "periodic"):
             _, xmin, xmax = out[f"{method}-{b}"]
             assert lo - 12 * rng <= xmin and xmax <= hi + 12 * rng, (method, b, xmin, xmax)
-    _, ang, _ = case
     if ang == 0:  # along the rows the mirror is consistent with the blur: reflect helps
         assert out["wiener-reflect"][0] > 1.0 and out["rl-reflect"][0] > 0.0, out
 

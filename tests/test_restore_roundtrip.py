@@ -1,4 +1,5 @@
-"""Round trip: physical simulation -> automatic Wiener, against a sweep of fixed weights.
+"""Round trip: physical simulation -> automatic Wiener, against a sweep of fixed weights,
+and automatic Richardson-Lucy against the automatic Wiener.
 
 3 scenes x 3 motions x 2 noise levels. Frames come from :func:`restore.simulate`
 (oversampled canvas, time-integrated path, linear 'valid' convolution, binning,
@@ -13,7 +14,7 @@ import numpy as np
 import pytest
 
 import mtf
-from restore import otf_for, quality, scenes, simulate, wiener
+from restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
 
 MOTIONS = {
     # the paper's scene: v = 12 px/s, D = 8 px, 1 Hz, te = 1 s
@@ -70,6 +71,11 @@ def test_auto_wiener_round_trip(scene_data, scene, motion, noise):
     assert p_auto >= best - 0.5, f"auto {p_auto:.2f} dB vs best fixed {best:.2f} dB"
     inner, border = quality.border_interior_psnr(ref, x, _border(model), data_range=1.0)
     assert border >= inner - 1.0, f"border {border:.2f} dB vs interior {inner:.2f} dB"
+    # automatic RL: an improvement, within 2 dB of automatic Wiener (measured -1.81 .. +1.07)
+    y = richardson_lucy(g, model)
+    assert np.all(np.isfinite(y)) and y.min() >= -2e-3 * np.ptp(g)
+    assert quality.isnr(ref, g, y) >= 3.0
+    assert abs(quality.psnr(ref, y, data_range=1.0) - p_auto) <= 2.0
 
 
 def test_periodic_boundary_rings(scene_data):

@@ -10,7 +10,7 @@ Frames are simulated with :func:`restore.simulate` (linear 'valid'
 convolution with the time-integrated path, Poisson-Gaussian noise; on the
 big frame at ``oversample=1`` to keep the simulation itself short), then
 restored by every method on the same data with the same PSF (the model's
-kernel for scikit-image, clipped non-negative for its RL). Times are medians
+pixel kernel, ``Motion.psf()``, for scikit-image). Times are medians
 of repeats, wall clock, this machine; the model OTF is precomputed once per
 working shape and its cost is printed separately.
 
@@ -196,7 +196,7 @@ def _skimage_sweep(g, ref, band, psf, pad, cap):
 def _rl_race(case, motion, title, rl_it, quick, pair):
     """Our RL (accelerated and plain, per iteration) against scikit-image's best RL."""
     g, ref, band, otf = case
-    psf = np.clip(motion.psf(), 0, None)
+    psf = motion.psf()  # the pixel kernel: non-negative, what richardson_lucy expects
     psf /= psf.sum()
     gpos = np.clip(g, 0, None)
     pad = max(psf.shape) // 2 + 1
@@ -428,10 +428,11 @@ def run(
     verdicts = {}
     for label, motion, photons, scene in _rl_cases(rl_cases):
         if motion is model and photons == 4000 and scene == "camera":
-            case = (g, ref, band, otfs["masked"])
+            gc, rc, bc = g, ref, band
         else:
             gc, rc, bc = _frame(n, motion, photons, scene)
-            case = (gc, rc, bc, otf_for(motion, gc.shape, boundary="masked"))
+        # RL's own transfer: the DFT of the model's non-negative pixel kernel
+        case = (gc, rc, bc, otf_for(motion, gc.shape, method="rl", boundary="masked"))
         curves, sk_rows, verdict = _rl_race(
             case, motion, f"{label}, photons={photons:g}", rl_it, quick, pair
         )

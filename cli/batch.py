@@ -287,7 +287,7 @@ def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool)
 
 def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
     keys = (
-        ("reg", "beta", "sigma", "noise_gain", "iterations")
+        ("reg", "beta", "sigma", "noise_gain", "iterations", "converged")
         if method == "wiener"
         else ("iterations", "tv", "sigma", "restarts")
     )
@@ -355,6 +355,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         "scene": job.scene,
         "method": job.method,
     }
+    notes: list[str] = []
     if not job.tiled:
         frame = read_frame(job.input, raw_mode=job.raw_mode)
         out, info = restore.deconvolve(
@@ -362,6 +363,11 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         )
         chosen = _chosen(job.method, info)
         prov["parameters"] = chosen
+        if not all(info.get("converged", [True])):
+            notes.append(
+                f"the masked solver stopped at its cap of {opts.get('iterations', 1000)} "
+                "iterations before its tolerance (raise --option iterations=N)"
+            )
         rep = write_frame(
             job.output,
             out,
@@ -439,7 +445,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         "dtype": str(rep.dtype),
         "clipped": rep.clipped,
         "nonfinite": rep.nonfinite,
-        "notes": list(rep.notes),
+        "notes": [*rep.notes, *notes],
         "parameters": chosen,
         "preview": job.preview if (job.preview and not job.tiled) else None,
         **quality,

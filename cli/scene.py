@@ -438,6 +438,7 @@ def _build_system(ctx: _Ctx, table: dict[str, Any], motion: Any) -> Any:
         for key in _OPTICS_KEYS[kind][1:]:
             _require(ctx, "optics", optics_t, key)
     from mtf import system
+
     optics = None
     if optics_t is not None:
         if optics_t["type"] == "diffraction":

@@ -24,10 +24,20 @@ Automatic regularisation
 prior, with ``A``, ``beta`` and the noise variance ``sigma^2`` fitted to the
 frame's own periodogram by maximum likelihood (the Whittle likelihood of
 ``E|G(f)|^2 / N = P(f) A / Q(f) + sigma^2``; the noise level comes from the
-frequencies where the blur has removed the signal). An explicit ``reg``,
-``beta`` or ``noise_sigma`` overrides the fitted value. This is the marginal
-likelihood (type-II ML, "evidence") rule; unlike GCV it does not chase the
-fit of the data and stays stable on high-contrast scenes.
+frequencies where the blur has removed the signal). The periodogram is that of the
+frame alone (its periodic component, Moisan 2011), on the frame's grid, with ``P``
+interpolated bilinearly from the working grid: the mirrored extension is blurred by the
+mirrored PSF, a different blur for an oblique drift, and fitting it misled the prior
+(``beta`` at its bound, -14 dB ISNR on 60 px oblique drifts). ``beta`` is fitted in
+``[0.5, 3.5]``. An explicit ``reg``, ``beta`` or ``noise_sigma`` overrides the fitted
+value. This is the marginal likelihood (type-II ML, "evidence") rule; unlike GCV it does
+not chase the fit of the data and stays stable on high-contrast scenes.
+
+References
+----------
+.. [1] Whittle, P. "Curve and periodogram smoothing." J. R. Stat. Soc. B 19 (1957): 38-63.
+.. [2] Moisan, L. "Periodic plus smooth image decomposition." J. Math. Imaging Vis. 39
+   (2011): 161-179.
 """
 
 from __future__ import annotations
@@ -318,12 +328,13 @@ def wiener(
         spec = C.rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
-            # fitted on the frame itself: the mirrored extension is blurred by the mirrored
-            # PSF, a different blur for an oblique drift, and misled the fit
+            # fitted on the frame itself (its periodic component, Moisan): the mirrored
+            # extension is blurred by the mirrored PSF, a different blur for an oblique drift,
+            # and misled the fit (beta at its bound, -14 dB on 60 px oblique drifts)
             fr = np.ascontiguousarray(u[top : top + shape[0], left : left + shape[1]])
             fit = fit_prior(
                 C.rfft2(fr),
-                _frame_power(model, tr, shape, unknown_phase),
+                _power_at(tr),
                 shape,
                 prior=prior,
                 beta=beta,
@@ -362,28 +373,37 @@ def wiener(
 _STEP_RTOL = 15.0
 
 
-def _frame_power(model, tr, shape, unknown_phase):
-    """``|H|^2`` (``E|H|^2`` for unknown phase) on the frequencies of the frame's own grid:
-    a function of ``(fx, fy)`` for a model (evaluated at the sampled frequencies only), an
-    array on the frame's rfft2 grid for an explicit OTF (its kernel folded onto the frame's
-    period)."""
-    if isinstance(model, np.ndarray | tuple | list):
-        k = C.irfft2(np.array(tr.mean, np.complex64), tr.shape)
-        folded = np.zeros(shape, np.float64)
-        ys = np.arange(tr.shape[0]) % shape[0]
-        xs = np.arange(tr.shape[1]) % shape[1]
-        np.add.at(folded, (ys[:, None], xs[None, :]), k)
-        h = sfft.rfft2(folded)
-        p = h.real * h.real + h.imag * h.imag
-        if tr.power is not None:  # plus the phase variance at the nearest working frequency
-            var = tr.power - (tr.mean.real**2 + tr.mean.imag**2)
-            qi = np.round(sfft.fftfreq(shape[0]) * tr.shape[0]).astype(int) % tr.shape[0]
-            ri = np.round(sfft.rfftfreq(shape[1]) * tr.shape[1]).astype(int)
-            p = p + var[np.ix_(qi, ri)]
-        return p.astype(np.float32)
-    if unknown_phase:
-        return lambda fx, fy: model.otf_second_moment(fx, fy, tol=1e-6)
-    return lambda fx, fy: model.otf(fx, fy, tol=1e-6)
+def _power_at(tr: C.Transfer):
+    """``P(fx, fy)`` (``|H|^2`` or ``E|H|^2``) at any frequencies, bilinear in the working
+    grid's samples (which are finer than the frame's: ``Hp >= H``, ``Wp >= W``). Within 0.3 dB
+    of the model evaluated exactly at the frame's frequencies on the hard round trips, at no
+    cost beyond the sampled frequencies (the exact series took 5.6 s for 32768 frequencies of
+    two vibrations)."""
+    hp, wp = tr.shape
+    ncol = tr.mean.shape[1]
+
+    def at(y, x):  # P at grid points, computed there only
+        if tr.power is not None:
+            return tr.power[y, x]
+        h = tr.mean[y, x]
+        return h.real * h.real + h.imag * h.imag
+
+    def power(fx, fy):
+        y = np.asarray(fy) * hp
+        x = np.asarray(fx) * wp
+        y0 = np.floor(y).astype(np.int64)
+        x0 = np.floor(x).astype(np.int64)
+        ty, tx = y - y0, x - x0
+        x1 = np.minimum(x0 + 1, ncol - 1)
+        y0, y1 = y0 % hp, (y0 + 1) % hp
+        return (
+            at(y0, x0) * (1 - ty) * (1 - tx)
+            + at(y1, x0) * ty * (1 - tx)
+            + at(y0, x1) * (1 - ty) * tx
+            + at(y1, x1) * ty * tx
+        )
+
+    return power
 
 
 def _one_shot(spec, tr, sf, qf, reg):

@@ -38,10 +38,8 @@ def test_exact_model_beats_former_method_and_product(scene, te):
 def peer_case():
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     sim = simulate(scenes.camera(), model, oversample=2, photons=4000, read_noise=2.0, seed=5)
-    psf = model.psf()  # the exact band-limited kernel of the model
-    psf_pos = np.clip(psf, 0, None)
-    psf_pos /= psf_pos.sum()  # RL needs a non-negative kernel
-    return model, sim, psf, psf_pos
+    psf = model.psf()  # the model's pixel kernel: non-negative, as scikit-image's RL needs
+    return model, sim, psf, psf
 
 
 def test_wiener_beats_skimage_wiener_best_balance(peer_case):
@@ -194,8 +192,8 @@ def test_unknown_phase_uses_expected_otf():
 def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
     """Motion along the rows has one OTF row: 1-D transforms give the 2-D result."""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    assert _common.row_otf(otf_for(model, (96, 96), boundary="masked")) is not None
-    assert _common.row_otf(otf_for(ANGLED, (96, 96), boundary="masked")) is None
+    assert _common.row_otf(otf_for(model, (96, 96), method="rl")) is not None
+    assert _common.row_otf(otf_for(ANGLED, (96, 96), method="rl")) is None
     sim = simulate(scenes.camera()[:200, :200], model, photons=4000, read_noise=2.0, seed=6)
     g = sim.blurred.copy()
     g[50:60, 70:90] = np.nan  # a masked patch: the general normaliser path too

@@ -36,6 +36,8 @@ import numpy as np
 from restore.io import RAW_EXTENSIONS
 
 from ._files import atomic_text
+from .limits import MAX_PIXELS
+from .screen import degenerate_output, outlier_limits, screen_input
 
 __all__ = [
     "IMAGE_EXTENSIONS",
@@ -59,6 +61,13 @@ IMAGE_EXTENSIONS = (
 #: Frames whose float32 pixels exceed this are restored in tiles (``tile=None``).
 AUTO_TILE_BYTES = 256 * 2**20
 DEFAULT_TILE = 2048
+#: A restored frame whose values overshoot the input's range by more than this fraction of
+#: it, with a boundary other than "masked", is flagged: measured on a 400 px mosaic with
+#: drifts of 5-60 px at 0 and 30 degrees, every restoration worse than its input overshot by
+#: 0.96-5.1 (Wiener) and 2.3-4.5 (RL), every masked one by at most 0.46.
+RINGING_OVERSHOOT = 0.5
+#: Provenance fields an output must match to be skipped on resume.
+RESUME_FIELDS = ("input_identity", "scene", "method", "options", "version")
 
 CANCEL = threading.Event()  # set on SIGINT/SIGTERM: jobs not yet started are skipped
 
@@ -145,7 +154,12 @@ class Job:
     dtype: str | None = None
     overwrite: bool = False
     raw_mode: str = "rgb"
+    max_pixels: int | None = MAX_PIXELS
+    dtype_in: str | None = None  # the input's sample type (plan_jobs)
     tiled: bool = False  # decided by plan_jobs from the file's header
+    identity: dict[str, Any] | None = None  # the input's identity (plan_jobs)
+    nodata: float | None = None  # the input's declared nodata value (plan_jobs)
+    notes: list[str] = field(default_factory=list)  # found while planning (e.g. pages)
 
 
 def _failed(inp: str, out: str | None, error: str, **extra: Any) -> dict[str, Any]:
@@ -167,15 +181,68 @@ def output_name(path: Path, out_dir: Path, fmt: str | None) -> Path:
     return out_dir / f"{path.stem}_restored{ext}"
 
 
-def output_is_complete(output: Path, input_shape: tuple[int, ...]) -> bool:
-    """An output that opens and has the input's shape (writes are atomic: exists = done)."""
-    from restore.io import FrameIOError, probe
+def input_identity(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """What identifies an input for resume: its resolved path, size and modification time."""
+    p = Path(path)
+    st = p.stat()
+    return {"path": str(p.resolve()), "size": st.st_size, "mtime_ns": st.st_mtime_ns}
 
+
+def _provenance(job: Job) -> dict[str, Any]:
+    """The provenance recorded in ``job``'s output (see :data:`RESUME_FIELDS`)."""
+    return {
+        "tool": "dynmtf restore",
+        "input": str(job.input),
+        "input_identity": job.identity or input_identity(job.input),
+        "scene": job.scene,
+        "method": job.method,
+        "options": dict(job.options),
+    }
+
+
+def _reads_completely(path: Path, shape: tuple[int, ...]) -> bool:
+    """Every pixel of ``path`` decodes (in bands of rows: bounded memory)."""
+    from restore.io import FrameIOError, read_region
+
+    h, w = shape[:2]
+    band = max(1, AUTO_TILE_BYTES // 4 // max(1, math.prod(shape[1:])))
     try:
-        info = probe(output)
+        for y0 in range(0, h, band):
+            read_region(path, y0, min(h, y0 + band), 0, w)
     except FrameIOError:
         return False
-    return tuple(info.shape) == tuple(input_shape)
+    return True
+
+
+def resume_check(job: Job, info_shape: tuple[int, ...]) -> tuple[str | None, dict[str, Any]]:
+    """``(None, provenance)`` when ``job.output`` is this job's complete output (skip it),
+    else ``(why not, {})``.
+
+    Complete means: not the input itself (a link), made by ``dynmtf restore`` from the same
+    input (path, size, modification time) with the same scene, method, options and
+    version (:data:`RESUME_FIELDS`), of the input's shape, and every pixel decodes.
+    """
+    from restore.io import FrameIOError, read_header, stored_provenance
+
+    out = Path(job.output)
+    try:
+        if os.path.samefile(out, job.input):
+            return f"{out} is the input itself (a link to it), not a restored output", {}
+        head = read_header(out)
+    except (OSError, FrameIOError) as exc:
+        return f"{out} exists but cannot be read ({_short(str(exc), 2, 300)})", {}
+    prov = head.provenance
+    if not prov or prov.get("tool") != "dynmtf restore" or prov.get("preview"):
+        return f"{out} exists but was not written by dynmtf restore", {}
+    want = stored_provenance(_provenance(job))
+    differ = [k for k in RESUME_FIELDS if prov.get(k) != want.get(k)]
+    if differ:
+        return f"{out} exists but was made with a different {', '.join(differ)}", {}
+    if tuple(head.info.shape) != tuple(info_shape):
+        return f"{out} exists but its shape {head.info.shape} is not the input's {info_shape}", {}
+    if not _reads_completely(out, tuple(head.info.shape)):
+        return f"{out} exists but its pixels do not read completely (truncated?)", {}
+    return None, prov
 
 
 _TEMP_RE = re.compile(r"^\.(?P<stem>.+)\.[0-9a-f]{8}\.tmp(?P<ext>\.[^.]+)$")
@@ -207,52 +274,91 @@ def remove_stale_temps(out_dir: Path, outputs: Sequence[Path]) -> list[Path]:
 
 
 def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
-    """Probe every input (header only): decide tiling, resume skips and early failures.
+    """Read every input's header: decide tiling; refuse what cannot work; resume.
 
-    Returns the jobs paired with a final record (skipped/failed) or None (to run).
+    Before any pixel is read, a job fails when its frame declares more than
+    ``job.max_pixels`` pixels or its blur spans more than the frame; it is ignored when
+    the input is itself an output of ``dynmtf restore``; it is skipped when its output
+    passes :func:`resume_check`. Returns the jobs paired with a final record
+    (skipped/failed/ignored) or None (to run).
     """
-    from restore.io import FrameIOError, probe
+    from restore._common import check_blur_fits
+    from restore.io import FrameIOError, read_header
 
     out = []
     for job in jobs:
         try:
-            info = probe(job.input)
-        except FrameIOError as exc:
-            out.append((job, _failed(job.input, job.output, str(exc))))
+            head = read_header(job.input)
+            job.identity = input_identity(job.input)
+        except (FrameIOError, OSError) as exc:
+            out.append((job, _failed(job.input, job.output, _short(str(exc)))))
             continue
-        nbytes = math.prod(info.shape) * 4
+        info = head.info
+        job.nodata = head.nodata
+        job.dtype_in = str(info.dtype)
+        prov = head.provenance or {}
+        if prov.get("tool") == "dynmtf restore":
+            what = "a before/after preview" if prov.get("preview") else "a restored output"
+            out.append((job, _record(job, "ignored", f"{what} of dynmtf restore, not an input")))
+            continue
+        npix = math.prod(info.shape[:2])
+        if job.max_pixels is not None and npix > job.max_pixels:
+            out.append(
+                (
+                    job,
+                    _failed(
+                        job.input,
+                        job.output,
+                        f"{job.input}: declares {info.shape[1]} x {info.shape[0]} = {npix:.3g} "
+                        f"pixels, above the limit of {job.max_pixels:.3g} (--max-pixels); "
+                        "raise the limit if the file is genuine",
+                    ),
+                )
+            )
+            continue
+        try:
+            check_blur_fits(job.model, info.shape[:2])
+        except ValueError as exc:
+            out.append((job, _failed(job.input, job.output, f"{job.input}: {exc}")))
+            continue
+        if info.subimages > 1:
+            job.notes.append(
+                f"the file holds {info.subimages} pages (subimages); only the first is restored"
+            )
+        nbytes = npix * 4 * (math.prod(info.shape[2:]) or 1)
         job.tiled = job.tile not in (0,) and (job.tile is not None or nbytes > AUTO_TILE_BYTES)
         outp = Path(job.output)
         if outp.exists() and not job.overwrite:
-            if output_is_complete(outp, info.shape):
-                out.append(
-                    (
-                        job,
-                        {
-                            "input": job.input,
-                            "output": job.output,
-                            "status": "skipped",
-                            "error": "",
-                            "seconds": 0.0,
-                            "note": "output exists and is complete (resume)",
-                        },
-                    )
-                )
+            why, done = resume_check(job, tuple(info.shape))
+            if why is None:
+                rec = _record(job, "skipped", "output exists and is complete (resume)")
+                rec["parameters"] = done.get("parameters")  # as recorded in the output
             else:
-                out.append(
-                    (
-                        job,
-                        _failed(
-                            job.input,
-                            job.output,
-                            f"{outp} exists but is not a complete image of shape "
-                            f"{info.shape}; remove it or pass --overwrite",
-                        ),
-                    )
-                )
+                rec = _failed(job.input, job.output, f"{why}; remove it or pass --overwrite")
+            out.append((job, rec))
             continue
         out.append((job, None))
     return out
+
+
+def _record(job: Job, status: str, note: str) -> dict[str, Any]:
+    return {
+        "input": job.input,
+        "output": job.output,
+        "status": status,
+        "error": "",
+        "seconds": 0.0,
+        "note": note,
+    }
+
+
+def _short(text: str, lines: int = 6, chars: int = 800) -> str:
+    """The first lines of a long error (libtiff can repeat one message 100 000 times)."""
+    parts = text.splitlines()
+    cut = "\n".join(parts[:lines])[:chars]
+    if len(parts) > lines or len(text) > chars:
+        cut += f" ... [cut: {len(parts)} lines, {len(text)} characters in all]"
+    return cut
 
 
 # --------------------------------------------------------------------------- one file
@@ -283,6 +389,12 @@ def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool)
         overwrite=overwrite,
         provenance={"tool": "dynmtf restore", "preview": True},
     )
+
+
+class RestoreFailed(RuntimeError):
+    """A restoration that ran but gave no usable result (the message says why)."""
+
+    path = None  # the message already names the file
 
 
 def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
@@ -349,18 +461,23 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     opts = dict(job.options)
     if job.unknown_phase:
         opts["unknown_phase"] = True
-    prov = {
-        "tool": "dynmtf restore",
-        "input": str(job.input),
-        "scene": job.scene,
-        "method": job.method,
-    }
-    notes: list[str] = []
+    prov = _provenance(job)
+    notes: list[str] = list(job.notes)
     if not job.tiled:
         frame = read_frame(job.input, raw_mode=job.raw_mode)
+        if np.issubdtype(frame.dtype, np.integer) and opts.get("saturation") is None:
+            # read as float32, the frame no longer says where the detector clipped
+            opts["saturation"] = float(np.iinfo(frame.dtype).max)
+        pixels, found, _ = screen_input(frame.pixels, nodata=frame.nodata)
+        notes += found
         out, info = restore.deconvolve(
-            frame.pixels, job.model, method=job.method, return_info=True, **opts
+            pixels, job.model, method=job.method, return_info=True, **opts
         )
+        bad = degenerate_output(pixels, out)
+        if bad is not None:
+            raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
+        if frame.nodata is not None:  # the output declares the same nodata: keep it true
+            out[frame.pixels == np.float32(frame.nodata)] = np.float32(frame.nodata)
         chosen = _chosen(job.method, info)
         prov["parameters"] = chosen
         if not all(info.get("converged", [True])):
@@ -379,11 +496,22 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         )
         if job.preview:
             _preview(Path(job.preview), frame.pixels, out, job.overwrite)
-        quality = no_reference(frame.pixels, out, job.model, job.method, info)
+        quality = no_reference(pixels, out, job.model, job.method, info)
         shape = frame.shape
         extra = {}
     else:
-        src = tiles.FileSource.open(job.input, raw_mode=job.raw_mode)
+        src = tiles.FileSource.open(job.input, raw_mode=job.raw_mode, nodata=job.nodata)
+        if np.issubdtype(np.dtype(job.dtype_in or "float32"), np.integer):
+            opts.setdefault("saturation", float(np.iinfo(np.dtype(job.dtype_in)).max))
+        h, w = src.shape[:2]
+        fh, fw = min(h, 1024), min(w, 1024)
+        limits = outlier_limits(
+            src.read((h - fh) // 2, (h + fh) // 2, (w - fw) // 2, (w + fw) // 2)
+        )
+        if limits is not None:  # the same outlier limits on every tile
+            src = tiles.FileSource.open(
+                job.input, raw_mode=job.raw_mode, nodata=job.nodata, valid=limits
+            )
         per, fit = tiles.fixed_options(src, job.model, job.method, opts)
         tile = job.tile or DEFAULT_TILE
         halo = job.halo
@@ -403,6 +531,23 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         }
         prov["parameters"] = chosen
         prov["tiles"] = {"tile": tile, "halo": list(halo)}
+        # the fitting crop restored with the tiles' options: a degenerate result stops the
+        # job before the big write, and gives the no-reference figures (the frame does
+        # not fit in memory)
+        y0, y1, x0, x1 = fit["fit_box"]
+        crop = src.read(y0, y1, x0, x1)
+        n_missing = int(np.isnan(crop).sum())
+        if n_missing:
+            notes.append(
+                f"{n_missing} pixels of the central {y1 - y0} x {x1 - x0} crop are nodata or "
+                "non-physical outliers, treated as missing (the same rule on every tile)"
+            )
+        rcrop = restore.deconvolve(crop, job.model, method=job.method, **per[0])
+        bad = degenerate_output(crop, rcrop)
+        if bad is not None:
+            raise RestoreFailed(f"{job.input}: {bad} (on the central crop); nothing was written")
+        if rcrop.ndim != 2:
+            rcrop = None
         like = _header_frame(job.input, job.raw_mode)
         with StreamingWriter(
             job.output,
@@ -425,14 +570,6 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
                 progress=progress,
             )
         rep = w.report
-        # no-reference figures on the fitting crop (the frame does not fit in memory)
-        y0, y1, x0, x1 = fit["fit_box"]
-        crop = src.read(y0, y1, x0, x1)
-        rcrop = (
-            restore.deconvolve(crop, job.model, method=job.method, **per[0])
-            if crop.ndim == 2
-            else None
-        )
         quality = (
             no_reference(crop, rcrop, job.model, job.method, fit["fit_info"])
             if rcrop is not None
@@ -440,6 +577,14 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         )
         shape = src.shape
         extra = {"tile": tile, "halo": list(halo), "ntiles": tinfo["ntiles"]}
+    boundary = opts.get("boundary", "masked")
+    over = quality.get("overshoot")
+    if boundary != "masked" and over is not None and over > RINGING_OVERSHOOT:
+        notes.append(
+            f"overshoot {over:.2f} of the input's range with boundary={boundary}: ringing from "
+            "the borders, the restoration may be worse than its input; the default boundary "
+            "(masked) avoids it"
+        )
     return {
         "shape": list(shape),
         "dtype": str(rep.dtype),
@@ -501,10 +646,20 @@ def open_scheduler(spec: str, jobs: int):
     from distributed import Client, LocalCluster
 
     if spec == "local":
+        from distributed.security import Security
+
+        # TLS with a throw-away certificate: a local user cannot submit code to its ports
+        security = Security.temporary()
         cluster = LocalCluster(
-            n_workers=max(1, jobs), threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=max(1, jobs),
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            protocol="tls://",
+            host="127.0.0.1",
+            security=security,
         )
-        client = Client(cluster)
+        client = Client(cluster, security=security)
 
         def close():
             client.close()
@@ -512,15 +667,47 @@ def open_scheduler(spec: str, jobs: int):
 
         return client, close
     if spec.startswith(("tcp://", "tls://", "ucx://", "inproc://")):
-        try:
-            client = Client(spec, timeout="10s")
-        except OSError as exc:
-            raise ValueError(f"--scheduler {spec}: cannot connect: {exc}") from None
-        return client, client.close
+        return _connect(spec, CONNECT_TIMEOUT)
     raise ValueError(
         f"--scheduler must be threads, processes, synchronous, local or a "
         f"tcp:// address, got {spec!r}"
     )
+
+
+#: Seconds to reach a ``--scheduler tcp://...`` cluster before giving up.
+CONNECT_TIMEOUT = 10.0
+
+
+def _connect(spec: str, timeout: float):
+    """A Client of the cluster at ``spec``, or ValueError after ``timeout`` seconds.
+
+    ``distributed``'s own timeout does not cover a peer that accepts the connection and
+    never answers the handshake, so the connection is made in a daemon thread and
+    abandoned when it overruns.
+    """
+    from distributed import Client
+
+    box: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            box["client"] = Client(spec, timeout=f"{timeout}s")
+        except BaseException as exc:  # reported to the caller
+            box["error"] = exc
+
+    th = threading.Thread(target=connect, name="dynmtf-connect", daemon=True)
+    th.start()
+    th.join(timeout + 2.0)
+    if th.is_alive():
+        raise ValueError(
+            f"--scheduler {spec}: no answer from the scheduler within {timeout:g} s "
+            "(is it a dask scheduler, and is the port right?)"
+        )
+    if "error" in box:
+        exc = box["error"]
+        raise ValueError(f"--scheduler {spec}: cannot connect: {type(exc).__name__}: {exc}")
+    client = box["client"]
+    return client, client.close
 
 
 def run_batch(
@@ -598,6 +785,10 @@ def run_batch(
 
 
 # --------------------------------------------------------------------------- reports
+#: Record statuses: restored, resumed, failed, not started after an interrupt (cancelled),
+#: running when the run was interrupted, and inputs that are dynmtf's own outputs.
+STATUSES = ("ok", "skipped", "failed", "cancelled", "interrupted", "ignored")
+
 CSV_FIELDS = (
     "input",
     "output",
@@ -633,25 +824,32 @@ def write_reports(
     """
     jpath, cpath = out_dir / "report.json", out_dir / "report.csv"
     previous: dict[str, Any] = {}
+    old_files: list[dict[str, Any]] = []
     if jpath.exists():
         try:
             old = json.loads(jpath.read_text())
+            old_files = [
+                r for r in [*old.get("files", []), *old.get("earlier", [])] if isinstance(r, dict)
+            ]
             for r in old.get("files", []):
                 prev = r.get("previous") if r.get("status") == "skipped" else r
                 if prev and prev.get("status") == "ok":
                     previous[str(r.get("output"))] = prev
         except (OSError, ValueError, AttributeError):
-            pass
+            old_files = []
     recs = []
     for r in records:
         r = dict(r)
         if r.get("status") == "skipped" and str(r.get("output")) in previous:
             r["previous"] = previous[str(r["output"])]
         recs.append(r)
-    counts = {
-        s: sum(r.get("status") == s for r in recs) for s in ("ok", "skipped", "failed", "cancelled")
-    }
-    doc = {**meta, "counts": counts, "files": recs}
+    counts = {s: sum(r.get("status") == s for r in recs) for s in STATUSES}
+    # records of earlier runs for outputs this run did not touch: never lost
+    here = {str(r.get("output")) for r in recs} | {str(r.get("input")) for r in recs}
+    earlier = [
+        r for r in old_files if str(r.get("output")) not in here and str(r.get("input")) not in here
+    ]
+    doc = {**meta, "counts": counts, "files": recs, "earlier": earlier}
     atomic_text(jpath, json.dumps(doc, indent=1, default=str) + "\n")
 
     import io

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import os
 import signal
 import sys
+import threading
 import time
 from importlib import resources
 from pathlib import Path
 
 import click
 
+from .limits import MAX_PIXELS
+from .lock import FolderBusy, FolderLock
 from .options import scene_options
 
 DEMO_INPUT = "moon_blurred.tif"
@@ -135,6 +139,13 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
     help="RAW decoding: linear RGB or the CFA mosaic.",
 )
 @click.option("--overwrite", is_flag=True, help="Redo and replace existing outputs.")
+@click.option(
+    "--max-pixels",
+    type=click.IntRange(1, None),
+    default=MAX_PIXELS,
+    show_default=True,
+    help="Refuse frames declaring more pixels (a guard against decompression bombs).",
+)
 def restore(
     inputs,
     scene_source,
@@ -154,6 +165,7 @@ def restore(
     preview: bool,
     raw_mode: str,
     overwrite: bool,
+    max_pixels: int,
 ) -> None:
     """Restore motion-blurred frames: files, folders and glob patterns.
 
@@ -175,7 +187,15 @@ def restore(
       dynmtf restore big.tif --scene scene.toml --tile 2048 --scheduler local -j 4
       dynmtf restore a.tif --velocity 12 --vibration 8,1 --option prior=laplacian
 
-    Exit codes: 0 all restored or skipped, 1 some inputs failed, 2 usage error.
+    The tool's own outputs and previews are never inputs; one run at a time
+    writes into an output folder. Pixels equal to a GeoTIFF's nodata value,
+    saturated pixels of integer frames and non-physical outliers are missing
+    data. With --boundary reflect or periodic, an oblique drift can leave a
+    frame worse than its input (ringing from the borders): keep the default,
+    masked, unless speed matters more.
+
+    Exit codes: 0 all restored or skipped, 1 some inputs failed, 2 usage error
+    or the output folder is busy, 130 interrupted (the report is written).
     """
     from restore.io import RAW_EXTENSIONS
 
@@ -239,41 +259,146 @@ def restore(
     files, errors = batch.expand_inputs(inputs, recursive=recursive)
     if not files and not errors:
         raise click.UsageError("no input files")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    jobs_list: list[batch.Job] = []
-    taken: dict[Path, str] = {}
-    for f in files:
-        out = batch.output_name(f, out_dir, fmt)
-        if out.resolve() == f.resolve():
-            errors.append(batch._failed(str(f), str(out), "output would overwrite the input"))
-            continue
-        if out in taken:
-            errors.append(
-                batch._failed(str(f), str(out), f"output name collides with that of {taken[out]}")
-            )
-            continue
-        taken[out] = str(f)
-        scene = scene_source.for_frame(str(f))
-        pv = str(out_dir / f"{f.stem}_before_after.png") if preview else None
-        if pv is not None and Path(pv).exists() and not overwrite and not out.exists():
-            pv = None  # never overwrite a preview we did not just make
-        jobs_list.append(
+    _check_out_dir(out_dir)
+    lock = FolderLock(out_dir)
+    try:
+        lock.acquire()
+    except FolderBusy as exc:
+        raise click.UsageError(str(exc)) from None
+    try:
+        jobs_list = _jobs(
+            files,
+            errors,
+            out_dir,
+            scene_source,
             batch.Job(
-                input=str(f),
-                output=str(out),
-                preview=pv,
-                model=scene.model,
-                scene=scene.provenance(),
+                input="",
+                output="",
+                preview=None,
+                model=None,
+                scene={},
                 method=method,
-                options=dict(options),
-                unknown_phase=bool(scene.random_phase),
+                options=options,
                 tile=tile,
                 halo=(halo, halo) if halo is not None else None,
                 dtype=dtype,
                 overwrite=overwrite,
                 raw_mode=raw_mode,
+                max_pixels=max_pixels,
+            ),
+            fmt=fmt,
+            preview=preview,
+        )
+        _run(
+            jobs_list,
+            errors,
+            out_dir,
+            scheduler=scheduler,
+            jobs=jobs,
+            demo=demo,
+            method=method,
+            options=options,
+            lock=lock,
+        )
+    finally:
+        lock.release()
+
+
+def _check_out_dir(out_dir: Path) -> None:
+    """The output folder exists (made if need be) and takes a file: exit 2 before any work."""
+    import tempfile
+
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".dynmtf-write-check.")
+        os.close(fd)
+        os.unlink(probe)
+    except FileExistsError:
+        raise click.UsageError(f"-o {out_dir}: exists and is not a folder") from None
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out_dir) else ""
+        raise click.UsageError(f"-o {out_dir}: cannot write there: {why}{where}") from None
+
+
+def _preview_names(files: list[Path], out_dir: Path) -> dict[Path, Path]:
+    """``<stem>_before_after.png`` per input; inputs sharing a stem (x.tif, x.png) get
+    ``<stem>_<ext>_before_after.png`` so that no preview replaces another."""
+    stems: dict[str, int] = {}
+    for f in files:
+        stems[f.stem] = stems.get(f.stem, 0) + 1
+    return {
+        f: out_dir
+        / (
+            f"{f.stem}_before_after.png"
+            if stems[f.stem] == 1
+            else f"{f.stem}_{f.suffix.lstrip('.').lower()}_before_after.png"
+        )
+        for f in files
+    }
+
+
+def _jobs(files, errors, out_dir: Path, scene_source, template, *, fmt, preview: bool):
+    """One job per input (``template`` gives the shared settings); name clashes, outputs
+    that would overwrite their input, go to ``errors``."""
+    from dataclasses import replace
+
+    from . import batch
+
+    jobs_list: list[batch.Job] = []
+    taken: dict[Path, str] = {}
+    previews = _preview_names(files, out_dir)
+    for f in files:
+        out = batch.output_name(f, out_dir, fmt)
+        if out.resolve() == f.resolve():
+            errors.append(batch._failed(str(f), str(out), "output would overwrite the input"))
+            continue
+        pvp = previews[f] if preview else None
+        clash = next((taken[q] for q in (out, pvp) if q is not None and q in taken), None)
+        if clash is not None:
+            errors.append(
+                batch._failed(str(f), str(out), f"output name collides with that of {clash}")
+            )
+            continue
+        taken[out] = str(f)
+        if pvp is not None:
+            taken[pvp] = str(f)
+        scene = scene_source.for_frame(str(f))
+        pv = str(pvp) if pvp is not None else None
+        if pv is not None and pvp.exists() and not template.overwrite and not out.exists():
+            pv = None  # never overwrite a preview we did not just make
+        jobs_list.append(
+            replace(
+                template,
+                input=str(f),
+                output=str(out),
+                preview=pv,
+                model=scene.model,
+                scene=scene.provenance(),
+                options=dict(template.options),
+                unknown_phase=bool(scene.random_phase),
+                notes=[],
             )
         )
+    return jobs_list
+
+
+def _run(
+    jobs_list,
+    errors,
+    out_dir: Path,
+    *,
+    scheduler: str,
+    jobs: int,
+    demo: bool,
+    method,
+    options,
+    lock: FolderLock,
+) -> None:
+    """Run the jobs under the folder's lock; write the report, also when interrupted."""
+    from . import batch
+
+    batch.CANCEL.clear()
     removed = batch.remove_stale_temps(
         out_dir,
         [Path(j.output) for j in jobs_list] + [Path(j.preview) for j in jobs_list if j.preview],
@@ -301,6 +426,7 @@ def restore(
     old = signal.signal(signal.SIGTERM, _interrupt)
     t0 = time.perf_counter()
     records = list(errors)
+    finished: dict[int, dict] = {}
     interrupted = False
     try:
         with progress:
@@ -308,6 +434,7 @@ def restore(
             tiles_task = None
 
             def on_record(rec):
+                finished[id(rec)] = rec
                 progress.advance(task)
                 if rec["status"] == "failed":
                     console.print(
@@ -320,21 +447,36 @@ def restore(
                     tiles_task = progress.add_task("tiles", total=None)
                 progress.advance(tiles_task, n)
 
-            records += batch.run_batch(
-                jobs_list, scheduler=sched, num_workers=jobs, on_record=on_record, on_tiles=on_tiles
+            records += _in_worker_thread(
+                lambda: batch.run_batch(
+                    jobs_list,
+                    scheduler=sched,
+                    num_workers=jobs,
+                    on_record=on_record,
+                    on_tiles=on_tiles,
+                )
             )
     except KeyboardInterrupt:
         interrupted = True
         batch.CANCEL.set()
+        done = {r["output"]: r for r in finished.values()}
+        records += [
+            done.get(j.output)
+            or {
+                "input": j.input,
+                "output": j.output,
+                "status": "interrupted",
+                "error": "the run was interrupted before this file was complete",
+                "seconds": 0.0,
+            }
+            for j in jobs_list
+        ]
     finally:
         signal.signal(signal.SIGTERM, old)
-        close()
-    if interrupted:
-        batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list])
-        click.echo(
-            "interrupted: completed outputs are kept; rerun the same command to resume", err=True
-        )
-        sys.exit(130)
+        if interrupted:  # a cluster's workers are told to stop, for a few seconds at most
+            threading.Thread(target=close, daemon=True).start()
+        else:
+            close()
     meta = {
         "tool": "dynmtf restore",
         "command": sys.argv,
@@ -344,20 +486,85 @@ def restore(
         "jobs": jobs,
         "seconds": round(time.perf_counter() - t0, 3),
         "demo": demo,
+        "interrupted": interrupted,
         "stale_temporaries_removed": [str(p) for p in removed],
     }
-    jpath, cpath = batch.write_reports(out_dir, records, meta)
-    n_ok = sum(r["status"] == "ok" for r in records)
-    n_skip = sum(r["status"] == "skipped" for r in records)
-    n_fail = sum(r["status"] == "failed" for r in records)
+    if interrupted:
+        batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list])
+    try:
+        jpath, cpath = batch.write_reports(out_dir, records, meta)
+    except OSError as exc:
+        click.echo(
+            f"cannot write the report into {out_dir}: {exc.strerror or exc} "
+            f"({len(records)} records lost from the report; outputs written are complete)",
+            err=True,
+        )
+        if interrupted:
+            _exit_now(130, lock)
+        sys.exit(1)
+    if interrupted:
+        click.echo(
+            f"interrupted: completed outputs are kept (report: {jpath}); rerun the same "
+            "command to resume",
+            err=True,
+        )
+        _exit_now(130, lock)
+    n = {s: sum(r["status"] == s for r in records) for s in batch.STATUSES}
     for r in records:
         if r["status"] == "ok":
             click.echo(f"restored {r['input']} -> {r['output']} ({r['seconds']:.2f} s)")
             if r.get("preview"):
                 click.echo(f"  before/after: {r['preview']}")
+    ignored = f", {n['ignored']} ignored (outputs of dynmtf)" if n["ignored"] else ""
     click.echo(
-        f"{n_ok} restored, {n_skip} skipped (already done), {n_fail} failed; "
-        f"report: {jpath} {cpath}"
+        f"{n['ok']} restored, {n['skipped']} skipped (already done), {n['failed']} failed"
+        f"{ignored}; report: {jpath} {cpath}"
     )
-    if n_fail:
+    if n["failed"]:
         sys.exit(1)
+
+
+def _in_worker_thread(work):
+    """``work()`` in a daemon thread while the main thread waits, so that SIGINT/SIGTERM are
+    handled at once: Python runs signal handlers in the main thread only, and only between
+    bytecodes -- never during a numerical kernel of seconds (an OTF grid, an FFT)."""
+    box: dict = {}
+    _WORKER_DONE.clear()
+
+    def target() -> None:
+        try:
+            box["value"] = work()
+        except BaseException as exc:  # re-raised in the main thread
+            box["error"] = exc
+        finally:
+            _WORKER_DONE.set()
+
+    threading.Thread(target=target, name="dynmtf-batch", daemon=True).start()
+    # Event.wait, not Thread.join: a join interrupted by the signal marks a running thread
+    # as stopped (CPython's bpo-45274 handling), and the exit below must know it runs
+    while not _WORKER_DONE.wait(0.1):
+        pass
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
+
+
+#: Set when the batch's worker thread has finished (see :func:`_in_worker_thread`).
+_WORKER_DONE = threading.Event()
+_WORKER_DONE.set()
+
+
+def _exit_now(code: int, lock: FolderLock) -> None:
+    """Exit without waiting for the batch, which may be inside a long computation (its
+    temporaries are removed above, and the next run would remove any left); the folder's
+    lock is released first."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    lock.release()
+    if not _WORKER_DONE.is_set() or any(
+        t.is_alive() and not t.daemon
+        for t in threading.enumerate()
+        if t is not threading.main_thread()
+    ):
+        os._exit(code)
+    sys.exit(code)

@@ -572,6 +572,10 @@ def load_scene(path: PathLike) -> SceneFile:
         raise SceneError(str(path), None, _NOVALUE, f"cannot read: {exc.strerror}") from None
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(str(path), None, _NOVALUE, f"invalid TOML: {exc}") from None
+    except UnicodeDecodeError as exc:
+        raise SceneError(
+            str(path), None, _NOVALUE, f"not UTF-8 text (byte {exc.start}): not a TOML scene file"
+        ) from None
     return SceneFile(table, path)
 
 

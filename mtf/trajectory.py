@@ -23,6 +23,12 @@ from .model import _broadcast
 __all__ = ["Trajectory"]
 
 
+def _excerpt(text: str, n: int = 12) -> str:
+    """A short, escaped quote of a line that failed to parse: an error about a file that is
+    not a trajectory must not print the file (``trajectory = "/etc/passwd"``)."""
+    return repr(text[:n]) + ("..." if len(text) > n else "")
+
+
 class Trajectory:
     """Sampled image positions ``(x(t), y(t))`` in pixels over one exposure.
 
@@ -69,16 +75,23 @@ class Trajectory:
         """Read a CSV with columns ``t, x, y`` (header row with those names; y optional)."""
         path = Path(path)
         try:
-            with path.open(newline="") as fh:
+            with path.open(newline="", encoding="utf-8") as fh:
                 rows = list(csv.reader(fh))
         except OSError as exc:
             raise ValueError(f"{path}: cannot read trajectory CSV: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text (UTF-8) CSV file") from None
+        except csv.Error as exc:
+            raise ValueError(f"{path}: not a CSV file ({exc})") from None
         rows = [r for r in rows if r and not r[0].lstrip().startswith("#")]
         if not rows:
             raise ValueError(f"{path}: empty trajectory CSV")
         header = [h.strip().lower() for h in rows[0]]
         if "t" not in header or "x" not in header:
-            raise ValueError(f"{path}: header must name columns t, x (and y), got {rows[0]!r}")
+            raise ValueError(
+                f"{path}: the first line must name the columns t, x (and y); it starts "
+                f"{_excerpt(','.join(rows[0]))}"
+            )
         cols = {name: header.index(name) for name in ("t", "x", "y") if name in header}
         data: dict[str, list[float]] = {k: [] for k in cols}
         for lineno, row in enumerate(rows[1:], start=2):
@@ -86,9 +99,9 @@ class Trajectory:
                 try:
                     data[name].append(float(row[j]))
                 except (IndexError, ValueError):
-                    cell = row[j] if j < len(row) else "<missing>"
+                    cell = _excerpt(row[j]) if j < len(row) else "<missing>"
                     raise ValueError(
-                        f"{path}: line {lineno}, column {name!r}: not a number: {cell!r}"
+                        f"{path}: line {lineno}, column {name!r}: not a number: {cell}"
                     ) from None
         try:
             return cls(data["t"], data["x"], data.get("y"))

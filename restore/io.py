@@ -56,6 +56,7 @@ import numpy as np
 
 __all__ = [
     "CFA",
+    "GDAL_NODATA_TAG",
     "GEOTIFF_TAGS",
     "PROVENANCE_TAG",
     "RAW_EXTENSIONS",
@@ -63,13 +64,16 @@ __all__ = [
     "FrameIOError",
     "FrameInfo",
     "GeoTag",
+    "Header",
     "StreamingWriter",
     "WriteReport",
     "merge_cfa",
     "probe",
     "read_frame",
+    "read_header",
     "read_region",
     "split_cfa",
+    "stored_provenance",
     "write_frame",
 ]
 
@@ -83,6 +87,9 @@ RAW_EXTENSIONS = frozenset(
 
 #: TIFF tags carried across as georeferencing (GeoTIFF, GDAL metadata/nodata, RPCs).
 GEOTIFF_TAGS = frozenset({33550, 33920, 33922, 34264, 34735, 34736, 34737, 42112, 42113, 50844})
+
+#: GDAL's nodata tag (ASCII, the fill value as text).
+GDAL_NODATA_TAG = 42113
 
 #: Private TIFF tag (ASCII, JSON) holding the provenance in TIFF outputs.
 PROVENANCE_TAG = 65000
@@ -218,14 +225,12 @@ class Frame:
     @property
     def provenance(self) -> dict[str, Any] | None:
         """The provenance recorded by dynmtf in the source file, if any."""
-        text = self.metadata.get(PROVENANCE_ATTR)
-        if not isinstance(text, str):
-            return None
-        try:
-            out = json.loads(text)
-        except json.JSONDecodeError:
-            return None
-        return out if isinstance(out, dict) else None
+        return _parse_provenance(self.metadata.get(PROVENANCE_ATTR))
+
+    @property
+    def nodata(self) -> float | None:
+        """The fill value of missing pixels declared by the file (GDAL_NODATA), if any."""
+        return _parse_nodata(self.geotiff.get(GDAL_NODATA_TAG))
 
 
 @dataclass(frozen=True)
@@ -471,11 +476,38 @@ def _jsonable(obj: Any) -> Any:
     return repr(obj)
 
 
+def _parse_provenance(text: Any) -> dict[str, Any] | None:
+    if not isinstance(text, str):
+        return None
+    try:
+        out = json.loads(text)
+    except json.JSONDecodeError:
+        return None
+    return out if isinstance(out, dict) else None
+
+
+def _parse_nodata(tag: GeoTag | None) -> float | None:
+    if tag is None:
+        return None
+    raw = tag.value if isinstance(tag.value, str) else tag.data.decode("latin-1")
+    text = raw.strip("\x00 \t\r\n")
+    try:
+        return float(text)
+    except ValueError:
+        return None  # GDAL writes numbers; anything else declares nothing usable
+
+
 def _provenance_json(provenance: Mapping[str, Any] | None) -> str:
     body = {"tool": "dynmtf", "version": _version()}
     if provenance:
         body.update(_jsonable(dict(provenance)))
     return json.dumps(body, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def stored_provenance(provenance: Mapping[str, Any] | None) -> dict[str, Any]:
+    """``provenance`` as :func:`write_frame` stores it (JSON types, the version added): what
+    :attr:`Frame.provenance` and :func:`read_header` read back from the file."""
+    return json.loads(_provenance_json(provenance))
 
 
 # --------------------------------------------------------------------------- reading
@@ -532,6 +564,63 @@ def probe(path: PathLike, *, kind: Literal["auto", "oiio", "raw"] = "auto") -> F
         )
     finally:
         inp.close()
+
+
+@dataclass(frozen=True)
+class Header:
+    """What :func:`read_header` tells: the file's shape and type, its declared nodata value
+    and the provenance dynmtf recorded in it (both None when absent)."""
+
+    info: FrameInfo
+    nodata: float | None
+    provenance: dict[str, Any] | None
+
+
+def read_header(path: PathLike, *, kind: Literal["auto", "oiio", "raw"] = "auto") -> Header:
+    """Shape, type, nodata value and dynmtf provenance of a file, without its pixels.
+
+    Parameters
+    ----------
+    path : str or path-like
+    kind : {"auto", "oiio", "raw"}
+        As for :func:`probe`.
+
+    Returns
+    -------
+    Header
+
+    Raises
+    ------
+    FrameIOError
+        Missing, unreadable or corrupt file, unknown format.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> p = Path(tempfile.mkdtemp()) / "a.tif"
+    >>> _ = write_frame(p, np.zeros((4, 5), np.float32), provenance={"tool": "demo"})
+    >>> h = read_header(p)
+    >>> h.info.shape, h.nodata, h.provenance["tool"]
+    ((4, 5), None, 'demo')
+    """
+    path = Path(path)
+    info = probe(path, kind=kind)
+    if info.kind == "raw":
+        return Header(info, None, None)
+    nodata = prov = None
+    if info.format == "tiff" and _is_tiff_file(path):
+        tags = _read_tiff_tags(path, {GDAL_NODATA_TAG, PROVENANCE_TAG})
+        nodata = _parse_nodata(tags.get(GDAL_NODATA_TAG))
+        tag = tags.get(PROVENANCE_TAG)
+        prov = _parse_provenance(tag.value if tag is not None else None)
+    if prov is None:
+        inp = _open_input(path)
+        try:
+            prov = _parse_provenance(inp.spec().getattribute(PROVENANCE_ATTR))
+        finally:
+            inp.close()
+    return Header(info, nodata, prov)
 
 
 def read_frame(

@@ -275,20 +275,35 @@ class FileSource:
     shape: tuple[int, ...]
     kind: str = "auto"
     raw_mode: str = "rgb"
+    #: pixels equal to ``nodata``, or outside ``valid`` = (lo, hi), are read as NaN (missing)
+    nodata: float | None = None
+    valid: tuple[float, float] | None = None
 
     @classmethod
     def open(
-        cls, path: str | os.PathLike[str], *, kind: str = "auto", raw_mode: str = "rgb"
+        cls,
+        path: str | os.PathLike[str],
+        *,
+        kind: str = "auto",
+        raw_mode: str = "rgb",
+        nodata: float | None = None,
+        valid: tuple[float, float] | None = None,
     ) -> FileSource:
         from .io import probe
 
         info = probe(path, kind=kind)
-        return cls(str(Path(path)), tuple(info.shape), kind, raw_mode)
+        return cls(str(Path(path)), tuple(info.shape), kind, raw_mode, nodata, valid)
 
     def read(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         from .io import read_region
 
-        return read_region(self.path, y0, y1, x0, x1, kind=self.kind, raw_mode=self.raw_mode)
+        data = read_region(self.path, y0, y1, x0, x1, kind=self.kind, raw_mode=self.raw_mode)
+        if self.nodata is not None:
+            data[data == np.float32(self.nodata)] = np.nan
+        if self.valid is not None:
+            with np.errstate(invalid="ignore"):
+                data[(data < self.valid[0]) | (data > self.valid[1])] = np.nan
+        return data
 
 
 class ArraySink:

@@ -93,6 +93,10 @@ def prior_shape(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
     return q
 
 
+#: Fewer pixels leave too few frequencies to fit three parameters (A, beta, sigma).
+_MIN_FIT_PIXELS = 16
+
+
 def _sample_index(shape: tuple[int, int], n: int) -> np.ndarray:
     size = shape[0] * shape[1]
     if size - 1 <= n:
@@ -303,6 +307,11 @@ def wiener(
     frame = C.as_frame(image, saturation=saturation)
     shape = frame.data.shape[1:]
     tr = C.get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
+    if reg is None and shape[0] * shape[1] < _MIN_FIT_PIXELS:
+        raise ValueError(
+            f"a {shape[0]} x {shape[1]} frame is too small to fit the noise and the prior "
+            f"(at least {_MIN_FIT_PIXELS} pixels); give reg= to restore it"
+        )
     work = tr.shape
     info: dict = {
         "reg": [],

@@ -66,7 +66,8 @@ def test_uint16_tiff_comes_back_16bit_with_metadata(tmp_path):
     # the output is the API's restoration of the same pixels, rounded to 16 bits
     from tests.cli_helpers import motion
 
-    api = restore.deconvolve(read_frame(src).pixels, motion())
+    frame = read_frame(src)  # the API on the file's integer samples: the same saturation mask
+    api = restore.deconvolve(frame.pixels.astype(frame.dtype), motion())
     expect = np.clip(np.round(api), 0, 65535)
     assert np.max(np.abs(f.pixels.astype(float) - expect)) <= 1.0
 
@@ -84,7 +85,8 @@ def test_dng_is_read_through_rawpy(tmp_path):
     from tests.cli_helpers import motion
 
     g = read_frame(src)  # the input as rawpy decodes it: the output is its API restoration
-    expect = np.clip(np.round(restore.deconvolve(g.pixels, motion())), 0, 65535)
+    pix = g.pixels.astype(g.dtype)  # uint16, as the API sees an integer frame: saturation
+    expect = np.clip(np.round(restore.deconvolve(pix, motion())), 0, 65535)
     assert np.max(np.abs(f.pixels.astype(float) - expect)) <= 1.0
     rec = report(out)["files"][0]
     assert rec["status"] == "ok" and rec["shape"] == [64, 64, 3]
@@ -139,7 +141,14 @@ def test_batch_of_five_with_one_corrupt(tmp_path):
     outs = sorted(p.name for p in out.glob("*_restored.tif"))
     assert outs == ["f0_restored.tif", "f1_restored.tif", "f3_restored.tif", "f4_restored.tif"]
     rep = report(out)
-    assert rep["counts"] == {"ok": 4, "skipped": 0, "failed": 1, "cancelled": 0}
+    assert rep["counts"] == {
+        "ok": 4,
+        "skipped": 0,
+        "failed": 1,
+        "cancelled": 0,
+        "interrupted": 0,
+        "ignored": 0,
+    }
     bad = [r for r in rep["files"] if r["status"] == "failed"]
     assert len(bad) == 1 and bad[0]["input"].endswith("f2.tif") and "f2.tif" in bad[0]["error"]
     assert not [p for p in out.iterdir() if ".tmp" in p.name]

@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _cli(args: list[str], cwd: Path) -> tuple[float, float, int]:
     """Run ``dynmtf ARGS`` in a child; (seconds, peak RSS MiB of the child, return code)."""
     code = (
-        "import resource, sys; from cli.main import main\n"
+        "import resource, sys; from dynmtf.cli.main import main\n"
         "try:\n    main()\nexcept SystemExit as e:\n    rc = e.code or 0\nelse:\n    rc = 0\n"
         "sys.stderr.write('MAXRSS %d\\n' % resource.getrusage(resource.RUSAGE_SELF)"
         ".ru_maxrss)\nsys.exit(rc)\n"
@@ -54,7 +54,7 @@ def _cli(args: list[str], cwd: Path) -> tuple[float, float, int]:
 
 
 def write_big(path: Path, size: int, seed: int = 0) -> None:
-    from restore.io import StreamingWriter, read_frame
+    from dynmtf.restore.io import StreamingWriter, read_frame
 
     demo = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
     rng = np.random.default_rng(seed)
@@ -122,7 +122,7 @@ def main(argv=None) -> None:
         (work / "o" / "big_restored.tif").unlink(missing_ok=True)
         big.unlink()
 
-        from restore.io import read_frame, write_frame
+        from dynmtf.restore.io import read_frame, write_frame
 
         demo = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
         bdir = work / "batch"

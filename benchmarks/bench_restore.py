@@ -6,7 +6,7 @@ Usage::
     python benchmarks/bench_restore.py --quick    # 1024 x 1024, fewer repeats
     python benchmarks/bench_restore.py --rl-cases angled   # one RL race
 
-Frames are simulated with :func:`restore.simulate` (linear 'valid'
+Frames are simulated with :func:`dynmtf.restore.simulate` (linear 'valid'
 convolution with the time-integrated path, Poisson-Gaussian noise; on the
 big frame at ``oversample=1`` to keep the simulation itself short), then
 restored by every method on the same data with the same PSF (the model's
@@ -34,12 +34,12 @@ import statistics
 import time
 
 import numpy as np
+from dynmtf.restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf.restore._common import irfft2, rfft2, row_otf
 from scipy import fft as sfft
 from scipy import ndimage
 
-import mtf
-from restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
-from restore._common import irfft2, rfft2, row_otf
+from dynmtf import mtf
 
 
 def _median_time(fn, repeats):
@@ -155,7 +155,7 @@ def _rl_cases(names=None):
 
 def _frame(n: int, motion, photons: float, scene: str = "camera"):
     """A blurred ``n x n`` float32 frame of a benchmark scene, its sharp reference and the
-    interior band (the PSF's extent + 8 px), simulated with :func:`restore.simulate`."""
+    interior band (the PSF's extent + 8 px), simulated with :func:`dynmtf.restore.simulate`."""
     x0, x1, y0, y1 = motion.extent()
     span = math.ceil(max(x1 - x0, y1 - y0))
     scene = _scene(n + span + 8, scene)

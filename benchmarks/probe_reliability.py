@@ -32,12 +32,13 @@ import tifffile
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import restore  # noqa: E402
-from restore.io import write_frame  # noqa: E402
+from dynmtf.restore.io import write_frame  # noqa: E402
+
+from dynmtf import restore  # noqa: E402
 from tests.cli_helpers import SCENE_ARGS, blurred  # noqa: E402
 from tests.test_cli_reliability import _write_bomb  # noqa: E402
 
-DYNMTF = [sys.executable, "-c", "import sys; from cli.main import main; sys.exit(main())"]
+DYNMTF = [sys.executable, "-c", "import sys; from dynmtf.cli.main import main; sys.exit(main())"]
 
 
 def dynmtf(args, cwd, timeout=300, **kw):

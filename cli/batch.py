@@ -10,7 +10,7 @@
   the tiled ones (frames too large for memory) one at a time with their
   tiles in parallel on the same scheduler.
 
-Outputs are written atomically by :mod:`restore.io` (hidden temporary file
+Outputs are written atomically by :mod:`dynmtf.restore.io` (hidden temporary file
 renamed on completion), so an output that exists is complete; temporary files
 left by a killed run are removed at the next run (:func:`remove_stale_temps`).
 """
@@ -33,8 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from restore.io import RAW_EXTENSIONS
-
+from ..restore.io import RAW_EXTENSIONS
 from ._files import atomic_text
 from .limits import MAX_PIXELS
 from .screen import degenerate_output, outlier_limits, screen_input
@@ -42,6 +41,7 @@ from .screen import degenerate_output, outlier_limits, screen_input
 __all__ = [
     "IMAGE_EXTENSIONS",
     "Job",
+    "check_scheduler",
     "expand_inputs",
     "open_scheduler",
     "remove_stale_temps",
@@ -202,7 +202,7 @@ def _provenance(job: Job) -> dict[str, Any]:
 
 def _reads_completely(path: Path, shape: tuple[int, ...]) -> bool:
     """Every pixel of ``path`` decodes (in bands of rows: bounded memory)."""
-    from restore.io import FrameIOError, read_region
+    from ..restore.io import FrameIOError, read_region
 
     h, w = shape[:2]
     band = max(1, AUTO_TILE_BYTES // 4 // max(1, math.prod(shape[1:])))
@@ -222,7 +222,7 @@ def resume_check(job: Job, info_shape: tuple[int, ...]) -> tuple[str | None, dic
     input (path, size, modification time) with the same scene, method, options and
     version (:data:`RESUME_FIELDS`), of the input's shape, and every pixel decodes.
     """
-    from restore.io import FrameIOError, read_header, stored_provenance
+    from ..restore.io import FrameIOError, read_header, stored_provenance
 
     out = Path(job.output)
     try:
@@ -251,7 +251,7 @@ _TEMP_RE = re.compile(r"^\.(?P<stem>.+)\.[0-9a-f]{8}\.tmp(?P<ext>\.[^.]+)$")
 def remove_stale_temps(out_dir: Path, outputs: Sequence[Path]) -> list[Path]:
     """Delete the temporary files of ``outputs`` left in ``out_dir`` by a killed run.
 
-    Only names of the exact form :mod:`restore.io` uses for these outputs
+    Only names of the exact form :mod:`dynmtf.restore.io` uses for these outputs
     (``.<stem>.<8 hex>.tmp.<ext>``, plus ``.<name>.*.tmp`` of the reports) are touched.
     """
     wanted = {(p.stem, p.suffix) for p in outputs}
@@ -282,8 +282,8 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
     passes :func:`resume_check`. Returns the jobs paired with a final record
     (skipped/failed/ignored) or None (to run).
     """
-    from restore._common import check_blur_fits
-    from restore.io import FrameIOError, read_header
+    from ..restore._common import check_blur_fits
+    from ..restore.io import FrameIOError, read_header
 
     out = []
     for job in jobs:
@@ -364,7 +364,7 @@ def _short(text: str, lines: int = 6, chars: int = 800) -> str:
 # --------------------------------------------------------------------------- one file
 def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool) -> None:
     """Side-by-side PNG (before | after), same stretch, at most 1024 px high."""
-    from restore.io import write_frame
+    from ..restore.io import write_frame
 
     def prep(a: np.ndarray) -> np.ndarray:
         a = np.asarray(a, dtype=np.float32)
@@ -452,10 +452,9 @@ def run_job(
 
 
 def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
-    import restore
-    from restore import tiles
-    from restore.io import StreamingWriter, read_frame, write_frame
-
+    from .. import restore
+    from ..restore import tiles
+    from ..restore.io import StreamingWriter, header_frame, read_frame, write_frame
     from .metrics import no_reference
 
     opts = dict(job.options)
@@ -548,7 +547,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             raise RestoreFailed(f"{job.input}: {bad} (on the central crop); nothing was written")
         if rcrop.ndim != 2:
             rcrop = None
-        like = _header_frame(job.input, job.raw_mode)
+        like = header_frame(job.input, raw_mode=job.raw_mode)
         with StreamingWriter(
             job.output,
             src.shape,
@@ -598,40 +597,6 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     }
 
 
-def _header_frame(path: str, raw_mode: str):
-    """A pixel-less :class:`restore.io.Frame` carrying the source's type, metadata and tags
-    (for :class:`restore.io.StreamingWriter` ``like=``) without reading the pixels."""
-    from restore.io import (
-        GEOTIFF_TAGS,
-        Frame,
-        _attribs,
-        _is_tiff_file,
-        _open_input,
-        _read_tiff_tags,
-        probe,
-    )
-    from restore.io import RAW_EXTENSIONS as RAW
-
-    p = Path(path)
-    info = probe(p)
-    if p.suffix.lower() in RAW:
-        from restore.io import read_frame
-
-        f = read_frame(p, raw_mode=raw_mode)
-        f.pixels = np.empty((info.shape[0], info.shape[1], *info.shape[2:]), np.float32)[:0]
-        return f
-    inp = _open_input(p)
-    try:
-        meta = _attribs(inp.spec())
-        fmt = inp.format_name()
-    finally:
-        inp.close()
-    geo = _read_tiff_tags(p, GEOTIFF_TAGS) if fmt == "tiff" and _is_tiff_file(p) else {}
-    # a zero-copy stand-in of the right shape: broadcast view, no memory
-    pix = np.broadcast_to(np.float32(0), info.shape)
-    return Frame(pix, info.dtype, meta, geo, p, "oiio", fmt, info.channels)
-
-
 # --------------------------------------------------------------------------- schedulers
 def open_scheduler(spec: str, jobs: int):
     """``(scheduler, close)`` for ``--scheduler``: a local dask scheduler name or a Client.
@@ -641,7 +606,8 @@ def open_scheduler(spec: str, jobs: int):
     ``jobs`` single-threaded worker processes; ``tcp://host:port``: connect to
     an existing cluster.
     """
-    if spec in ("threads", "processes", "synchronous"):
+    check_scheduler(spec)
+    if spec in LOCAL_SCHEDULERS:
         return (spec if jobs > 1 or spec != "threads" else "synchronous"), (lambda: None)
     from distributed import Client, LocalCluster
 
@@ -666,11 +632,22 @@ def open_scheduler(spec: str, jobs: int):
             cluster.close()
 
         return client, close
-    if spec.startswith(("tcp://", "tls://", "ucx://", "inproc://")):
-        return _connect(spec, CONNECT_TIMEOUT)
+    return _connect(spec, CONNECT_TIMEOUT)
+
+
+#: dask's schedulers in this process; ``local`` starts a LocalCluster; an address of one of
+#: :data:`CLUSTER_PROTOCOLS` connects to a running cluster.
+LOCAL_SCHEDULERS = ("threads", "processes", "synchronous")
+CLUSTER_PROTOCOLS = ("tcp://", "tls://", "ucx://", "inproc://")
+
+
+def check_scheduler(spec: str) -> str:
+    """``spec`` if it names a scheduler :func:`open_scheduler` can open, else ValueError."""
+    if spec in (*LOCAL_SCHEDULERS, "local") or spec.startswith(CLUSTER_PROTOCOLS):
+        return spec
     raise ValueError(
-        f"--scheduler must be threads, processes, synchronous, local or a "
-        f"tcp:// address, got {spec!r}"
+        "--scheduler must be threads, processes, synchronous, local or a tcp:// (tls://) "
+        f"address, got {spec!r}"
     )
 
 

@@ -95,8 +95,7 @@ def evaluate(
 
     Exit codes: 0 ok, 1 some files could not be evaluated, 2 usage error.
     """
-    from restore.io import FrameIOError, read_frame
-
+    from ..restore.io import FrameIOError, read_frame
     from . import batch
     from .metrics import no_reference, with_reference
 

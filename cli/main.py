@@ -8,12 +8,12 @@ import click
 
 # command name -> "module:attribute"
 COMMANDS = {
-    "mtf": "cli.mtf_cmd:mtf",
-    "restore": "cli.restore_cmd:restore",
-    "psf": "cli.psf_cmd:psf",
-    "simulate": "cli.simulate_cmd:simulate",
-    "evaluate": "cli.evaluate_cmd:evaluate",
-    "bench": "cli.bench_cmd:bench",
+    "mtf": "dynmtf.cli.mtf_cmd:mtf",
+    "restore": "dynmtf.cli.restore_cmd:restore",
+    "psf": "dynmtf.cli.psf_cmd:psf",
+    "simulate": "dynmtf.cli.simulate_cmd:simulate",
+    "evaluate": "dynmtf.cli.evaluate_cmd:evaluate",
+    "bench": "dynmtf.cli.bench_cmd:bench",
 }
 
 

@@ -3,7 +3,7 @@
 No reference (what a restored frame alone, with its input and its scene, tells):
 
 * ``noise_input`` / ``noise_output``: noise standard deviation (wavelet MAD,
-  :func:`restore.estimate_noise`), mean over channels; ``noise_ratio`` their ratio
+  :func:`dynmtf.restore.estimate_noise`), mean over channels; ``noise_ratio`` their ratio
   (the restoration's noise amplification as seen on the data);
 * ``overshoot``: over/undershoot of the restored values beyond the input's
   range, ``max(p99.9(out) - p99.9(in), p0.1(in) - p0.1(out), 0) / (p99.9(in) - p0.1(in))``
@@ -12,7 +12,7 @@ No reference (what a restored frame alone, with its input and its scene, tells):
   Wiener the restored system's ``|W H|`` with the chosen parameters.
 
 With a reference: ``psnr``, ``ssim`` and, given the blurred input, ``isnr``
-(:mod:`restore.quality`).
+(:mod:`dynmtf.restore.quality`).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def _channels(a: np.ndarray) -> list[np.ndarray]:
 
 
 def _noise(a: np.ndarray) -> float:
-    from restore import estimate_noise
+    from ..restore import estimate_noise
 
     vals = []
     for c in _channels(a):
@@ -41,7 +41,7 @@ def _noise(a: np.ndarray) -> float:
 
 
 def _nyquist(model, method: str, info: dict[str, Any] | None) -> dict[str, float | None]:
-    from restore import quality
+    from ..restore import quality
 
     out: dict[str, float | None] = {}
     try:
@@ -102,7 +102,7 @@ def with_reference(
     reference: np.ndarray, restored: np.ndarray, blurred: np.ndarray | None = None
 ) -> dict[str, float | None]:
     """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given."""
-    from restore import quality
+    from ..restore import quality
 
     ref = np.asarray(reference, dtype=np.float64)
     img = np.asarray(restored, dtype=np.float64)

@@ -15,8 +15,8 @@ from .options import scene_options
 
 
 def _curves(model, f: np.ndarray, direction: float, random_phase: bool) -> dict[str, np.ndarray]:
-    from mtf import Motion
-    from mtf import baselines as bl
+    from ..mtf import Motion
+    from ..mtf import baselines as bl
 
     fx, fy = f * math.cos(direction), f * math.sin(direction)
     out: dict[str, np.ndarray] = {}

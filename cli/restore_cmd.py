@@ -22,7 +22,7 @@ DEMO_SCENE = "paper.toml"
 
 def demo_files() -> tuple[Path, Path]:
     """The packaged demo frame and its scene (``cli/data``), usable after any install."""
-    base = resources.files("cli") / "data"
+    base = resources.files("dynmtf.cli") / "data"
     return Path(str(base / DEMO_INPUT)), Path(str(base / DEMO_SCENE))
 
 
@@ -197,8 +197,7 @@ def restore(
     Exit codes: 0 all restored or skipped, 1 some inputs failed, 2 usage error
     or the output folder is busy, 130 interrupted (the report is written).
     """
-    from restore.io import RAW_EXTENSIONS
-
+    from ..restore.io import RAW_EXTENSIONS
     from . import batch
 
     demo = not inputs
@@ -232,7 +231,7 @@ def restore(
             raise click.BadParameter(
                 f"{k} cannot be set from the command line{why}", param_hint="--option"
             )
-    from restore.options import validate
+    from ..restore.options import validate
 
     try:  # names and ranges, once, before any file is touched
         validate(method, options)
@@ -241,21 +240,9 @@ def restore(
 
     scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
     try:
-        batch.open_scheduler(scheduler, jobs) if scheduler in (
-            "threads",
-            "processes",
-            "synchronous",
-        ) else None
+        batch.check_scheduler(scheduler)
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--scheduler") from None
-    if not (
-        scheduler in ("threads", "processes", "synchronous", "local")
-        or scheduler.startswith(("tcp://", "tls://", "ucx://", "inproc://"))
-    ):
-        raise click.BadParameter(
-            f"must be threads, processes, local or a tcp:// address, got {scheduler!r}",
-            param_hint="--scheduler",
-        )
     files, errors = batch.expand_inputs(inputs, recursive=recursive)
     if not files and not errors:
         raise click.UsageError("no input files")

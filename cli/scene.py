@@ -2,7 +2,7 @@
 
 A scene is a TOML file (read with :mod:`tomllib`). Units are part of the key
 names; angles are given in degrees in files (``*_deg``) or radians
-(``*_rad``) and converted to the radians used by :mod:`mtf`. See
+(``*_rad``) and converted to the radians used by :mod:`dynmtf.mtf`. See
 ``samples/scenes/example.toml`` for every key. In short::
 
     description = "free text"          # optional
@@ -49,7 +49,7 @@ against the file name.
 
 ``phase_deg = "random"`` means the vibration phase is unknown: the parsed
 :class:`Scene` has ``random_phase=True`` and the restorer should use the
-expected OTF over a uniform random phase (:meth:`mtf.Motion.expected_otf`).
+expected OTF over a uniform random phase (:meth:`dynmtf.mtf.Motion.expected_otf`).
 That averages the phases of *all* vibrations, so mixing random and fixed
 phases in one scene is an error.
 
@@ -72,7 +72,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import mtf
+from .. import mtf
 
 __all__ = [
     "Scene",
@@ -437,7 +437,7 @@ def _build_system(ctx: _Ctx, table: dict[str, Any], motion: Any) -> Any:
         kind = _require(ctx, "optics", optics_t, "type")
         for key in _OPTICS_KEYS[kind][1:]:
             _require(ctx, "optics", optics_t, key)
-    from mtf import system
+    from ..mtf import system
 
     optics = None
     if optics_t is not None:

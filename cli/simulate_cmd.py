@@ -76,8 +76,8 @@ def simulate(
       dynmtf simulate sharp.png blurred.tif --scene s.toml --reference ref.tif
       dynmtf simulate moon.tif b.tif --velocity 6 --photons 500 --seed 3
     """
-    import restore
-    from restore.io import FrameIOError, read_frame, write_frame
+    from .. import restore
+    from ..restore.io import FrameIOError, read_frame, write_frame
 
     for p in (output, reference):
         if p is not None and p.exists() and not overwrite:

@@ -1,6 +1,6 @@
 """dynmtf.mtf — exact dynamic OTF of image motion (drift, vibrations, jitter, trajectories).
 
-See :mod:`mtf.model` for units and the OTF convention.
+See :mod:`dynmtf.mtf.model` for units and the OTF convention.
 """
 
 from .model import (

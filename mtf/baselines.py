@@ -1,6 +1,6 @@
 """The paper's formulas and the older approximations it compares against.
 
-These are baselines for comparison, not the model: use :meth:`mtf.Motion.otf`.
+These are baselines for comparison, not the model: use :meth:`dynmtf.mtf.Motion.otf`.
 Frequencies f are cycles/pixel along the motion axis (the paper's motion is
 one-dimensional, ``x(t) = v t + D cos(omega t)``); v in px/s, D in px, nu in Hz,
 te in s.

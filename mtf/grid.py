@@ -2,9 +2,9 @@
 
 Convention: a frame blurred by the motion is ``g = f * psf`` (convolution),
 ``psf`` being the density of the image positions ``r(t)`` over the exposure,
-so ``G = F . H`` with H exactly :meth:`mtf.Motion.otf` sampled at the DFT
+so ``G = F . H`` with H exactly :meth:`dynmtf.mtf.Motion.otf` sampled at the DFT
 frequencies. Rows of a frame are y, columns x. The kernels on the pixel grid are
-in :mod:`mtf.kernel`.
+in :mod:`dynmtf.mtf.kernel`.
 """
 
 from __future__ import annotations
@@ -40,12 +40,13 @@ def fft_frequencies(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
 def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     """OTF of ``model`` on the rfft2 grid of a frame of ``shape`` (complex128, ``(H, W//2+1)``).
 
-    ``model`` is a :class:`mtf.Motion`, a :class:`mtf.Trajectory`, a :class:`mtf.System`
+    ``model`` is a :class:`dynmtf.mtf.Motion`, a :class:`dynmtf.mtf.Trajectory`, a
+    :class:`dynmtf.mtf.System`
     (the motion's grid times the static parts' closed forms: an Airy pattern or a Gaussian
     is not compact, so the interpolation below would not be exact for it) or anything with
     ``otf(fx, fy, tol=...)`` (and ``extent()`` for the fast path).
 
-    Method: the motion's PSF lives in a small box (:meth:`mtf.Motion.extent`),
+    Method: the motion's PSF lives in a small box (:meth:`dynmtf.mtf.Motion.extent`),
     so its OTF is band-limited in the sense of Shannon and is fixed by exact
     samples on a coarse lattice of spacing ``1/P`` (P a little larger than the
     box). With a window ``W`` that is 1 on the box and 0 on every periodic
@@ -53,7 +54,7 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     ``H0(f) = (1/P) sum_k H0(k/P) W^(f - k/P)`` holds exactly; truncated to
     the few coarse samples around the frame's band it is a real matrix
     applied along each axis (two BLAS products). Coarse samples are exact
-    (:meth:`mtf.Motion.otf` at tol/10) and the window truncation is bounded
+    (:meth:`dynmtf.mtf.Motion.otf` at tol/10) and the window truncation is bounded
     by ``~2 beta e^-beta`` with ``beta = ln(1/tol) + 4``, so every grid value is
     within tol of the direct evaluation (checked in ``tests/test_grid.py``).
     Small frames, or models without ``extent``, are evaluated directly.

@@ -1,6 +1,6 @@
 r"""The blur as a kernel on the pixel grid: the pixel kernel and the band-limited kernel.
 
-A motion blurs a frame by its continuous path density ``p`` (:mod:`mtf.model`). On a
+A motion blurs a frame by its continuous path density ``p`` (:mod:`dynmtf.mtf.model`). On a
 pixel grid two discrete kernels describe it, and they differ in how the sharp frame is
 taken between pixel centres:
 
@@ -23,7 +23,7 @@ taken between pixel centres:
 **the band-limited kernel** (``psf(..., kind="band-limited")``)
     samples of ``p`` convolved with the ideal low-pass (sinc) kernel: the kernel whose
     DFT is the OTF sampled on the grid, i.e. what an FFT filter built from
-    :meth:`mtf.Motion.otf_grid` applies. It is *not* compact: its tails decay like
+    :meth:`dynmtf.mtf.Motion.otf_grid` applies. It is *not* compact: its tails decay like
     1/distance and alternate in sign, and a sharp path (a long oblique drift) gives it
     large negative lobes (-0.49 of negative mass for a 30 px drift at 30 degrees plus a
     3 px vibration). It is exact only as the periodic kernel of a given FFT grid.
@@ -31,7 +31,8 @@ taken between pixel centres:
 Computation of the pixel kernel
 -------------------------------
 The path is taken as piecewise linear between samples: exact for a
-:class:`mtf.Trajectory`; for a :class:`mtf.Motion` the drift is exact and vibrations are
+:class:`dynmtf.mtf.Trajectory`; for a :class:`dynmtf.mtf.Motion` the drift is exact and
+vibrations are
 sampled so that the interpolant is within ``tol`` pixels of the path
 (``max|r''| dt^2 / 8 <= tol``). Along each linear piece the integral is exact: the piece
 is split where ``x`` or ``y`` crosses an integer; on each sub-piece the four tent weights
@@ -39,10 +40,10 @@ are products of two linear functions of time, integrated exactly by Simpson's ru
 kernel value changes by at most ``2 tol`` times the local mass when the path moves by
 ``tol``, so the kernel is accurate to ``~1e-4`` of its peak at the default ``tol = 1e-5``.
 
-Jitter, random-phase vibrations and the static parts of a :class:`mtf.System` (optics,
+Jitter, random-phase vibrations and the static parts of a :class:`dynmtf.mtf.System` (optics,
 detector aperture) are further displacements independent of the path's time: their
 densities (Gaussian, the arcsine law of ``D cos(phase)`` for a vibration of unknown phase,
-the Airy pattern truncated at :meth:`mtf.DiffractionOptics.radius` and renormalised, the
+the Airy pattern truncated at :meth:`dynmtf.mtf.DiffractionOptics.radius` and renormalised, the
 aperture square) are convolved with the path on a grid ``_FINE`` times finer (the path
 splatted there exactly with the fine tent), and the sum is sampled with the pixel tent.
 Each density and the path are splatted there with the fine tent, which adds a variance of
@@ -212,7 +213,8 @@ def _parts(model):
 def path_vertices(motion, *, tol: float = 1e-5, unknown_phase: bool = False):
     """Vertices and piece masses of the piecewise-linear path used for ``motion``.
 
-    A :class:`mtf.Trajectory` is its own samples (exact). For a :class:`mtf.Motion` the
+    A :class:`dynmtf.mtf.Trajectory` is its own samples (exact). For a
+    :class:`dynmtf.mtf.Motion` the
     drift is one piece; vibrations are sampled on a uniform time grid fine enough that the
     interpolant is within ``tol`` pixels of the path (capped at :data:`MAX_PIECES`; the
     bound then achieved is returned). With ``unknown_phase`` the vibrations are left out:
@@ -395,7 +397,8 @@ def pixel_kernel(model, *, unknown_phase: bool = False, tol: float = 1e-5) -> Ke
     unknown_phase : bool
         Vibrations of unknown phase: the kernel averaged over uniform random phases (each
         vibration then displaces by ``D cos(phase)``, the arcsine law along its direction,
-        independently of time). Its transfer function is that of :meth:`mtf.Motion.expected_otf`.
+        independently of time). Its transfer function is that of
+        :meth:`dynmtf.mtf.Motion.expected_otf`.
     tol : float
         Largest distance, pixels, between the model's path and the piecewise-linear path
         integrated (vibrations only; drift and trajectories are exact).
@@ -413,7 +416,7 @@ def pixel_kernel(model, *, unknown_phase: bool = False, tol: float = 1e-5) -> Ke
 
     Examples
     --------
-    >>> import mtf
+    >>> from dynmtf import mtf
     >>> k = pixel_kernel(mtf.Motion(1.0, mtf.Linear(2.5)))
     >>> k.weights.round(3).tolist(), k.origin
     ([[0.2, 0.4, 0.35, 0.05]], (0, 0))
@@ -540,7 +543,7 @@ def psf(
 
     Examples
     --------
-    >>> import mtf
+    >>> from dynmtf import mtf
     >>> k = psf(mtf.Motion(1.0, mtf.Linear(2.0)))  # 2 px along x
     >>> k.tolist()  # centre [0, 2]: displacement 0
     [[0.0, 0.0, 0.25, 0.5, 0.25]]

@@ -1,6 +1,6 @@
 """The motion model: linear drift, sinusoidal vibrations and Gaussian jitter.
 
-Units and conventions (used throughout :mod:`mtf`)
+Units and conventions (used throughout :mod:`dynmtf.mtf`)
 -------------------------------------------------
 * positions in pixels, time in seconds, temporal frequency in Hz, angles in
   radians; spatial frequency in cycles/pixel (see :func:`lpmm_to_cpp`).
@@ -277,8 +277,8 @@ class Motion:
             a few ulps times the number of terms (verified against mpmath to
             1e-12 for 2 pi f D up to 1000, te/T from 1e-3 to 1e4).
         method : {"auto", "series", "quadrature"}
-            ``"series"``: the Jacobi–Anger Bessel series (:mod:`mtf.series`);
-            ``"quadrature"``: composite Gauss–Legendre (:mod:`mtf.quadrature`);
+            ``"series"``: the Jacobi–Anger Bessel series (:mod:`dynmtf.mtf.series`);
+            ``"quadrature"``: composite Gauss–Legendre (:mod:`dynmtf.mtf.quadrature`);
             ``"auto"``: per frequency the cheaper of the two by their cost
             models, after closed forms (pure drift, f = 0, static offsets).
         info : bool
@@ -341,14 +341,14 @@ class Motion:
         """OTF on the ``scipy.fft.rfft2`` grid of a frame of ``shape = (H, W)``.
 
         Rows are ``fftfreq(H)`` (fy), columns ``rfftfreq(W)`` (fx); complex128
-        of shape ``(H, W // 2 + 1)``. See :func:`mtf.grid.otf_grid`.
+        of shape ``(H, W // 2 + 1)``. See :func:`dynmtf.mtf.grid.otf_grid`.
         """
         from .grid import otf_grid
 
         return otf_grid(self, shape, tol=tol)
 
     def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
-        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`dynmtf.mtf.kernel.psf`:
         ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
         from .kernel import psf
 
@@ -358,7 +358,7 @@ class Motion:
     def simplify(self, tol: float = 1e-3, fmax: float = 0.5) -> Simplified:
         """The simplest motion whose OTF stays within ``tol`` of this one on ``|f| <= fmax``.
 
-        See :func:`mtf.simplify.simplify`.
+        See :func:`dynmtf.mtf.simplify.simplify`.
         """
         from .simplify import simplify
 

@@ -1,6 +1,6 @@
 """Reproduce the paper's Figures 2, 3 and Table 1 with the exact model.
 
-Run ``python -m mtf.paper [OUTDIR]`` (default ``samples/paper``) to write
+Run ``python -m dynmtf.mtf.paper [OUTDIR]`` (default ``samples/paper``) to write
 CSVs and PNGs. The functions return plain arrays so tests can check the
 findings without reading files.
 

@@ -2,7 +2,7 @@ r"""Composite Gauss–Legendre quadrature of the exposure average, with a rigoro
 
 ``H = integral_0^1 exp(-i phi(s)) ds`` with ``s = t / te`` and
 ``phi(s) = 2 pi d s + sum_k z_k cos(2 pi c_k s + phi_k)`` (``d``, ``z_k``,
-``c_k`` as in :mod:`mtf.series`). The integrand is entire. On a panel of
+``c_k`` as in :mod:`dynmtf.mtf.series`). The integrand is entire. On a panel of
 half-width h mapped to [-1, 1] it is bounded on the Bernstein ellipse
 ``E_rho`` (imaginary half-axis ``sigma = (rho - 1/rho)/2``) by
 ``M(rho) = exp(2 pi |d| h sigma + sum_k |z_k| sinh(2 pi c_k h sigma))``

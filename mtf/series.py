@@ -558,7 +558,7 @@ def second_moment_series(
     nu: np.ndarray,
     tol: float = 1e-12,
 ) -> np.ndarray:
-    """``E|H|^2`` over uniform random phases (see :meth:`mtf.Motion.otf_second_moment`)."""
+    """``E|H|^2`` over uniform random phases (see :meth:`dynmtf.mtf.Motion.otf_second_moment`)."""
     _check_tol(tol)
     fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, np.zeros(len(nu)))
     K, n_f = z.shape

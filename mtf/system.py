@@ -2,7 +2,7 @@
 
 The total OTF is the product ``H = H_motion . H_optics . H_detector`` (all
 transfer functions of one linear shift-invariant chain). Frequencies are in
-cycles/pixel, the same convention as :mod:`mtf.model`; static parts are real
+cycles/pixel, the same convention as :mod:`dynmtf.mtf.model`; static parts are real
 and even (no phase). The motion alone stays the default: a :class:`System`
 is only needed when the optics or the detector footprint matter.
 """
@@ -194,7 +194,7 @@ class System:
         return self.motion.position(t)
 
     def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
-        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`dynmtf.mtf.kernel.psf`:
         ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
         from .kernel import psf
 

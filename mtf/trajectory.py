@@ -5,7 +5,7 @@ path is integrated *exactly*: on a segment from ``r_j`` to ``r_{j+1}``,
 ``(1/dt) int exp(-2 pi i f.r(t)) dt = exp(-2 pi i f.r_j) E(-2 pi f.(r_{j+1} - r_j))``
 with ``E(b) = (e^{ib} - 1)/(ib)``. So the only error is the interpolation of
 the true path between samples (second order in the sample spacing), none
-from quadrature; a path sampled from a :class:`mtf.Motion` converges to its
+from quadrature; a path sampled from a :class:`dynmtf.mtf.Motion` converges to its
 OTF as ``O(dt^2)``.
 """
 
@@ -150,7 +150,7 @@ class Trajectory:
         return otf_grid(self, shape, tol=tol)
 
     def psf(self, shape=None, *, kind: str = "pixel") -> np.ndarray:
-        """The blur kernel on the pixel grid, centred and normalised (:func:`mtf.kernel.psf`:
+        """The blur kernel on the pixel grid, centred and normalised (:func:`dynmtf.mtf.kernel.psf`:
         ``kind="pixel"``, non-negative and compact, or ``"band-limited"``)."""
         from .kernel import psf
 

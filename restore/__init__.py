@@ -1,8 +1,8 @@
 """dynmtf.restore — restoration of frames blurred by image motion.
 
 ``deconvolve(image, model, method="wiener" | "rl", **options)`` restores a frame
-with the motion model of :mod:`mtf` (or an explicit OTF); :func:`simulate`
-makes blurred frames without the inverse crime; :mod:`restore.quality` holds
+with the motion model of :mod:`dynmtf.mtf` (or an explicit OTF); :func:`simulate`
+makes blurred frames without the inverse crime; :mod:`dynmtf.restore.quality` holds
 the metrics. See ``docs/restore.md``.
 """
 
@@ -40,10 +40,11 @@ def deconvolve(image, model, method: str = "wiener", **options):
     model : mtf.Motion, mtf.System, mtf.Trajectory (anything with ``otf_grid``),
         or an explicit OTF array from :func:`otf_for`.
     method : {"wiener", "rl"}
-        :func:`restore.wiener.wiener` or :func:`restore.lucy.richardson_lucy`.
+        :func:`dynmtf.restore.wiener.wiener` or :func:`dynmtf.restore.lucy.richardson_lucy`.
     **options
-        The method's options (:class:`restore.options.WienerOptions`,
-        :class:`restore.options.RLOptions`; checked by :func:`restore.options.validate`,
+        The method's options (:class:`dynmtf.restore.options.WienerOptions`,
+        :class:`dynmtf.restore.options.RLOptions`; checked by
+        :func:`dynmtf.restore.options.validate`,
         which names the valid ones), and ``return_info``.
 
     Returns

@@ -1,4 +1,4 @@
-"""Shared helpers of :mod:`restore`: input validation, masks, working domain, OTFs.
+"""Shared helpers of :mod:`dynmtf.restore`: input validation, masks, working domain, OTFs.
 
 Conventions
 -----------
@@ -445,7 +445,7 @@ def model_transfer(
     ``unknown_phase=True`` then uses ``model.expected_otf`` and
     ``model.otf_second_moment`` (vibrations of unknown phase: the Wiener filter for the
     phase-averaged blur). ``kernel="pixel"`` (Richardson–Lucy): the DFT of the model's
-    non-negative pixel kernel (:func:`mtf.kernel.pixel_kernel`, phase-averaged with
+    non-negative pixel kernel (:func:`dynmtf.mtf.kernel.pixel_kernel`, phase-averaged with
     ``unknown_phase``), so that ``H x >= 0`` for every ``x >= 0``.
     """
     hp, wp = work
@@ -501,10 +501,10 @@ def hermitian(h: np.ndarray, wp: int) -> np.ndarray:
 
 def pixel_transfer(model, work: tuple[int, int], *, unknown_phase: bool = False) -> Transfer:
     """The DFT, on the rfft2 grid of ``work``, of the model's pixel kernel wrapped round the
-    periodic working domain (:func:`mtf.kernel.wrapped`): non-negative in space by
+    periodic working domain (:func:`dynmtf.mtf.kernel.wrapped`): non-negative in space by
     construction. A kernel along the rows only gives bit-identical rows (the row fast path
     of :func:`row_otf`)."""
-    from mtf.kernel import pixel_kernel, wrapped
+    from ..mtf.kernel import pixel_kernel, wrapped
 
     try:
         k = pixel_kernel(model, unknown_phase=unknown_phase)
@@ -730,13 +730,13 @@ def otf_for(
     unknown_phase: bool = False,
     pad=None,
 ) -> np.ndarray:
-    """The OTF (complex64, rfft2 half grid) that :func:`restore.deconvolve` uses for a frame.
+    """The OTF (complex64, rfft2 half grid) that :func:`dynmtf.restore.deconvolve` uses for a frame.
 
     Precompute it once to restore many frames of the same shape and motion: pass the result
     as ``model``. ``image_shape`` is ``(H, W)`` or ``(H, W, C)``. ``method="wiener"``: the
     model's exact (band-limited) OTF, with ``unknown_phase=True`` the pair
     ``(E[H], E|H|^2)``; ``method="rl"``: the DFT of the non-negative pixel kernel
-    (:func:`mtf.kernel.pixel_kernel`), phase-averaged with ``unknown_phase``.
+    (:func:`dynmtf.mtf.kernel.pixel_kernel`), phase-averaged with ``unknown_phase``.
     """
     check_choice("method", method, tuple(_KERNEL_OF))
     shape = tuple(int(s) for s in image_shape[:2])

@@ -67,6 +67,7 @@ __all__ = [
     "Header",
     "StreamingWriter",
     "WriteReport",
+    "header_frame",
     "merge_cfa",
     "probe",
     "read_frame",
@@ -621,6 +622,50 @@ def read_header(path: PathLike, *, kind: Literal["auto", "oiio", "raw"] = "auto"
         finally:
             inp.close()
     return Header(info, nodata, prov)
+
+
+def header_frame(path: PathLike, *, raw_mode: Literal["rgb", "cfa"] = "rgb") -> Frame:
+    """A :class:`Frame` with the file's type, metadata and georeferencing but no pixel data.
+
+    For :class:`StreamingWriter` ``like=`` when the frame is too big to read: its
+    ``pixels`` is a zero-copy broadcast of the right shape (no memory). RAW files cannot
+    be read partially; they are decoded once and the pixels dropped.
+
+    Parameters
+    ----------
+    path : str or path-like
+    raw_mode : {"rgb", "cfa"}
+        As for :func:`read_frame` (RAW files only).
+
+    Returns
+    -------
+    Frame
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> p = Path(tempfile.mkdtemp()) / "a.tif"
+    >>> _ = write_frame(p, np.zeros((4, 5), np.float32), metadata={"ImageDescription": "x"})
+    >>> f = header_frame(p)
+    >>> f.shape, f.dtype, f.metadata["ImageDescription"], f.pixels.strides
+    ((4, 5), dtype('float32'), 'x', (0, 0))
+    """
+    path = Path(path)
+    info = probe(path)
+    if info.kind == "raw":
+        f = read_frame(path, raw_mode=raw_mode)
+        f.pixels = np.broadcast_to(np.float32(0), f.pixels.shape)
+        return f
+    inp = _open_input(path)
+    try:
+        meta = _attribs(inp.spec())
+        fmt = inp.format_name()
+    finally:
+        inp.close()
+    geo = _read_tiff_tags(path, GEOTIFF_TAGS) if fmt == "tiff" and _is_tiff_file(path) else {}
+    pix = np.broadcast_to(np.float32(0), info.shape)
+    return Frame(pix, info.dtype, meta, geo, path, "oiio", fmt, info.channels)
 
 
 def read_frame(

@@ -1,6 +1,6 @@
 """Richardson–Lucy deconvolution: FFT-based, masked, accelerated and TV-regularised.
 
-Iteration (on the working domain, see :mod:`restore.boundary`)
+Iteration (on the working domain, see :mod:`dynmtf.restore.boundary`)
 -------------------------------------------------------------
 ``x <- x * H^T(M g / H x) / (w (1 - lam div(grad x / |grad x|)))``, ``w = H^T M``
 (the factor in parentheses clipped to ``[0.5, 2]``)
@@ -706,7 +706,7 @@ def richardson_lucy(
     image : array_like, (H, W) or (H, W, C), any integer or float dtype
         NaN/inf and saturated pixels are missing data.
     model : mtf.Motion (anything with ``otf_grid``) or an explicit OTF array
-        (see :func:`restore.otf_for`).
+        (see :func:`dynmtf.restore.otf_for`).
     iterations : int >= 1
         Iteration cap.
     accelerate : bool or {"biggs-andrews", "subspace", "none"}
@@ -727,7 +727,7 @@ def richardson_lucy(
         ``"masked"`` (default): extension unknown and out of the likelihood;
         ``"reflect"``: the mirrored extension is taken as data; ``"periodic"``:
         no extension.
-    pad, saturation : as in :func:`restore.wiener.wiener`.
+    pad, saturation : as in :func:`dynmtf.restore.wiener.wiener`.
     callback : callable ``(k, x)`` or None
         Called after each iteration with the iteration number and the current
         estimate cropped to the frame (float32 (H, W), channel by channel).
@@ -736,7 +736,7 @@ def richardson_lucy(
         offset, the upper bound, the floor and the TV smoothing are derived.
         Default: measured on this frame. Fixing them (with ``accelerate=False``,
         a fixed ``tv`` and ``stop="none"``) makes RL a local operator, so tiles
-        of a frame restore exactly like the whole frame (:mod:`restore.tiles`).
+        of a frame restore exactly like the whole frame (:mod:`dynmtf.restore.tiles`).
     return_info : bool
         Also return a dict with per-channel ``iterations``, ``tv``, ``sigma``,
         ``restarts`` and ``levels``.

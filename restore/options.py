@@ -1,7 +1,8 @@
 """The options of each restoration method: names, defaults, ranges, and one validation.
 
 :class:`WienerOptions` and :class:`RLOptions` list every option of
-:func:`restore.wiener.wiener` and :func:`restore.lucy.richardson_lucy` with its default and
+:func:`dynmtf.restore.wiener.wiener` and :func:`dynmtf.restore.lucy.richardson_lucy` with its
+default and
 its valid range; :func:`validate` checks a mapping of them (unknown names get the list of
 valid ones and a close match) and returns the normalised options. The solvers validate
 their keyword arguments through it, and ``dynmtf restore`` validates ``--option`` values
@@ -92,7 +93,7 @@ def _optional(check, value):
 
 @dataclass(frozen=True)
 class WienerOptions:
-    """Options of :func:`restore.wiener.wiener` (see it for their meaning).
+    """Options of :func:`dynmtf.restore.wiener.wiener` (see it for their meaning).
 
     ``reg > 0``, ``beta > 0``, ``noise_sigma >= 0`` (None: fitted); ``prior`` in
     :data:`PRIORS`; ``boundary`` in :data:`BOUNDARIES`; ``pad >= 0`` pixels (None: the
@@ -147,7 +148,7 @@ _ACCELERATE_ALIASES = {True: "biggs-andrews", False: "none", None: "none"}
 
 @dataclass(frozen=True)
 class RLOptions:
-    """Options of :func:`restore.lucy.richardson_lucy` (see it for their meaning).
+    """Options of :func:`dynmtf.restore.lucy.richardson_lucy` (see it for their meaning).
 
     ``iterations`` in 1..100000; ``accelerate`` in :data:`ACCELERATIONS` (``True`` /
     ``False`` / ``None`` are read as ``"biggs-andrews"`` / ``"none"``); ``tv`` ``"auto"``,

@@ -42,7 +42,7 @@ def path_kernel(model, oversample: int, samples: int | None = None):
 
     The path ``model.position(t)`` at ``samples`` instants (midpoint rule) splatted
     bilinearly; then, each convolved in on the fine grid, Gaussian jitter (isotropic, or
-    along its direction), the optics of a :class:`mtf.System` (Gaussian, or the Airy pattern
+    along its direction), the optics of a :class:`dynmtf.mtf.System` (Gaussian, or the Airy pattern
     out to 99 % of its energy) and its detector aperture (a square of side
     ``sqrt(fill_factor)`` pixels, on top of the pixel binning of :func:`simulate`).
 

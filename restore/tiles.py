@@ -6,7 +6,7 @@ the frame edge, where the restorer's own boundary treatment applies, as for
 the whole frame: dask's ``boundary="none"``), and only the core is kept. Tiles
 are grouped into *bands* of rows: the tiles of a band run in parallel on a
 dask scheduler, the band is assembled and handed to a sink (e.g.
-:class:`restore.io.StreamingWriter`), so peak memory is about one band plus
+:class:`dynmtf.restore.io.StreamingWriter`), so peak memory is about one band plus
 the tiles in flight, whatever the frame size.
 
 Equivalence with the whole-frame result
@@ -29,7 +29,7 @@ Biggs–Andrews acceleration off, since its step is a per-image scalar: tiles th
 equal the whole frame run with the same options to < 1e-4 of the range
 (``tests/test_cli_tiles.py``); accelerated tiles differ (~5e-2 on a mosaic).
 
-This module does not import :mod:`cli`.
+This module does not import :mod:`dynmtf.cli`.
 """
 
 from __future__ import annotations
@@ -109,8 +109,8 @@ class TilePlan:
 
 def _psf_size(model) -> tuple[int, int]:
     """The odd kernel box ``(ky, kx)`` covering the blur: the path, jitter and, for a
-    :class:`mtf.System`, the optics and detector (its ``extent()`` includes their radii)."""
-    from mtf.grid import psf_shape
+    :class:`dynmtf.mtf.System`, the optics and detector (its ``extent()`` includes their radii)."""
+    from ..mtf.grid import psf_shape
 
     try:
         return psf_shape(model)
@@ -119,7 +119,7 @@ def _psf_size(model) -> tuple[int, int]:
 
 
 def _prior64(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
-    """:func:`restore.wiener.prior_shape` in float64 (its float32 rounding would put a
+    """:func:`dynmtf.restore.wiener.prior_shape` in float64 (its float32 rounding would put a
     noise floor of ~1e-7 * N under the impulse response and hide its true reach)."""
     from scipy import fft as sfft
 
@@ -143,7 +143,7 @@ def wiener_reach(
 ) -> tuple[tuple[int, int], bool]:
     """Radius ``(ry, rx)`` holding all but ``tol`` of the Wiener filter's impulse response.
 
-    The filter ``conj(H) / (|H|^2 + reg Q)`` (:mod:`restore.wiener`) is built on
+    The filter ``conj(H) / (|H|^2 + reg Q)`` (:mod:`dynmtf.restore.wiener`) is built on
     a periodic grid that doubles until the radius is below a quarter of it; the
     energy ``sum w^2`` outside the box ``|dy| <= ry, |dx| <= rx`` is at most
     ``tol^2 * sum w^2``: the RMS difference that a halo of that size makes is
@@ -199,10 +199,10 @@ def halo_for(
       one.
     * Otherwise (Richardson–Lucy, or no parameters yet): ``factor`` (default
       :data:`HALO_FACTOR`) times the PSF's full size along each axis
-      (:func:`mtf.grid.psf_shape`), and at least :data:`MIN_HALO`.
+      (:func:`dynmtf.mtf.grid.psf_shape`), and at least :data:`MIN_HALO`.
 
     An explicit OTF array has no known extent: a quarter of its grid along each axis (an
-    rfft2 half grid of ``n`` columns, the layout :func:`restore.otf_for` returns, spans
+    rfft2 half grid of ``n`` columns, the layout :func:`dynmtf.restore.otf_for` returns, spans
     ``2 (n - 1)`` columns; pass ``frame_shape`` to resolve it as the solvers do).
     """
     if factor is None:
@@ -265,7 +265,7 @@ class ArraySource:
 
 @dataclass(frozen=True)
 class FileSource:
-    """A frame on disk read region by region (:func:`restore.io.read_region`).
+    """A frame on disk read region by region (:func:`dynmtf.restore.io.read_region`).
 
     Picklable (a path and options): tiles can be read by dask workers that
     see the same filesystem.
@@ -334,7 +334,7 @@ def fixed_options(
     Parameters
     ----------
     source : ArraySource or FileSource (``shape``, ``read(y0, y1, x0, x1)``)
-    model : the blur model passed to :func:`restore.deconvolve`
+    model : the blur model passed to :func:`dynmtf.restore.deconvolve`
     method : {"wiener", "rl"}
     options : mapping
         The user's options; an explicitly given ``reg``/``beta``/``noise_sigma``
@@ -435,14 +435,14 @@ def restore_tiled(
     ----------
     source : ArraySource, FileSource or an (H, W[, C]) array
     model, method, options
-        As for :func:`restore.deconvolve`; automatic parameters are fitted once
+        As for :func:`dynmtf.restore.deconvolve`; automatic parameters are fitted once
         (:func:`fixed_options`) unless ``per_channel`` gives them.
     tile : int or (int, int)
         Core tile size, pixels.
     halo : (int, int), optional
         Default :func:`halo_for`.
     sink : object with ``write_rows(rows, y0)``, optional
-        Receives the bands in order (e.g. an open :class:`restore.io.StreamingWriter`).
+        Receives the bands in order (e.g. an open :class:`dynmtf.restore.io.StreamingWriter`).
         Default: an :class:`ArraySink`, whose array is returned.
     scheduler : "threads", "processes", "synchronous" or a ``distributed.Client``
     num_workers : int, optional

@@ -2,7 +2,7 @@
 
 Filter
 ------
-On the rfft2 grid of the working domain (see :mod:`restore.boundary`)
+On the rfft2 grid of the working domain (see :mod:`dynmtf.restore.boundary`)
 
 ``X(f) = conj(Hm(f)) G(f) / (P(f) + reg * Q(f))``
 
@@ -124,7 +124,7 @@ def fit_prior(
         function ``power(fx, fy)`` of frequency arrays: taken at the sampled frequencies only
     work : (Hp, Wp), the shape whose rfft2 ``spectrum`` is
     prior, beta, noise_sigma : see :func:`wiener`; given values are held fixed.
-    smooth : factors from :func:`restore.boundary.smooth_factors`, optional
+    smooth : factors from :func:`dynmtf.restore.boundary.smooth_factors`, optional
         Subtracted from ``spectrum`` (the periodogram of the periodic component).
 
     Returns
@@ -254,7 +254,7 @@ def wiener(
         The blurred frame, in any intensity scale. NaN/inf and saturated pixels
         are missing data (see ``saturation``). Channels are restored separately.
     model : mtf.Motion, mtf.System, mtf.Trajectory (anything with ``otf_grid``), or
-        an explicit OTF array (see :func:`restore.otf_for`; its shape fixes the
+        an explicit OTF array (see :func:`dynmtf.restore.otf_for`; its shape fixes the
         working domain), or a pair ``(E[H], E|H|^2)``.
     reg : float > 0, optional
         Regularisation weight (see the module doc). Default: fitted per channel.
@@ -265,7 +265,7 @@ def wiener(
     noise_sigma : float, optional
         Noise standard deviation in the frame's units; default fitted.
     boundary : {"reflect", "masked", "periodic"}
-        See :mod:`restore.boundary`. Default ``"masked"`` (the exact masked
+        See :mod:`dynmtf.restore.boundary`. Default ``"masked"`` (the exact masked
         problem, solved by conjugate gradients started from the ``"reflect"``
         result); ``"reflect"`` is the one-shot filter (one FFT pair, fastest).
     pad : int or (int, int), optional

@@ -9,14 +9,14 @@ SCENE_ARGS = ["--exposure", "0.5", "--velocity", "8", "--vibration", "1.5,3"]
 
 
 def motion():
-    from mtf import Linear, Motion, Vibration
+    from dynmtf.mtf import Linear, Motion, Vibration
 
     return Motion(0.5, Linear(8.0), [Vibration(1.5, 3.0)])
 
 
 def blurred(size: int = 96, seed: int = 0, scale: float = 60000.0) -> np.ndarray:
     """A moon crop blurred by :func:`motion` with noise, in uint16 scale (float64)."""
-    import restore
+    from dynmtf import restore
 
     moon = restore.scenes.moon()
     canvas = moon[: 2 * size + 40, : 2 * size + 40]

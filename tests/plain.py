@@ -1,7 +1,7 @@
 """Plain-numpy references, written from the formulas in the docs, for the numba kernels.
 
-Each function is a few lines of float64 numpy and shares no code with :mod:`restore` or
-:mod:`mtf`; the tests compare the compiled kernels against them on small frames, with
+Each function is a few lines of float64 numpy and shares no code with :mod:`dynmtf.restore` or
+:mod:`dynmtf.mtf`; the tests compare the compiled kernels against them on small frames, with
 masks and channels. Conventions as in the library: rfft2 half grids of a working domain
 ``(Hp, Wp)``, frames at ``(top, left)`` inside it, rows y, columns x.
 """
@@ -117,7 +117,7 @@ def tv_divergence(y: np.ndarray, eps: float) -> np.ndarray:
 
 
 def rl_step(x, g, mask, otf, *, lam, eps, tiny, top):
-    """One RL(+TV) update on the working domain (the module doc of :mod:`restore.lucy`):
+    """One RL(+TV) update on the working domain (the module doc of :mod:`dynmtf.restore.lucy`):
     ``x * H^T(M g / max(Hx, tiny)) / (w clip(1 - lam div, 0.5, 2))`` with ``w = H^T M``,
     capped at ``top``; pixels with ``w <= 1e-2`` (seen by no data) keep their value."""
     hx = np.maximum(circular(x, otf), tiny)

@@ -8,7 +8,7 @@
   :func:`otf_quad` where both are affordable and used where the direct
   integral is too oscillatory (2 pi f D ~ 1000, te/T = 1e4).
 
-Neither shares code with :mod:`mtf`.
+Neither shares code with :mod:`dynmtf.mtf`.
 """
 
 from __future__ import annotations

@@ -7,9 +7,8 @@ import math
 import numpy as np
 import pytest
 import scipy.special as sp
-
-from mtf import Linear, Motion, Vibration, paper, simulation
-from mtf import baselines as bl
+from dynmtf.mtf import Linear, Motion, Vibration, paper, simulation
+from dynmtf.mtf import baselines as bl
 
 from .reference import otf_quad
 

@@ -17,11 +17,11 @@ import numpy as np
 import pytest
 import tifffile
 from click.testing import CliRunner
+from dynmtf.cli import batch
+from dynmtf.cli.main import main
+from dynmtf.restore.io import read_frame, write_frame
 
-import restore
-from cli import batch
-from cli.main import main
-from restore.io import read_frame, write_frame
+from dynmtf import restore
 from tests.cli_helpers import SCENE_ARGS, blurred, motion
 from tests.test_io import GEO_EXTRATAGS
 
@@ -39,7 +39,7 @@ def report(out):
 
 def spawn(args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = "import sys; from cli.main import main; sys.exit(main())"
+    code = "import sys; from dynmtf.cli.main import main; sys.exit(main())"
     return subprocess.Popen(
         [sys.executable, "-c", code, *map(str, args)],
         cwd=cwd,
@@ -56,7 +56,7 @@ def psnr(a, b, peak):
 
 # --------------------------------------------------------------------------- 1. nodata, outliers
 def test_gdal_nodata_corner_is_missing_data_and_stays_nodata(tmp_path):
-    from restore.io import read_header
+    from dynmtf.restore.io import read_header
 
     img = (blurred(96) / 60000.0).astype(np.float32)
     frame = img.copy()
@@ -101,7 +101,7 @@ def test_one_non_physical_pixel_is_missing_data(tmp_path, method, value):
 
 
 def test_screen_input_limits():
-    from cli.screen import screen_input
+    from dynmtf.cli.screen import screen_input
 
     a = np.linspace(0, 1, 10000, dtype=np.float32).reshape(100, 100)
     same, notes, _ = screen_input(a)
@@ -118,7 +118,7 @@ def test_screen_input_limits():
 
 
 def test_degenerate_outputs_are_named():
-    from cli.screen import degenerate_output
+    from dynmtf.cli.screen import degenerate_output
 
     before = np.random.default_rng(0).random((40, 40)).astype(np.float32)
     assert degenerate_output(before, before * 1.1) is None
@@ -176,7 +176,7 @@ def test_all_saturated_file_fails_with_the_api_message(tmp_path):
 
 # --------------------------------------------------------------------------- 3. concurrency
 def test_folder_lock_is_exclusive_and_released(tmp_path):
-    from cli.lock import FolderBusy, FolderLock
+    from dynmtf.cli.lock import FolderBusy, FolderLock
 
     with FolderLock(tmp_path):
         with pytest.raises(FolderBusy, match=rf"pid {os.getpid()}"):
@@ -196,8 +196,8 @@ def test_second_run_into_a_busy_folder_is_refused_and_the_first_completes(tmp_pa
     # B imports first, then starts the moment A holds the folder (A works for seconds)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     code = (
-        "import sys, time, pathlib; import cli.restore_cmd, restore, mtf; "
-        "from cli.main import main; lock = pathlib.Path(sys.argv[1]); "
+        "import sys, time, pathlib; import dynmtf.cli.restore_cmd, dynmtf.restore, dynmtf.mtf; "
+        "from dynmtf.cli.main import main; lock = pathlib.Path(sys.argv[1]); "
         "[time.sleep(0.01) for _ in range(6000) if not lock.exists()]; "
         "sys.exit(main(sys.argv[2:]))"
     )
@@ -574,7 +574,7 @@ def test_multipage_tiff_says_only_the_first_page_is_restored(tmp_path):
 
 
 def test_tiny_frames_get_an_error_not_an_index_error():
-    import mtf
+    from dynmtf import mtf
 
     short = mtf.Motion(1.0, mtf.Linear(0.5))
     for boundary in ("periodic", "reflect", "masked"):
@@ -595,7 +595,7 @@ def test_long_decoder_messages_are_cut():
 
 def test_border_ringing_of_a_cheap_boundary_is_flagged(tmp_path):
     sharp = restore.scenes.mosaic((300, 300), scale=1)
-    import mtf
+    from dynmtf import mtf
 
     m = mtf.Motion(1.0, mtf.Linear(30.0, angle=np.deg2rad(30)))
     sim = restore.simulate(sharp, m, photons=5000, seed=1)

@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 import tifffile
 from click.testing import CliRunner
+from dynmtf.cli.main import main
+from dynmtf.restore.io import probe, read_frame, write_frame
 
-import restore
-from cli.main import main
-from restore.io import probe, read_frame, write_frame
+from dynmtf import restore
 from tests.cli_helpers import SCENE_ARGS, blurred
 from tests.test_io import GEO_EXTRATAGS, _mosaic, _write_dng
 
@@ -240,7 +240,7 @@ def test_help_has_examples(cmd):
 
 def _spawn(args, cwd):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = "import sys; from cli.main import main; sys.exit(main())"
+    code = "import sys; from dynmtf.cli.main import main; sys.exit(main())"
     return subprocess.Popen(
         [sys.executable, "-c", code, *map(str, args)],
         cwd=cwd,
@@ -375,9 +375,8 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
 
 def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatch):
     """dynmtf bench's picture: rows with a series become one line each, per named panel."""
+    from dynmtf.cli import bench_cmd
     from matplotlib.figure import Figure
-
-    from cli import bench_cmd
 
     rows = [{"method": "wiener", "panel": "Wiener", "seconds": 0.5, "psnr": 40.0}]
     for k in range(1, 4):

@@ -7,12 +7,11 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from dynmtf.cli.main import main
+from dynmtf.restore import tiles
+from dynmtf.restore.io import read_frame, write_frame
 
-import mtf
-import restore
-from cli.main import main
-from restore import tiles
-from restore.io import read_frame, write_frame
+from dynmtf import mtf, restore
 from tests.cli_helpers import SCENE_ARGS, blurred, motion
 
 BORDER = 20  # the frame's own border (not the seams) is where the boundary treatment differs
@@ -44,7 +43,7 @@ def test_tiled_equals_whole_frame_in_the_interior():
 def test_halo_axes_and_system_extent():
     """Two former bugs: the halo of an explicit OTF took both axes from its rows, and a
     System's optics were read from a field that does not exist (optics.sigma)."""
-    from mtf.system import GaussianOptics, System
+    from dynmtf.mtf.system import GaussianOptics, System
 
     otf = restore.otf_for(mtf.Motion(1.0, mtf.Linear(8.0)), (64, 300))
     hy, hx = tiles.halo_for(otf, "rl")

@@ -6,10 +6,9 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.mtf import Jitter, Linear, Motion, Trajectory, Vibration
+from dynmtf.mtf.grid import fft_frequencies
 from scipy import fft as sfft
-
-from mtf import Jitter, Linear, Motion, Trajectory, Vibration
-from mtf.grid import fft_frequencies
 
 MODELS = {
     "angled drift + vibration": Motion(
@@ -122,8 +121,8 @@ def test_system_with_jitter_and_optics_has_a_psf_and_an_exact_grid():
     """Two former bugs: System(Motion(jitter), optics).psf() raised TypeError (dataclass
     replace on a System), and mtf.grid.otf_grid(System with diffraction) interpolated the
     Airy pattern as if it were compact (3.1e-3 off at tol 1e-9)."""
-    from mtf import grid
-    from mtf.system import DiffractionOptics, GaussianOptics, System
+    from dynmtf.mtf import grid
+    from dynmtf.mtf.system import DiffractionOptics, GaussianOptics, System
 
     jit = Motion(1.0, Linear(12.0, 0.5), [Vibration(3.0, 5.0, 0.2, 2.0)], Jitter(0.5))
     k = System(jit, GaussianOptics(1.0)).psf()

@@ -9,10 +9,17 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 import tifffile
+from dynmtf.restore import io as rio
+from dynmtf.restore.io import (
+    FrameIOError,
+    StreamingWriter,
+    probe,
+    read_frame,
+    read_region,
+    write_frame,
+)
 
-import mtf
-from restore import io as rio
-from restore.io import FrameIOError, StreamingWriter, probe, read_frame, read_region, write_frame
+from dynmtf import mtf
 
 RNG = np.random.default_rng(12345)
 

@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
+from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
+from dynmtf.restore import _common, otf_for, richardson_lucy, wiener
+from dynmtf.restore import lucy as L
+from dynmtf.restore.boundary import extend
 
-import mtf
-from mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
-from mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from restore import _common, otf_for, richardson_lucy, wiener
-from restore import lucy as L
-from restore.boundary import extend
+from dynmtf import mtf
 from tests import plain
 
 SMALL = mtf.Motion(1.0, mtf.Linear(5.0, 0.6), [mtf.Vibration(1.2, 3.0, 0.3, 2.2)])
@@ -318,7 +318,7 @@ def test_validity_finiteness_and_row_kernels_against_numpy():
 
 
 def test_kaiser_bessel_window_transform_is_the_formula():
-    from mtf.grid import _kb_window_ft
+    from dynmtf.mtf.grid import _kb_window_ft
 
     xi = np.linspace(-2, 2, 41)
     b, delta, beta = 3.0, 2.5, 12.0

@@ -2,7 +2,7 @@
 without a vibration across them, on a fields-and-roads mosaic with native-size detail and low noise;
 both methods (and RL's plane search), every boundary.
 
-Frames come from :func:`restore.simulate` (a 2x canvas, the path integrated in time, a
+Frames come from :func:`dynmtf.restore.simulate` (a 2x canvas, the path integrated in time, a
 linear 'valid' convolution, binning, Poisson + read noise): never from the OTF multiply
 the solvers invert. A 60 px drift on a 160 px frame is the hard class: the blur covers
 more than a third of the frame. Every case asserts finiteness, the output's range, the
@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.restore import deconvolve, quality, scenes, simulate
 
-import mtf
-from restore import deconvolve, quality, scenes, simulate
+from dynmtf import mtf
 
 N = 160
 LENGTHS = (5, 12, 60)  # short oblique drifts made the old RL diverge (5 px at 30 deg: -139 dB)

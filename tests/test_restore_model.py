@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from dynmtf.mtf.baselines import former_method_otf, product_otf
+from dynmtf.restore import _common, otf_for, quality, richardson_lucy, scenes, simulate, wiener
 from scipy import fft as sfft
 from scipy import ndimage
 from skimage import restoration
 
-import mtf
-from mtf.baselines import former_method_otf, product_otf
-from restore import _common, otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf import mtf
 
 
 def _grid(model, shape):

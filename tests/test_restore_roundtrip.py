@@ -1,7 +1,7 @@
 """Round trip: physical simulation -> automatic Wiener, against a sweep of fixed weights,
 and automatic Richardson-Lucy against the automatic Wiener.
 
-3 scenes x 3 motions x 2 noise levels. Frames come from :func:`restore.simulate`
+3 scenes x 3 motions x 2 noise levels. Frames come from :func:`dynmtf.restore.simulate`
 (oversampled canvas, time-integrated path, linear 'valid' convolution, binning,
 Poisson-Gaussian noise), never from the OTF multiply the filter inverts.
 """
@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
 
-import mtf
-from restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf import mtf
 
 MOTIONS = {
     # the paper's scene: v = 12 px/s, D = 8 px, 1 Hz, te = 1 s

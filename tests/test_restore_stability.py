@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.restore import _common, deconvolve, otf_for, quality, scenes, simulate
+from dynmtf.restore.boundary import smooth_component_spectrum
 from scipy import fft as sfft
 
-import mtf
-from restore import _common, deconvolve, otf_for, quality, scenes, simulate
-from restore.boundary import smooth_component_spectrum
+from dynmtf import mtf
 
 PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
 DRIFT = mtf.Motion(1.0, mtf.Linear(16.0))
@@ -256,7 +256,7 @@ def test_simulate_blur_matches_the_model_otf():
 def test_simulate_angled_jitter_has_its_covariance():
     """Jitter of sigma along 45 degrees: the kernel's x-y covariance is sigma^2 / 2 (it was 0:
     the simulator filtered the axes separately)."""
-    from restore.simulate import path_kernel
+    from dynmtf.restore.simulate import path_kernel
 
     sigma = 1.5
     k, (cy, cx) = path_kernel(mtf.Motion(1.0, jitter=mtf.Jitter(sigma, math.pi / 4)), 4)
@@ -293,7 +293,7 @@ def test_simulate_applies_the_static_parts(part):
     """The blur measured from a simulated white-noise frame (cross-spectrum over radial bands)
     is the model's, optics, aperture and angled jitter included (simulate used to drop a
     System's optics and detector, and to filter angled jitter along the axes)."""
-    from mtf.system import Detector, GaussianOptics, System
+    from dynmtf.mtf.system import Detector, GaussianOptics, System
 
     still = mtf.Motion(1.0)
     model = {

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from dynmtf.cli.scene import SceneError, load_scene, options_table, scene_from_options
 
-import mtf
-from cli.scene import SceneError, load_scene, options_table, scene_from_options
+from dynmtf import mtf
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples" / "scenes"
 
@@ -366,7 +366,7 @@ def test_optics_and_detector(tmp_path):
         fill_factor = 0.8
     """,
     )
-    from mtf import system
+    from dynmtf.mtf import system
 
     s = load_scene(path).for_frame("a.tif")
     assert isinstance(s.model, system.System)

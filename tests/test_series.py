@@ -8,11 +8,10 @@ import mpmath as mp
 import numpy as np
 import pytest
 import scipy.special as sp
+from dynmtf.mtf import Linear, Motion, Vibration, series
+from dynmtf.mtf import baselines as bl
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from mtf import Linear, Motion, Vibration, series
-from mtf import baselines as bl
 
 from .reference import otf_quad, otf_series_mp
 

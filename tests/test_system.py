@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
+from dynmtf.restore import quality, scenes, simulate, wiener
 
-import mtf
-from mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from restore import quality, scenes, simulate, wiener
+from dynmtf import mtf
 
 
 def test_diffraction_otf_is_the_pupil_autocorrelation():

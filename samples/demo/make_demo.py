@@ -8,7 +8,7 @@ without arguments), ``cli/data/moon_sharp.tif`` (its sharp reference, for
 ``cli/data/paper.toml`` (a copy of ``samples/scenes/paper.toml``).
 
 The frame is scikit-image's ``moon`` (512 x 512, offline) taken as the fine
-canvas of :func:`restore.simulate` (oversample 2) and blurred by the paper's
+canvas of :func:`dynmtf.restore.simulate` (oversample 2) and blurred by the paper's
 scene (drift 12 px/s + vibration 8 px at 1 Hz, te = 1 s), with Poisson noise
 (2000 electrons at full scale, seed 0), saved as a 16-bit TIFF.
 """
@@ -24,9 +24,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def main() -> None:
-    import restore
-    from cli.scene import load_scene
-    from restore.io import write_frame
+    from dynmtf import restore
+    from dynmtf.cli.scene import load_scene
+    from dynmtf.restore.io import write_frame
 
     scene = load_scene(ROOT / "samples/scenes/paper.toml").for_frame(None)
     sim = restore.simulate(restore.scenes.moon(), scene.model, oversample=2, photons=2000.0,

@@ -1,0 +1,58 @@
+"""The Examples sections of every dynmtf module, run as doctests.
+
+Collected here rather than by ``--doctest-modules`` on the folders: the subpackages live
+in top-level folders mapped into the ``dynmtf`` namespace, so the modules must be imported
+by their ``dynmtf.*`` names for their relative imports to resolve.
+"""
+
+from __future__ import annotations
+
+import doctest
+import importlib
+import pkgutil
+
+import pytest
+
+import dynmtf
+
+MODULES = [
+    "dynmtf",
+    *sorted(
+        info.name
+        for sub in ("mtf", "restore", "cli")
+        for info in pkgutil.walk_packages(
+            importlib.import_module(f"dynmtf.{sub}").__path__, prefix=f"dynmtf.{sub}."
+        )
+    ),
+]
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+
+
+def test_every_subpackage_is_found():
+    assert {"dynmtf.mtf.series", "dynmtf.restore.wiener", "dynmtf.cli.batch"} <= set(MODULES)
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_docstring_examples(name, capsys):
+    module = importlib.import_module(name)
+    finder = doctest.DocTestFinder(exclude_empty=True)
+    runner = doctest.DocTestRunner(optionflags=FLAGS)
+    for test in finder.find(module, name):  # globals: a copy of the module's
+        runner.run(test)
+    result = runner.summarize(verbose=False)
+    report = capsys.readouterr().out
+    assert result.failed == 0, report
+
+
+def test_top_level_names_load_lazily():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, dynmtf; assert 'dynmtf.restore' not in sys.modules; "
+        "assert dynmtf.Motion is dynmtf.mtf.Motion; assert callable(dynmtf.deconvolve); "
+        "print(dynmtf.__version__)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == dynmtf.__version__

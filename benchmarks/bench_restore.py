@@ -34,7 +34,7 @@ import statistics
 import time
 
 import numpy as np
-from dynmtf.restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
 from dynmtf.restore._common import irfft2, rfft2, row_otf
 from scipy import fft as sfft
 from scipy import ndimage
@@ -58,8 +58,8 @@ def _scene(n: int, name: str = "camera") -> np.ndarray:
     ``"mosaic"``, fields and roads with their features at native pixel size (crop rows of
     5-14 px, roads 1-3 px wide), detail at every scale like a sensor frame of that size."""
     if name == "mosaic":
-        return scenes.mosaic((n, n), scale=1.0)
-    base = scenes.camera()
+        return images.mosaic((n, n), scale=1.0)
+    base = images.camera()
     big = ndimage.zoom(base, n / base.shape[0], order=1)
     rng = np.random.default_rng(0)
     return np.clip(big + 0.03 * ndimage.gaussian_filter(rng.standard_normal(big.shape), 1.0), 0, 1)

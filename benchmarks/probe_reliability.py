@@ -195,7 +195,7 @@ def cases(tmp: Path):
     )
     # 8-10. limits
     src = tmp / "f512.tif"
-    write_frame(src, restore.scenes.mosaic((512, 512), scale=1) * 60000.0, dtype=np.uint16)
+    write_frame(src, restore.images.mosaic((512, 512), scale=1) * 60000.0, dtype=np.uint16)
     for margs in (
         ["--velocity", "8000", "--drift-angle", "30"],
         ["--vibration", "1e5,1"],

@@ -10,12 +10,16 @@ Gauss–Legendre, per frequency, by cost.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 from scipy import special
 
 from . import quadrature, series
-from .model import Motion, OTFInfo
+from .otfinfo import OTFInfo
+
+if TYPE_CHECKING:  # the model calls this module; this module never imports the model
+    from .model import Motion
 
 _METHODS = ("auto", "series", "quadrature")
 # relative cost of one series term vs one quadrature node (numpy complex exp)

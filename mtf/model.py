@@ -24,6 +24,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .otfinfo import OTFInfo
+
 __all__ = [
     "Jitter",
     "Linear",
@@ -137,20 +139,6 @@ class Jitter:
         else:
             f2 = (fx * math.cos(self.angle) + fy * math.sin(self.angle)) ** 2
         return np.exp(-2.0 * math.pi**2 * self.sigma**2 * f2)
-
-
-class OTFInfo(NamedTuple):
-    """How an OTF was computed, per frequency (arrays of the broadcast shape).
-
-    method : ``"closed"``, ``"series"`` or ``"quadrature"``.
-    orders : truncation order per vibration, shape ``(K, ...)`` (0 where unused).
-    error_bound : rigorous bound of the absolute truncation / quadrature error
-        (rounding excluded), always <= the requested tol.
-    """
-
-    method: np.ndarray
-    orders: np.ndarray
-    error_bound: np.ndarray
 
 
 class Simplified(NamedTuple):

@@ -8,7 +8,7 @@ the metrics. See ``docs/restore.md``.
 
 from __future__ import annotations
 
-from . import quality, scenes
+from . import images, quality
 from ._common import otf_for
 from .lucy import estimate_noise, richardson_lucy
 from .options import validate
@@ -19,10 +19,10 @@ __all__ = [
     "Simulated",
     "deconvolve",
     "estimate_noise",
+    "images",
     "otf_for",
     "quality",
     "richardson_lucy",
-    "scenes",
     "simulate",
     "wiener",
 ]

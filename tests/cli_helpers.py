@@ -18,7 +18,7 @@ def blurred(size: int = 96, seed: int = 0, scale: float = 60000.0) -> np.ndarray
     """A moon crop blurred by :func:`motion` with noise, in uint16 scale (float64)."""
     from dynmtf import restore
 
-    moon = restore.scenes.moon()
+    moon = restore.images.moon()
     canvas = moon[: 2 * size + 40, : 2 * size + 40]
     sim = restore.simulate(canvas, motion(), oversample=2, photons=3000.0, seed=seed)
     return np.clip(sim.blurred[:size, :size], 0, 1) * scale

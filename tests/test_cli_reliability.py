@@ -594,7 +594,7 @@ def test_long_decoder_messages_are_cut():
 
 
 def test_border_ringing_of_a_cheap_boundary_is_flagged(tmp_path):
-    sharp = restore.scenes.mosaic((300, 300), scale=1)
+    sharp = restore.images.mosaic((300, 300), scale=1)
     from dynmtf import mtf
 
     m = mtf.Motion(1.0, mtf.Linear(30.0, angle=np.deg2rad(30)))
@@ -633,7 +633,7 @@ def test_sigterm_inside_a_long_kernel_is_honoured_at_once(tmp_path):
     # a 400 px vibration on a 1024^2 frame: the OTF grid alone is one numba call of seconds,
     # during which Python cannot run a signal handler in the thread that makes the call
     src = tmp_path / "big.tif"
-    write_frame(src, restore.scenes.mosaic((1024, 1024), scale=1), dtype=np.float32)
+    write_frame(src, restore.images.mosaic((1024, 1024), scale=1), dtype=np.float32)
     out = tmp_path / "out"
     args = ["restore", src, "--exposure", "1", "--vibration", "400,3,20,30", "-o", out]
     proc = spawn([*args, "--no-preview"], tmp_path)

@@ -322,7 +322,7 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
 
     sharp = tmp_path / "sharp.tif"
 
-    write_frame(sharp, restore.scenes.moon()[:300, :300] * 60000, dtype=np.uint16)
+    write_frame(sharp, restore.images.moon()[:300, :300] * 60000, dtype=np.uint16)
     res = run(
         [
             "simulate",

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import deconvolve, quality, scenes, simulate
+from dynmtf.restore import deconvolve, images, quality, simulate
 
 from dynmtf import mtf
 
@@ -43,7 +43,7 @@ def _motion(length, ang, vib):
 
 @pytest.fixture(scope="module")
 def canvas():
-    return scenes.mosaic((2 * (N + 70), 2 * (N + 70)), scale=2.0)
+    return images.mosaic((2 * (N + 70), 2 * (N + 70)), scale=2.0)
 
 
 def _results(canvas, case):

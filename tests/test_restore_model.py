@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from dynmtf.mtf.baselines import former_method_otf, product_otf
-from dynmtf.restore import _common, otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf.restore import _common, images, otf_for, quality, richardson_lucy, simulate, wiener
 from scipy import fft as sfft
 from scipy import ndimage
 from skimage import restoration
@@ -25,7 +25,7 @@ def _grid(model, shape):
 def test_exact_model_beats_former_method_and_product(scene, te):
     """Paper's scene (v = 12 px/s, D = 8 px, 1 Hz), exposures of one and two periods."""
     model = mtf.Motion(te, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    sim = simulate(scenes.get(scene), model, oversample=2, photons=4000, read_noise=2.0, seed=3)
+    sim = simulate(images.get(scene), model, oversample=2, photons=4000, read_noise=2.0, seed=3)
     fx, fy = _grid(model, sim.blurred.shape)
     exact = quality.psnr(sim.sharp, wiener(sim.blurred, otf_for(model, sim.blurred.shape)))
     former = quality.psnr(sim.sharp, wiener(sim.blurred, former_method_otf(model, fx, fy)))
@@ -37,7 +37,7 @@ def test_exact_model_beats_former_method_and_product(scene, te):
 @pytest.fixture(scope="module")
 def peer_case():
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    sim = simulate(scenes.camera(), model, oversample=2, photons=4000, read_noise=2.0, seed=5)
+    sim = simulate(images.camera(), model, oversample=2, photons=4000, read_noise=2.0, seed=5)
     psf = model.psf()  # the model's pixel kernel: non-negative, as scikit-image's RL needs
     return model, sim, psf, psf
 
@@ -128,7 +128,7 @@ def test_rl_subspace_needs_fewer_iterations_than_biggs_andrews(motion):
         if motion == "angled"
         else mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     )
-    sim = simulate(scenes.camera()[:256, :256], model, photons=40000, read_noise=2.0, seed=4)
+    sim = simulate(images.camera()[:256, :256], model, photons=40000, read_noise=2.0, seed=4)
     ba, sub = (_psnr_curve(sim, model, acc, 16, data_range=1) for acc in (True, "subspace"))
     k_sub = int(np.argmax(sub >= ba[-1])) + 1
     assert sub.max() >= ba[-1] and k_sub <= 11, (k_sub, ba, sub)
@@ -178,7 +178,7 @@ def test_unknown_phase_uses_expected_otf():
     """Frames of random vibration phase: E[H], E|H|^2 beat assuming phase 0."""
     # short exposure of a slow vibration: the blur depends strongly on the phase
     base = mtf.Motion(0.2, None, [mtf.Vibration(10.0, 1.0, 0.0)])
-    scene = scenes.moon()
+    scene = images.moon()
     gains_u, gains_0 = [], []
     for seed, phase in enumerate((0.9, 1.6, 2.3)):
         true = base.with_vibrations([mtf.Vibration(10.0, 1.0, phase)])
@@ -194,7 +194,7 @@ def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     assert _common.row_otf(otf_for(model, (96, 96), method="rl")) is not None
     assert _common.row_otf(otf_for(ANGLED, (96, 96), method="rl")) is None
-    sim = simulate(scenes.camera()[:200, :200], model, photons=4000, read_noise=2.0, seed=6)
+    sim = simulate(images.camera()[:200, :200], model, photons=4000, read_noise=2.0, seed=6)
     g = sim.blurred.copy()
     g[50:60, 70:90] = np.nan  # a masked patch: the general normaliser path too
     for frame in (sim.blurred, g):
@@ -213,7 +213,7 @@ def test_rl_subspace_converges_to_the_biggs_andrews_restoration(photons, hole):
     weighted down with the data) are most of the frame, with and without a masked hole.
     (The plane search once minimised an unweighted TV there and stalled, 1.5 dB off.)"""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    sim = simulate(scenes.moon()[100:230, 150:340], model, photons=photons, seed=3)  # 64 x 71
+    sim = simulate(images.moon()[100:230, 150:340], model, photons=photons, seed=3)  # 64 x 71
     g = sim.blurred.copy()
     if hole:
         g[20:30, 25:40] = np.nan

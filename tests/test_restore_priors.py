@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dynmtf.restore import estimate_noise, scenes
+from dynmtf.restore import estimate_noise, images
 from dynmtf.restore.wiener import fit_prior
 from scipy import ndimage
 
@@ -42,7 +42,7 @@ def test_fit_prior_recovers_a_power_law_field(a, beta, sigma, seed):
 def test_estimate_noise_recovers_sigma(sigma, smooth):
     """Donoho's MAD on a lunar frame plus white noise (measured within 1.1 %: the texture of
     the unsmoothed frame adds its own detail)."""
-    img = scenes.moon()
+    img = images.moon()
     if smooth:
         img = ndimage.gaussian_filter(img, 2.0)
     noisy = img + sigma * np.random.default_rng(3).standard_normal(img.shape)

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import otf_for, quality, richardson_lucy, scenes, simulate, wiener
+from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
 
 from dynmtf import mtf
 
@@ -38,7 +38,7 @@ SWEEP = np.logspace(-1.0, 1.0, 9)  # factors on the automatic weight
 
 @pytest.fixture(scope="module")
 def scene_data():
-    return {name: scenes.get(name) for name in SCENES}
+    return {name: images.get(name) for name in SCENES}
 
 
 def _border(model):

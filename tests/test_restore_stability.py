@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import _common, deconvolve, otf_for, quality, scenes, simulate
+from dynmtf.restore import _common, deconvolve, images, otf_for, quality, simulate
 from dynmtf.restore.boundary import smooth_component_spectrum
 from scipy import fft as sfft
 
@@ -26,7 +26,7 @@ def _deconvolve(image, model, *, method, **kw):
 
 @pytest.fixture(scope="module")
 def frame():
-    return simulate(scenes.camera(), PAPER, oversample=2, photons=4000, read_noise=2.0, seed=2)
+    return simulate(images.camera(), PAPER, oversample=2, photons=4000, read_noise=2.0, seed=2)
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -200,16 +200,16 @@ def test_mosaic_scale_keeps_the_feature_size():
     def edge_density(img):
         return float(np.mean(np.abs(np.diff(img, axis=1)) > 0.05))
 
-    base = edge_density(scenes.mosaic((512, 512)))
-    assert edge_density(scenes.mosaic((1024, 1024), scale=1.0)) == pytest.approx(base, rel=0.3)
-    assert edge_density(scenes.mosaic((1024, 1024))) == pytest.approx(base / 2, rel=0.3)
+    base = edge_density(images.mosaic((512, 512)))
+    assert edge_density(images.mosaic((1024, 1024), scale=1.0)) == pytest.approx(base, rel=0.3)
+    assert edge_density(images.mosaic((1024, 1024))) == pytest.approx(base / 2, rel=0.3)
     with pytest.raises(ValueError, match="scale"):
-        scenes.mosaic((64, 64), scale=0.0)
+        images.mosaic((64, 64), scale=0.0)
 
 
 # ------------------------------------------------------------------ simulation
 def test_simulate_is_deterministic_and_noise_is_poisson_gaussian():
-    scene = scenes.moon()
+    scene = images.moon()
     a = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=4)
     b = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=4)
     c = simulate(scene, PAPER, photons=1000, read_noise=3.0, seed=5)
@@ -224,7 +224,7 @@ def test_simulate_is_deterministic_and_noise_is_poisson_gaussian():
 
 def test_simulate_is_not_the_periodic_otf_multiply():
     """Noise-free frame vs the circular OTF product of the sharp frame: edges differ."""
-    sim = simulate(scenes.camera(), DRIFT, photons=None, seed=0)
+    sim = simulate(images.camera(), DRIFT, photons=None, seed=0)
     h, w = sim.sharp.shape
     circ = sfft.irfft2(sfft.rfft2(sim.sharp) * DRIFT.otf_grid((h, w)), s=(h, w))
     err = np.abs(circ - sim.blurred)
@@ -349,7 +349,7 @@ def test_metrics_against_closed_forms():
     m = quality.mtf_nyquist(DRIFT)["before"]
     assert m[0] == pytest.approx(abs(np.sinc(0.5 * 16.0)), abs=1e-12)
     assert m[1] == pytest.approx(1.0)
-    step = scenes.edge((64, 64))
+    step = images.edge((64, 64))
     assert quality.edge_ringing(step, step) == 0.0
     assert quality.edge_ringing(step, step + 0.06) == pytest.approx(0.1)
 

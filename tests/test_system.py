@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from dynmtf.restore import quality, scenes, simulate, wiener
+from dynmtf.restore import images, quality, simulate, wiener
 
 from dynmtf import mtf
 
@@ -75,7 +75,7 @@ def test_system_composes_and_matches_jitter():
 def test_system_is_a_restoration_model():
     """A frame blurred by motion + jitter restores better with the System than motion alone."""
     m = mtf.Motion(1.0, mtf.Linear(10.0), jitter=mtf.Jitter(1.2))
-    sim = simulate(scenes.camera(), m, oversample=2, photons=4000, read_noise=2.0, seed=1)
+    sim = simulate(images.camera(), m, oversample=2, photons=4000, read_noise=2.0, seed=1)
     motion_only = mtf.Motion(1.0, mtf.Linear(10.0))
     with_optics = System(motion_only, optics=GaussianOptics(1.2))
     p_sys = quality.psnr(sim.sharp, wiener(sim.blurred, with_optics), data_range=1)

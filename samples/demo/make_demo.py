@@ -29,7 +29,7 @@ def main() -> None:
     from dynmtf.restore.io import write_frame
 
     scene = load_scene(ROOT / "samples/scenes/paper.toml").for_frame(None)
-    sim = restore.simulate(restore.scenes.moon(), scene.model, oversample=2, photons=2000.0,
+    sim = restore.simulate(restore.images.moon(), scene.model, oversample=2, photons=2000.0,
                            seed=0)
     scale = 65535.0
     prov = {"tool": "samples/demo/make_demo.py", "scene": scene.provenance(),

@@ -1,4 +1,5 @@
-"""Test and demo scenes, float64 in [0, 1], loaded or made offline.
+"""Test and demo images, float64 in [0, 1], loaded or made offline (the sharp scenes that the
+tests, benchmarks and demos blur; not the motion "scene" of a TOML scene file).
 
 * :func:`moon` — scikit-image's lunar surface (512 x 512), a planetary frame;
 * :func:`mosaic` — a synthetic high-contrast "fields and roads" mosaic:

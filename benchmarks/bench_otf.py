@@ -32,9 +32,10 @@ import tempfile
 import time
 
 import numpy as np
-from dynmtf.mtf import Linear, Motion, Vibration, quadrature
 from scipy import fft as sfft
 from scipy import special
+
+from dynmtf.mtf import Linear, Motion, Vibration, quadrature
 
 SCENE = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])
 ANGLED = Motion(1.0, Linear(12.0, math.radians(30)), [Vibration(8.0, 1.0, 0.3, math.radians(120))])

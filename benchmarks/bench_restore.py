@@ -34,12 +34,12 @@ import statistics
 import time
 
 import numpy as np
-from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
-from dynmtf.restore._common import irfft2, rfft2, row_otf
 from scipy import fft as sfft
 from scipy import ndimage
 
 from dynmtf import mtf
+from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
+from dynmtf.restore._common import irfft2, rfft2, row_otf
 
 
 def _median_time(fn, repeats):

@@ -282,7 +282,7 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
     passes :func:`resume_check`. Returns the jobs paired with a final record
     (skipped/failed/ignored) or None (to run).
     """
-    from ..restore._common import check_blur_fits
+    from ..restore import check_blur_fits
     from ..restore.io import FrameIOError, read_header
 
     out = []

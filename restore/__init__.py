@@ -9,7 +9,7 @@ the metrics. See ``docs/restore.md``.
 from __future__ import annotations
 
 from . import images, quality
-from ._common import otf_for
+from ._common import check_blur_fits, otf_for
 from .lucy import estimate_noise, richardson_lucy
 from .options import validate
 from .simulate import Simulated, simulate
@@ -17,6 +17,7 @@ from .wiener import wiener
 
 __all__ = [
     "Simulated",
+    "check_blur_fits",
     "deconvolve",
     "estimate_noise",
     "images",

@@ -2,7 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
 
 # a small motion (short filters, small halos) for 64-256 px frames
 SCENE_ARGS = ["--exposure", "0.5", "--velocity", "8", "--vibration", "1.5,3"]
@@ -22,3 +29,17 @@ def blurred(size: int = 96, seed: int = 0, scale: float = 60000.0) -> np.ndarray
     canvas = moon[: 2 * size + 40, : 2 * size + 40]
     sim = restore.simulate(canvas, motion(), oversample=2, photons=3000.0, seed=seed)
     return np.clip(sim.blurred[:size, :size], 0, 1) * scale
+
+
+def spawn(args, cwd) -> subprocess.Popen:
+    """``dynmtf ARGS`` from this checkout in a process of its own (for signals, concurrency)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    code = "import sys; from dynmtf.cli.main import main; sys.exit(main())"
+    return subprocess.Popen(
+        [sys.executable, "-c", code, *map(str, args)],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )

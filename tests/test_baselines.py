@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import scipy.special as sp
+
 from dynmtf.mtf import Linear, Motion, Vibration, paper, simulation
 from dynmtf.mtf import baselines as bl
 

@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 import tifffile
 from click.testing import CliRunner
+
+from dynmtf import restore
 from dynmtf.cli import batch
 from dynmtf.cli.main import main
 from dynmtf.restore.io import read_frame, write_frame
-
-from dynmtf import restore
-from tests.cli_helpers import SCENE_ARGS, blurred, motion
+from tests.cli_helpers import SCENE_ARGS, blurred, motion, spawn
 from tests.test_io import GEO_EXTRATAGS
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,19 +35,6 @@ def run(args, **kw):
 
 def report(out):
     return json.loads((out / "report.json").read_text())
-
-
-def spawn(args, cwd):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = "import sys; from dynmtf.cli.main import main; sys.exit(main())"
-    return subprocess.Popen(
-        [sys.executable, "-c", code, *map(str, args)],
-        cwd=cwd,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
 
 
 def psnr(a, b, peak):
@@ -337,35 +324,8 @@ def test_inputs_sharing_a_stem_get_their_own_previews(tmp_path):
 
 
 # --------------------------------------------------------------------------- 7. interruption
-def test_sigterm_writes_the_report_and_resume_keeps_the_parameters(tmp_path):
-    d = tmp_path / "in"
-    d.mkdir()
-    for i in range(6):
-        write_frame(d / f"f{i}.tif", blurred(160, seed=i), dtype=np.uint16)
-    out = tmp_path / "out"
-    args = ["restore", d, *SCENE_ARGS, "-o", out, "--no-preview", "--method", "rl"]
-    proc = spawn(args, tmp_path)
-    t0 = time.time()
-    while not list(out.glob("*_restored.tif")) and time.time() - t0 < 60:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGTERM)
-    proc.communicate(timeout=30)
-    assert proc.returncode == 130
-    rep = report(out)
-    assert rep["interrupted"] is True
-    by = {Path(r["input"]).name: r for r in rep["files"]}
-    done = {p.name.replace("_restored", "") for p in out.glob("*_restored.tif")}
-    ok = {n for n, r in by.items() if r["status"] == "ok"}
-    # a file whose output was written while its figures were still computed is interrupted
-    assert ok <= done and len(by) == 6
-    assert all(by[n]["status"] == "interrupted" for n in set(by) - ok)
-    res = run(args)
-    assert res.exit_code == 0
-    for r in report(out)["files"]:
-        if Path(r["input"]).name in done:  # parameters from the report, or the output itself
-            assert r["status"] == "skipped" and r["parameters"]["iterations"], r
-        else:
-            assert r["status"] == "ok"
+# SIGTERM mid-batch: tests/test_cli_restore.py::test_killed_run_leaves_no_partial_output_and_resumes
+# checks the report written on the way out and the resumed records' parameters.
 
 
 # --------------------------------------------------------------------------- 8-10. limits

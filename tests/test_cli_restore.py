@@ -5,8 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -14,11 +12,11 @@ import numpy as np
 import pytest
 import tifffile
 from click.testing import CliRunner
-from dynmtf.cli.main import main
-from dynmtf.restore.io import probe, read_frame, write_frame
 
 from dynmtf import restore
-from tests.cli_helpers import SCENE_ARGS, blurred
+from dynmtf.cli.main import main
+from dynmtf.restore.io import probe, read_frame, write_frame
+from tests.cli_helpers import SCENE_ARGS, blurred, spawn
 from tests.test_io import GEO_EXTRATAGS, _mosaic, _write_dng
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -238,18 +236,6 @@ def test_help_has_examples(cmd):
     assert res.exit_code == 0 and "Examples:" in res.output and "dynmtf " + cmd in res.output
 
 
-def _spawn(args, cwd):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
-    code = "import sys; from dynmtf.cli.main import main; sys.exit(main())"
-    return subprocess.Popen(
-        [sys.executable, "-c", code, *map(str, args)],
-        cwd=cwd,
-        env=env,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-    )
-
-
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
 def test_killed_run_leaves_no_partial_output_and_resumes(tmp_path, sig):
     d = tmp_path / "in"
@@ -258,24 +244,34 @@ def test_killed_run_leaves_no_partial_output_and_resumes(tmp_path, sig):
         write_frame(d / f"f{i}.tif", blurred(160, seed=i), dtype=np.uint16)
     out = tmp_path / "out"
     args = ["restore", d, *SCENE_ARGS, "-o", out, "--no-preview", "--method", "rl"]
-    proc = _spawn(args, tmp_path)
+    proc = spawn(args, tmp_path)
     t0 = time.time()
     while not list(out.glob("*_restored.tif")) and time.time() - t0 < 60:
         time.sleep(0.02)
     proc.send_signal(sig)
-    proc.wait(timeout=30)
+    proc.communicate(timeout=30)
     assert proc.returncode != 0
     done = sorted(out.glob("*_restored.tif"))
     assert 1 <= len(done) < 6
     for p in done:  # whatever is there is complete
         assert read_frame(p).shape == (160, 160)
-    if sig == signal.SIGTERM:  # cleaned up on the way out
+    if sig == signal.SIGTERM:  # cleaned up on the way out, the report written
+        assert proc.returncode == 130
         assert not [p for p in out.iterdir() if p.name.startswith(".")], list(out.iterdir())
+        rep = report(out)
+        assert rep["interrupted"] is True
+        by = {Path(r["input"]).name: r["status"] for r in rep["files"]}
+        ok = {n for n, s in by.items() if s == "ok"}
+        # a file written while its figures were still computed is "interrupted" yet complete
+        assert len(by) == 6 and ok <= {p.name.replace("_restored", "") for p in done}
+        assert all(s == "interrupted" for n, s in by.items() if n not in ok)
     mtimes = {p.name: p.stat().st_mtime_ns for p in done}
     res = run(args)
     assert res.exit_code == 0, res.output
     rep = report(out)
     assert rep["counts"]["skipped"] == len(done) and rep["counts"]["ok"] == 6 - len(done)
+    for r in rep["files"]:  # a resumed record keeps the parameters (from the output itself)
+        assert r["status"] == "ok" or r["parameters"]["iterations"], r
     assert len(list(out.glob("*_restored.tif"))) == 6
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # stale temps removed
     for name, t in mtimes.items():
@@ -375,8 +371,9 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
 
 def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatch):
     """dynmtf bench's picture: rows with a series become one line each, per named panel."""
-    from dynmtf.cli import bench_cmd
     from matplotlib.figure import Figure
+
+    from dynmtf.cli import bench_cmd
 
     rows = [{"method": "wiener", "panel": "Wiener", "seconds": 0.5, "psnr": 40.0}]
     for k in range(1, 4):

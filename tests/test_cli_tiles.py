@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 from click.testing import CliRunner
+
+from dynmtf import mtf, restore
 from dynmtf.cli.main import main
 from dynmtf.restore import tiles
 from dynmtf.restore.io import read_frame, write_frame
-
-from dynmtf import mtf, restore
 from tests.cli_helpers import SCENE_ARGS, blurred, motion
 
 BORDER = 20  # the frame's own border (not the seams) is where the boundary treatment differs

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 import pytest
+from scipy import fft as sfft
+
 from dynmtf.mtf import Jitter, Linear, Motion, Trajectory, Vibration
 from dynmtf.mtf.grid import fft_frequencies
-from scipy import fft as sfft
 
 MODELS = {
     "angled drift + vibration": Motion(

@@ -9,6 +9,8 @@ import numpy as np
 import OpenImageIO as oiio
 import pytest
 import tifffile
+
+from dynmtf import mtf
 from dynmtf.restore import io as rio
 from dynmtf.restore.io import (
     FrameIOError,
@@ -18,8 +20,6 @@ from dynmtf.restore.io import (
     read_region,
     write_frame,
 )
-
-from dynmtf import mtf
 
 RNG = np.random.default_rng(12345)
 

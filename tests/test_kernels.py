@@ -12,13 +12,13 @@ import math
 
 import numpy as np
 import pytest
+
+from dynmtf import mtf
 from dynmtf.mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
 from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
 from dynmtf.restore import _common, otf_for, richardson_lucy, wiener
 from dynmtf.restore import lucy as L
 from dynmtf.restore.boundary import extend
-
-from dynmtf import mtf
 from tests import plain
 
 SMALL = mtf.Motion(1.0, mtf.Linear(5.0, 0.6), [mtf.Vibration(1.2, 3.0, 0.3, 2.2)])

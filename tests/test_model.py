@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import scipy.special as sp
+
 from dynmtf.mtf import Jitter, Linear, Motion, Trajectory, Vibration, cpp_to_lpmm, lpmm_to_cpp
 
 from .reference import otf_quad

@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import deconvolve, images, quality, simulate
 
 from dynmtf import mtf
+from dynmtf.restore import deconvolve, images, quality, simulate
 
 N = 160
 LENGTHS = (5, 12, 60)  # short oblique drifts made the old RL diverge (5 px at 30 deg: -139 dB)

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dynmtf.mtf.baselines import former_method_otf, product_otf
-from dynmtf.restore import _common, images, otf_for, quality, richardson_lucy, simulate, wiener
 from scipy import fft as sfft
 from scipy import ndimage
 from skimage import restoration
 
 from dynmtf import mtf
+from dynmtf.mtf.baselines import former_method_otf, product_otf
+from dynmtf.restore import _common, images, otf_for, quality, richardson_lucy, simulate, wiener
 
 
 def _grid(model, shape):

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from dynmtf.restore import estimate_noise, images
-from dynmtf.restore.wiener import fit_prior
 from scipy import ndimage
 
 from dynmtf import mtf
+from dynmtf.restore import estimate_noise, images
+from dynmtf.restore.wiener import fit_prior
 
 WORK = (512, 512)
 BLUR = mtf.Motion(1.0, mtf.Linear(9.0, 0.5), [mtf.Vibration(2.0, 3.0, 0.2, 2.0)])

@@ -12,9 +12,9 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
 
 from dynmtf import mtf
+from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
 
 MOTIONS = {
     # the paper's scene: v = 12 px/s, D = 8 px, 1 Hz, te = 1 s

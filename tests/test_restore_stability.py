@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.restore import _common, deconvolve, images, otf_for, quality, simulate
-from dynmtf.restore.boundary import smooth_component_spectrum
 from scipy import fft as sfft
 
 from dynmtf import mtf
+from dynmtf.restore import _common, deconvolve, images, otf_for, quality, simulate
+from dynmtf.restore.boundary import smooth_component_spectrum
 
 PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
 DRIFT = mtf.Motion(1.0, mtf.Linear(16.0))

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynmtf.cli.scene import SceneError, load_scene, options_table, scene_from_options
 
 from dynmtf import mtf
+from dynmtf.cli.scene import SceneError, load_scene, options_table, scene_from_options
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples" / "scenes"
 

@@ -8,10 +8,11 @@ import mpmath as mp
 import numpy as np
 import pytest
 import scipy.special as sp
-from dynmtf.mtf import Linear, Motion, Vibration, series
-from dynmtf.mtf import baselines as bl
 from hypothesis import given, settings
 from hypothesis import strategies as st
+
+from dynmtf.mtf import Linear, Motion, Vibration, series
+from dynmtf.mtf import baselines as bl
 
 from .reference import otf_quad, otf_series_mp
 

@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from dynmtf.restore import images, quality, simulate, wiener
 
 from dynmtf import mtf
+from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
+from dynmtf.restore import images, quality, simulate, wiener
 
 
 def test_diffraction_otf_is_the_pupil_autocorrelation():

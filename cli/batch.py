@@ -67,7 +67,7 @@ DEFAULT_TILE = 2048
 #: 0.96-5.1 (Wiener) and 2.3-4.5 (RL), every masked one by at most 0.46.
 RINGING_OVERSHOOT = 0.5
 #: Provenance fields an output must match to be skipped on resume.
-RESUME_FIELDS = ("input_identity", "scene", "method", "options", "version")
+RESUME_FIELDS = ("input_identity", "scene", "method", "options", "dtype", "raw_mode", "version")
 
 CANCEL = threading.Event()  # set on SIGINT/SIGTERM: jobs not yet started are skipped
 
@@ -197,6 +197,8 @@ def _provenance(job: Job) -> dict[str, Any]:
         "scene": job.scene,
         "method": job.method,
         "options": dict(job.options),
+        "dtype": job.dtype,
+        "raw_mode": job.raw_mode,
     }
 
 
@@ -238,7 +240,8 @@ def resume_check(job: Job, info_shape: tuple[int, ...]) -> tuple[str | None, dic
     differ = [k for k in RESUME_FIELDS if prov.get(k) != want.get(k)]
     if differ:
         return f"{out} exists but was made with a different {', '.join(differ)}", {}
-    if tuple(head.info.shape) != tuple(info_shape):
+    cfa = job.raw_mode == "cfa" and Path(job.input).suffix.lower() in RAW_EXTENSIONS
+    if not cfa and tuple(head.info.shape) != tuple(info_shape):  # a CFA mosaic is 2-D
         return f"{out} exists but its shape {head.info.shape} is not the input's {info_shape}", {}
     if not _reads_completely(out, tuple(head.info.shape)):
         return f"{out} exists but its pixels do not read completely (truncated?)", {}
@@ -464,10 +467,12 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     notes: list[str] = list(job.notes)
     if not job.tiled:
         frame = read_frame(job.input, raw_mode=job.raw_mode)
-        if np.issubdtype(frame.dtype, np.integer) and opts.get("saturation") is None:
+        if np.issubdtype(frame.dtype, np.integer) and "saturation" not in opts:
             # read as float32, the frame no longer says where the detector clipped
             opts["saturation"] = float(np.iinfo(frame.dtype).max)
-        pixels, found, _ = screen_input(frame.pixels, nodata=frame.nodata)
+        pixels, found, _ = screen_input(
+            frame.pixels, nodata=frame.nodata, outliers=not np.issubdtype(frame.dtype, np.integer)
+        )
         notes += found
         out, info = restore.deconvolve(
             pixels, job.model, method=job.method, return_info=True, **opts
@@ -475,6 +480,9 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         bad = degenerate_output(pixels, out)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
+        quality = no_reference(pixels, out, job.model, job.method, info)
+        if job.preview:
+            _preview(Path(job.preview), pixels, out, job.overwrite)
         if frame.nodata is not None:  # the output declares the same nodata: keep it true
             out[frame.pixels == np.float32(frame.nodata)] = np.float32(frame.nodata)
         chosen = _chosen(job.method, info)
@@ -493,19 +501,21 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             overwrite=job.overwrite,
             protect=[job.input],
         )
-        if job.preview:
-            _preview(Path(job.preview), frame.pixels, out, job.overwrite)
-        quality = no_reference(pixels, out, job.model, job.method, info)
         shape = frame.shape
         extra = {}
     else:
         src = tiles.FileSource.open(job.input, raw_mode=job.raw_mode, nodata=job.nodata)
-        if np.issubdtype(np.dtype(job.dtype_in or "float32"), np.integer):
+        integer = np.issubdtype(np.dtype(job.dtype_in or "float32"), np.integer)
+        if integer:
             opts.setdefault("saturation", float(np.iinfo(np.dtype(job.dtype_in)).max))
         h, w = src.shape[:2]
         fh, fw = min(h, 1024), min(w, 1024)
-        limits = outlier_limits(
-            src.read((h - fh) // 2, (h + fh) // 2, (w - fw) // 2, (w + fw) // 2)
+        limits = (
+            None
+            if integer
+            else outlier_limits(
+                src.read((h - fh) // 2, (h + fh) // 2, (w - fw) // 2, (w + fw) // 2)
+            )
         )
         if limits is not None:  # the same outlier limits on every tile
             src = tiles.FileSource.open(
@@ -796,8 +806,10 @@ def write_reports(
 ) -> tuple[Path, Path]:
     """``report.json`` (run metadata + every record) and ``report.csv`` (one row a file).
 
-    A record skipped on resume carries the previous report's record for the
-    same output (``previous``), so rerunning loses nothing.
+    A record that is not ``ok`` this time (skipped on resume, interrupted, failed) carries
+    the last ``ok`` record of the same output from earlier reports (``previous``), and the
+    records of earlier runs for files this run did not touch are kept under ``earlier``:
+    rerunning loses nothing.
     """
     jpath, cpath = out_dir / "report.json", out_dir / "report.csv"
     previous: dict[str, Any] = {}
@@ -808,8 +820,8 @@ def write_reports(
             old_files = [
                 r for r in [*old.get("files", []), *old.get("earlier", [])] if isinstance(r, dict)
             ]
-            for r in old.get("files", []):
-                prev = r.get("previous") if r.get("status") == "skipped" else r
+            for r in old_files:
+                prev = r.get("previous") if r.get("status") != "ok" else r
                 if prev and prev.get("status") == "ok":
                     previous[str(r.get("output"))] = prev
         except (OSError, ValueError, AttributeError):
@@ -817,8 +829,8 @@ def write_reports(
     recs = []
     for r in records:
         r = dict(r)
-        if r.get("status") == "skipped" and str(r.get("output")) in previous:
-            r["previous"] = previous[str(r["output"])]
+        if r.get("status") != "ok" and str(r.get("output")) in previous:
+            r["previous"] = previous[str(r["output"])]  # a skip, or a redo that did not finish
         recs.append(r)
     counts = {s: sum(r.get("status") == s for r in recs) for s in STATUSES}
     # records of earlier runs for outputs this run did not touch: never lost

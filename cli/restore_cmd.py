@@ -446,7 +446,7 @@ def _run(
     except KeyboardInterrupt:
         interrupted = True
         batch.CANCEL.set()
-        done = {r["output"]: r for r in finished.values()}
+        done = {r["output"]: r for r in list(finished.values())}
         records += [
             done.get(j.output)
             or {
@@ -461,7 +461,9 @@ def _run(
     finally:
         signal.signal(signal.SIGTERM, old)
         if interrupted:  # a cluster's workers are told to stop, for a few seconds at most
-            threading.Thread(target=close, daemon=True).start()
+            closer = threading.Thread(target=close, daemon=True)
+            closer.start()
+            closer.join(5.0)
         else:
             close()
     meta = {

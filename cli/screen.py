@@ -17,8 +17,10 @@ import math
 import numpy as np
 
 #: A value further than this many times the frame's robust span (its 0.1-99.9 percentile
-#: range, or its magnitude when that range is 0) beyond the span is a non-physical outlier.
-OUTLIER_SPANS = 1000.0
+#: range, or its magnitude when that range is 0) beyond the span is a non-physical outlier:
+#: 1e10 in a frame of reflectances, a fill value; never an HDR sun (1e5 over a sky of 1) or
+#: a star 1e4 times the noise. Integer frames are bounded by their type and not screened.
+OUTLIER_SPANS = 1e6
 #: A restored value further than this many input ranges outside the input's range marks
 #: the output as degenerate (deconvolution overshoot at edges is a few ranges at most).
 OUTPUT_SPANS = 10.0
@@ -26,9 +28,10 @@ _SAMPLES = 1 << 20
 
 
 def _sample(a: np.ndarray) -> np.ndarray:
-    flat = a.reshape(-1)
-    step = max(1, flat.size // _SAMPLES)
-    s = flat[::step]
+    """At most about :data:`_SAMPLES` values, whole pixels (every channel) at a stride."""
+    px = a.reshape(a.shape[0] * a.shape[1], -1) if a.ndim >= 2 else a.reshape(-1, 1)
+    step = max(1, px.shape[0] * px.shape[1] // _SAMPLES)
+    s = px[::step].reshape(-1)
     return s[np.isfinite(s)]
 
 
@@ -46,9 +49,10 @@ def outlier_limits(pixels: np.ndarray) -> tuple[float, float] | None:
 
 
 def screen_input(
-    pixels: np.ndarray, *, nodata: float | None = None
+    pixels: np.ndarray, *, nodata: float | None = None, outliers: bool = True
 ) -> tuple[np.ndarray, list[str], tuple[float, float] | None]:
-    """Nodata and non-physical outliers -> NaN (missing data), with a note for each kind.
+    """Nodata and (with ``outliers``) non-physical outliers -> NaN (missing data), with a
+    note for each kind.
 
     Returns the pixels (``pixels`` itself when nothing is found, else a float32 copy), the
     notes, and the outlier limits used (:func:`outlier_limits`).
@@ -64,7 +68,7 @@ def screen_input(
         else:
             bad = None
     rest = pixels if bad is None else np.where(bad, np.float32(np.nan), pixels)
-    limits = outlier_limits(rest)
+    limits = outlier_limits(rest) if outliers else None
     if limits is not None:
         with np.errstate(invalid="ignore"):
             out = (rest < limits[0]) | (rest > limits[1])
@@ -72,7 +76,8 @@ def screen_input(
         if n:
             notes.append(
                 f"{n} non-physical outlier pixels (beyond {limits[0]:.4g} .. {limits[1]:.4g}, "
-                f"{OUTLIER_SPANS:g}x the frame's 0.1-99.9 % range outside it) treated as missing"
+                f"{OUTLIER_SPANS:g} times the frame's 0.1-99.9 % range outside it) treated as "
+                "missing"
             )
             bad = out if bad is None else (bad | out)
     if bad is None:

@@ -65,6 +65,7 @@ def test_gdal_nodata_corner_is_missing_data_and_stays_nodata(tmp_path):
     assert 0.2 < got[rest].mean() < 0.8  # not a frame of zeros (the old result)
     rec = report(out)["files"][0]
     assert rec["status"] == "ok" and any("nodata" in n for n in rec["notes"])
+    assert rec["overshoot"] < 1.0  # figures of the restored pixels, not of the fill value
 
 
 @pytest.mark.parametrize(("method", "value"), [("wiener", 1e10), ("rl", 1e19)])
@@ -94,11 +95,15 @@ def test_screen_input_limits():
     same, notes, _ = screen_input(a)
     assert same is a and notes == []  # nothing found: no copy
     b = a.copy()
-    b[3, 3] = 2000.0  # beyond 1000 spans of the 0.1-99.9 % range
-    b[4, 4] = 900.0  # a bright but possible value stays
+    b[3, 3] = 2e6  # beyond 1e6 spans of the 0.1-99.9 % range
+    b[4, 4] = 1e5  # an HDR sun over a sky of ~1 stays
     got, notes, (_, hi) = screen_input(b)
-    assert np.isnan(got[3, 3]) and got[4, 4] == 900.0 and len(notes) == 1
-    assert hi == pytest.approx(1000.0 + 1.0, rel=1e-3)
+    assert np.isnan(got[3, 3]) and got[4, 4] == 1e5 and len(notes) == 1
+    assert hi == pytest.approx(1e6 + 1.0, rel=1e-3)
+    assert screen_input(b, outliers=False)[1] == []  # integer frames: bounded by their type
+    rgb = np.stack([a, a, a, a], axis=-1)  # the sample spans every channel
+    rgb[5, 5, 3] = 1e9
+    assert np.isnan(screen_input(rgb)[0][5, 5, 3])
     one = np.zeros((50, 50), np.float32)
     one[25, 25] = 1.0  # a single bright pixel is data, not an outlier
     assert screen_input(one)[1] == []
@@ -220,6 +225,13 @@ def test_records_of_earlier_runs_are_kept(tmp_path):
     assert [Path(r["input"]).name for r in rep["files"]] == ["c.tif"]
     assert sorted(Path(r["input"]).name for r in rep["earlier"]) == ["a.tif", "b.tif"]
     assert all(r["status"] == "ok" and r["parameters"] for r in rep["earlier"])
+    # a file back from "earlier" and skipped keeps its earlier record
+    assert run(["restore", d, *SCENE_ARGS, "-o", out]).exit_code == 0
+    rep = report(out)
+    assert rep["earlier"] == [] and len(rep["files"]) == 3
+    for r in rep["files"]:
+        if Path(r["input"]).name != "c.tif" or r["status"] == "skipped":
+            assert r["status"] == "skipped" and r["previous"]["parameters"], r
 
 
 # --------------------------------------------------------------------------- 4. resume

@@ -479,7 +479,10 @@ def _run(
         "stale_temporaries_removed": [str(p) for p in removed],
     }
     if interrupted:
-        batch.remove_stale_temps(out_dir, [Path(j.output) for j in jobs_list])
+        batch.remove_stale_temps(
+            out_dir,
+            [Path(j.output) for j in jobs_list] + [Path(j.preview) for j in jobs_list if j.preview],
+        )
     try:
         jpath, cpath = batch.write_reports(out_dir, records, meta)
     except OSError as exc:

@@ -108,6 +108,20 @@ def _deposit(out, ix, iy, ax, bx, ay, by, mass):  # pragma: no cover - compiled
     out[iy + 1, ix + 1] += w11
 
 
+@nb.njit(inline="always")
+def _first_crossing(x0, dx):  # pragma: no cover - compiled
+    """Along ``x0 + s dx``: the first integer ``k`` crossed for ``s > 0``, the step to the
+    next one (+-1), and the parameter ``s = (k - x0) / dx`` of the crossing (inf, never,
+    when ``dx = 0``)."""
+    if dx > 0.0:
+        k = math.floor(x0) + 1.0
+        return k, 1.0, (k - x0) / dx
+    if dx < 0.0:
+        k = math.ceil(x0) - 1.0
+        return k, -1.0, (k - x0) / dx
+    return 0.0, 0.0, math.inf
+
+
 @nb.njit(cache=True)
 def _splat_pieces(xs, ys, masses, out):  # pragma: no cover - compiled
     """Add the exact tent integral of the piecewise-linear path through the vertices
@@ -128,27 +142,8 @@ def _splat_pieces(xs, ys, masses, out):  # pragma: no cover - compiled
             _deposit(out, ix, iy, fx, fx, fy, fy, mass)
             continue
         # the next parameter at which x (y) crosses an integer
-        inf = math.inf
-        if dx > 0.0:
-            kx = math.floor(x0) + 1.0
-            stepx = 1.0
-        elif dx < 0.0:
-            kx = math.ceil(x0) - 1.0
-            stepx = -1.0
-        else:
-            kx = 0.0
-            stepx = 0.0
-        if dy > 0.0:
-            ky = math.floor(y0) + 1.0
-            stepy = 1.0
-        elif dy < 0.0:
-            ky = math.ceil(y0) - 1.0
-            stepy = -1.0
-        else:
-            ky = 0.0
-            stepy = 0.0
-        sx = (kx - x0) / dx if dx != 0.0 else inf
-        sy = (ky - y0) / dy if dy != 0.0 else inf
+        kx, stepx, sx = _first_crossing(x0, dx)
+        ky, stepy, sy = _first_crossing(y0, dy)
         s = 0.0
         while s < 1.0:
             t = min(sx, sy, 1.0)
@@ -553,13 +548,9 @@ def psf(
     if kind not in _KINDS:
         raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
     if shape is not None:
-        try:
-            h, w = (int(s) for s in shape)
-        except (TypeError, ValueError):
-            raise ValueError(f"shape must be (rows, columns), got {shape!r}") from None
-        if h < 1 or w < 1:
-            raise ValueError(f"shape must be positive, got {shape!r}")
-        shape = (h, w)
+        from .grid import _check_shape
+
+        shape = _check_shape(shape)
     if kind == "band-limited":
         if shape is None:
             raise ValueError(

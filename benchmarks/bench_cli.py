@@ -54,7 +54,7 @@ def _cli(args: list[str], cwd: Path) -> tuple[float, float, int]:
 
 
 def write_big(path: Path, size: int, seed: int = 0) -> None:
-    from dynmtf.restore.io import StreamingWriter, read_frame
+    from dynmtf.io import StreamingWriter, read_frame
 
     demo = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
     rng = np.random.default_rng(seed)
@@ -122,7 +122,7 @@ def main(argv=None) -> None:
         (work / "o" / "big_restored.tif").unlink(missing_ok=True)
         big.unlink()
 
-        from dynmtf.restore.io import read_frame, write_frame
+        from dynmtf.io import read_frame, write_frame
 
         demo = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
         bdir = work / "batch"

@@ -39,7 +39,7 @@ from scipy import ndimage
 
 from dynmtf import mtf
 from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
-from dynmtf.restore._common import irfft2, rfft2, row_otf
+from dynmtf.restore.fft import irfft2, rfft2, row_otf
 
 
 def _median_time(fn, repeats):

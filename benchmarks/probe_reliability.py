@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from dynmtf import restore  # noqa: E402
-from dynmtf.restore.io import write_frame  # noqa: E402
+from dynmtf.io import write_frame  # noqa: E402
 from tests.cli_helpers import SCENE_ARGS, blurred  # noqa: E402
 from tests.test_cli_reliability import _write_bomb  # noqa: E402
 

@@ -10,7 +10,7 @@
   the tiled ones (frames too large for memory) one at a time with their
   tiles in parallel on the same scheduler.
 
-Outputs are written atomically by :mod:`dynmtf.restore.io` (hidden temporary file
+Outputs are written atomically by :mod:`dynmtf.io` (hidden temporary file
 renamed on completion), so an output that exists is complete; temporary files
 left by a killed run are removed at the next run (:func:`remove_stale_temps`).
 """
@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from ..restore.io import RAW_EXTENSIONS
+from ..io import RAW_EXTENSIONS
 from ._files import atomic_text
 from .limits import MAX_PIXELS
 from .screen import degenerate_output, outlier_limits, screen_input
@@ -204,7 +204,7 @@ def _provenance(job: Job) -> dict[str, Any]:
 
 def _reads_completely(path: Path, shape: tuple[int, ...]) -> bool:
     """Every pixel of ``path`` decodes (in bands of rows: bounded memory)."""
-    from ..restore.io import FrameIOError, read_region
+    from ..io import FrameIOError, read_region
 
     h, w = shape[:2]
     band = max(1, AUTO_TILE_BYTES // 4 // max(1, math.prod(shape[1:])))
@@ -224,7 +224,7 @@ def resume_check(job: Job, info_shape: tuple[int, ...]) -> tuple[str | None, dic
     input (path, size, modification time) with the same scene, method, options and
     version (:data:`RESUME_FIELDS`), of the input's shape, and every pixel decodes.
     """
-    from ..restore.io import FrameIOError, read_header, stored_provenance
+    from ..io import FrameIOError, read_header, stored_provenance
 
     out = Path(job.output)
     try:
@@ -254,7 +254,7 @@ _TEMP_RE = re.compile(r"^\.(?P<stem>.+)\.[0-9a-f]{8}\.tmp(?P<ext>\.[^.]+)$")
 def remove_stale_temps(out_dir: Path, outputs: Sequence[Path]) -> list[Path]:
     """Delete the temporary files of ``outputs`` left in ``out_dir`` by a killed run.
 
-    Only names of the exact form :mod:`dynmtf.restore.io` uses for these outputs
+    Only names of the exact form :mod:`dynmtf.io` uses for these outputs
     (``.<stem>.<8 hex>.tmp.<ext>``, plus ``.<name>.*.tmp`` of the reports) are touched.
     """
     wanted = {(p.stem, p.suffix) for p in outputs}
@@ -285,8 +285,8 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
     passes :func:`resume_check`. Returns the jobs paired with a final record
     (skipped/failed/ignored) or None (to run).
     """
+    from ..io import FrameIOError, read_header
     from ..restore import check_blur_fits
-    from ..restore.io import FrameIOError, read_header
 
     out = []
     for job in jobs:
@@ -367,7 +367,7 @@ def _short(text: str, lines: int = 6, chars: int = 800) -> str:
 # --------------------------------------------------------------------------- one file
 def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool) -> None:
     """Side-by-side PNG (before | after), same stretch, at most 1024 px high."""
-    from ..restore.io import write_frame
+    from ..io import write_frame
 
     def prep(a: np.ndarray) -> np.ndarray:
         a = np.asarray(a, dtype=np.float32)
@@ -456,9 +456,9 @@ def run_job(
 
 def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     from .. import restore
+    from ..io import StreamingWriter, header_frame, read_frame, write_frame
     from ..restore import tiles
-    from ..restore.io import StreamingWriter, header_frame, read_frame, write_frame
-    from .metrics import no_reference
+    from ..restore.quality import no_reference
 
     opts = dict(job.options)
     if job.unknown_phase:

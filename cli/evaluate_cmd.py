@@ -95,9 +95,9 @@ def evaluate(
 
     Exit codes: 0 ok, 1 some files could not be evaluated, 2 usage error.
     """
-    from ..restore.io import FrameIOError, read_frame
+    from ..io import FrameIOError, read_frame
+    from ..restore.quality import no_reference, with_reference
     from . import batch
-    from .metrics import no_reference, with_reference
 
     if output is not None:
         if output.suffix.lower() not in (".json", ".csv"):

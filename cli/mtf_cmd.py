@@ -29,7 +29,7 @@ def _curves(model, f: np.ndarray, direction: float, random_phase: bool) -> dict[
         h = model.otf(fx, fy)
         out["mtf"] = np.abs(h)
         out["ptf_rad"] = np.angle(h)
-    motion = getattr(model, "motion", model)
+    motion = model.motion
     if isinstance(motion, Motion) and not random_phase:
         out["former_method"] = np.abs(bl.former_method_otf(motion, fx, fy))
         if motion.vibrations and motion.linear is not None:
@@ -132,7 +132,9 @@ def mtf(
     scene = scene_source.for_frame(None)
     model = scene.model
     if direction is None:
-        lin = getattr(getattr(model, "motion", model), "linear", None)
+        from ..mtf import Motion
+
+        lin = model.motion.linear if isinstance(model.motion, Motion) else None
         theta = lin.angle if lin is not None else 0.0
     else:
         theta = math.radians(direction)
@@ -166,7 +168,7 @@ def mtf(
             tmp.write_text(json.dumps(doc, indent=1, default=str))
 
     atomic_write(table, write)
-    _plot(png, f, curves, title=f"MTF, te = {getattr(model, 'exposure', float('nan')):g} s")
+    _plot(png, f, curves, title=f"MTF, te = {model.exposure:g} s")
 
     nyq = float(np.interp(0.5, f, curves["mtf"])) if fmax >= 0.5 else float("nan")
     below = np.nonzero(curves["mtf"] < 0.5)[0]

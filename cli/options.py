@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from .scene import Scene, SceneError, load_scene, options_table, scene_from_options
+from ..mtf.scene import Scene, SceneError, load_scene, options_table, scene_from_options
 
 DEFAULT_SCENE = "paper"  # the paper's scene, embedded below
 

@@ -96,7 +96,7 @@ def psf(scene_source, output: Path, shape_text: str | None, kind: str, overwrite
 
         atomic_write(output, write)
     else:
-        from ..restore.io import write_frame
+        from ..io import write_frame
 
         write_frame(
             output,

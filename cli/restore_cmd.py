@@ -197,7 +197,7 @@ def restore(
     Exit codes: 0 all restored or skipped, 1 some inputs failed, 2 usage error
     or the output folder is busy, 130 interrupted (the report is written).
     """
-    from ..restore.io import RAW_EXTENSIONS
+    from ..io import RAW_EXTENSIONS
     from . import batch
 
     demo = not inputs

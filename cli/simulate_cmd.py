@@ -77,7 +77,7 @@ def simulate(
       dynmtf simulate moon.tif b.tif --velocity 6 --photons 500 --seed 3
     """
     from .. import restore
-    from ..restore.io import FrameIOError, read_frame, write_frame
+    from ..io import FrameIOError, read_frame, write_frame
 
     for p in (output, reference):
         if p is not None and p.exists() and not overwrite:

@@ -5,7 +5,8 @@ The subpackages:
 * :mod:`dynmtf.mtf` — the motion models (:class:`~dynmtf.mtf.Motion`,
   :class:`~dynmtf.mtf.Trajectory`, :class:`~dynmtf.mtf.System`), their exact OTF, kernels
   and the paper's baselines;
-* :mod:`dynmtf.restore` — Wiener and Richardson–Lucy restoration, simulation, metrics, I/O;
+* :mod:`dynmtf.restore` — Wiener and Richardson–Lucy restoration, simulation, metrics;
+* :mod:`dynmtf.io` — reading and writing frames (OpenImageIO, rawpy, GeoTIFF tags);
 * :mod:`dynmtf.cli` — the ``dynmtf`` command.
 
 The names most users need are importable from here; each loads its subpackage on first use,
@@ -40,6 +41,7 @@ __all__ = [
     "Vibration",
     "__version__",
     "deconvolve",
+    "io",
     "mtf",
     "restore",
     "simulate",
@@ -74,7 +76,7 @@ _NAMES = {
 
 
 def __getattr__(name: str):
-    if name in ("mtf", "restore", "cli"):
+    if name in ("io", "mtf", "restore", "cli"):
         return importlib.import_module(f"{__name__}.{name}")
     if name in _NAMES:
         return getattr(importlib.import_module(f"{__name__}.{_NAMES[name]}"), name)

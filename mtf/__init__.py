@@ -13,6 +13,7 @@ from .model import (
     cpp_to_lpmm,
     lpmm_to_cpp,
 )
+from .scene import Scene, SceneError, SceneFile, load_scene
 from .system import Detector, DiffractionOptics, GaussianOptics, System
 from .trajectory import Trajectory
 
@@ -24,12 +25,14 @@ __all__ = [
     "Linear",
     "Motion",
     "OTFInfo",
+    "Scene",
+    "SceneError",
+    "SceneFile",
     "Simplified",
     "System",
     "Trajectory",
     "Vibration",
     "cpp_to_lpmm",
+    "load_scene",
     "lpmm_to_cpp",
 ]
-
-__version__ = "0.1.0"

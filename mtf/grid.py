@@ -17,6 +17,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from . import series as series_mod
+from .protocol import check_model
 
 __all__ = ["fft_frequencies", "otf_grid", "psf_shape"]
 
@@ -57,18 +58,18 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     (:meth:`dynmtf.mtf.Motion.otf` at tol/10) and the window truncation is bounded
     by ``~2 beta e^-beta`` with ``beta = ln(1/tol) + 4``, so every grid value is
     within tol of the direct evaluation (checked in ``tests/test_grid.py``).
-    Small frames, or models without ``extent``, are evaluated directly.
+    Small frames are evaluated directly.
     Gaussian jitter is applied afterwards in closed form.
     """
     series_mod._check_tol(tol)
     h, w = _check_shape(shape)
-    if hasattr(model, "static_otf") and hasattr(model, "motion"):
+    check_model(model)
+    if model.motion is not model:  # a System: the motion's grid times the static parts
         return model.otf_grid((h, w), tol=tol)
     fy, fx = fft_frequencies((h, w))
-    if hasattr(model, "extent"):
-        out = _interpolated(model, fy[:, 0], fx[0], tol)
-        if out is not None:
-            return out
+    out = _interpolated(model, fy[:, 0], fx[0], tol)
+    if out is not None:
+        return out
     fx_b, fy_b = np.broadcast_arrays(fx, fy)
     return np.asarray(model.otf(fx_b, fy_b, tol=tol), dtype=complex)
 
@@ -119,7 +120,7 @@ def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarr
     cx, ax = 0.5 * (x0 + x1), 0.5 * (x1 - x0) + 1e-9
     cy, ay = 0.5 * (y0 + y1), 0.5 * (y1 - y0) + 1e-9
     beta = math.log(1.0 / tol) + 4.0
-    jitter = getattr(model, "jitter", None)
+    jitter = model.jitter
     if jitter is not None and not is_dataclass(model):
         return None  # no way to split the jitter off: evaluate directly
     core = replace(model, jitter=None) if jitter is not None else model
@@ -162,10 +163,9 @@ def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarr
 
 
 def psf_shape(model, margin: int = 2) -> tuple[int, int]:
-    """Odd kernel shape whose centre is displacement 0 and which covers the whole path."""
-    x0, x1, y0, y1 = model.extent()
-    jitter = getattr(model, "jitter", None)
-    pad = 4.0 * jitter.sigma if jitter is not None else 0.0
-    hx = math.ceil(max(abs(x0), abs(x1)) + pad) + margin
-    hy = math.ceil(max(abs(y0), abs(y1)) + pad) + margin
+    """Odd kernel shape whose centre is displacement 0 and which covers the PSF's
+    :meth:`~dynmtf.mtf.protocol.BlurModel.support` (plus ``margin`` pixels)."""
+    x0, x1, y0, y1 = check_model(model).support()
+    hx = math.ceil(max(abs(x0), abs(x1))) + margin
+    hy = math.ceil(max(abs(y0), abs(y1))) + margin
     return 2 * hy + 1, 2 * hx + 1

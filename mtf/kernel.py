@@ -63,6 +63,10 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from .protocol import check_model
+from .system import DiffractionOptics, GaussianOptics
+from .trajectory import Trajectory
+
 __all__ = ["Kernel", "band_limited_kernel", "pixel_kernel", "psf"]
 
 #: Sub-pixel resolution of the fine grid used when static densities are convolved in (at
@@ -201,8 +205,8 @@ def splat_path(x: np.ndarray, y: np.ndarray, masses: np.ndarray) -> Kernel:
 # ------------------------------------------------------------------ the model's path
 def _parts(model):
     """``(motion, optics, detector)`` of a Motion, Trajectory or System."""
-    motion = getattr(model, "motion", model)
-    return motion, getattr(model, "optics", None), getattr(model, "detector", None)
+    model = check_model(model)
+    return model.motion, model.optics, model.detector
 
 
 def path_vertices(motion, *, tol: float = 1e-5, unknown_phase: bool = False):
@@ -219,7 +223,7 @@ def path_vertices(motion, *, tol: float = 1e-5, unknown_phase: bool = False):
     -------
     x, y, masses, bound
     """
-    if hasattr(motion, "t") and hasattr(motion, "x"):  # a measured trajectory
+    if isinstance(motion, Trajectory):  # a measured path: its own samples, exact
         w = np.diff(motion.t) / motion.exposure
         return motion.x, motion.y, w, 0.0
     te = motion.exposure
@@ -304,14 +308,14 @@ def _static_densities(motion, optics, detector, unknown_phase: bool, q: int):
 
     out = []
     iso = 0.0  # isotropic Gaussian variance: jitter and Gaussian optics together
-    jitter = getattr(motion, "jitter", None)
+    jitter = motion.jitter
     if jitter is not None and jitter.sigma > 0:
         if jitter.angle is None:
             iso += jitter.sigma**2
         else:
             s = jitter.sigma
             out.append(_line_density(_gauss_cdf(s), 6.0 * s, jitter.angle, q))
-    if optics is not None and hasattr(optics, "sigma_px"):
+    if isinstance(optics, GaussianOptics):
         iso += optics.sigma_px**2
     if iso > 0:
         s = math.sqrt(iso)
@@ -326,7 +330,7 @@ def _static_densities(motion, optics, detector, unknown_phase: bool, q: int):
                     return 0.5 + np.arcsin(np.clip(np.asarray(s) / d, -1.0, 1.0)) / math.pi
 
                 out.append(_line_density(arcsine, d, v.angle, q))
-    if optics is not None and hasattr(optics, "cutoff"):
+    if isinstance(optics, DiffractionOptics):
         r = optics.radius()
         g = np.arange(-math.ceil(r * q), math.ceil(r * q) + 1) / q
         rr = np.hypot(g[:, None], g[None, :])
@@ -349,13 +353,13 @@ def _static_densities(motion, optics, detector, unknown_phase: bool, q: int):
 def _static_reach(motion, optics, detector, unknown_phase: bool) -> float:
     """How far, pixels, the time-independent displacements reach (0: there are none)."""
     reach = 0.0
-    jitter = getattr(motion, "jitter", None)
+    jitter = motion.jitter
     if jitter is not None:
         reach += 6.0 * jitter.sigma
     if unknown_phase:
         reach += sum(v.amplitude for v in motion.vibrations)
     if optics is not None:
-        reach += optics.radius() * (1.5 if hasattr(optics, "sigma_px") else 1.0)
+        reach += optics.radius() * (1.5 if isinstance(optics, GaussianOptics) else 1.0)
     if detector is not None:
         reach += 0.5 * detector.aperture
     return reach
@@ -424,7 +428,7 @@ def pixel_kernel(model, *, unknown_phase: bool = False, tol: float = 1e-5) -> Ke
     if not (isinstance(tol, int | float) and 1e-9 <= tol <= 1.0):
         raise ValueError(f"tol must be a number in [1e-9, 1] (pixels), got {tol!r}")
     motion, optics, detector = _parts(model)
-    if unknown_phase and not hasattr(motion, "vibrations"):
+    if unknown_phase and not motion.phase_averageable:
         raise ValueError(
             f"unknown_phase=True needs a Motion (vibrations with a phase), got "
             f"{type(motion).__name__}"

@@ -25,6 +25,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .otfinfo import OTFInfo
+from .protocol import JITTER_SIGMAS, grown
 
 __all__ = [
     "Jitter",
@@ -210,6 +211,22 @@ class Motion:
         object.__setattr__(self, "vibrations", vibs)
         if self.jitter is not None and not isinstance(self.jitter, Jitter):
             raise ValueError(f"Motion.jitter must be a Jitter or None, got {self.jitter!r}")
+
+    # ------------------------------------------------------------ BlurModel members
+    @property
+    def motion(self) -> Motion:
+        """The moving part: the motion itself (see :mod:`dynmtf.mtf.protocol`)."""
+        return self
+
+    optics = None
+    detector = None
+    phase_averageable = True
+
+    def support(self) -> tuple[float, float, float, float]:
+        """A box ``(xmin, xmax, ymin, ymax)``, pixels, holding the PSF: the path's
+        :meth:`extent` grown by four standard deviations of jitter."""
+        r = JITTER_SIGMAS * self.jitter.sigma if self.jitter is not None else 0.0
+        return grown(self.extent(), r)
 
     # ------------------------------------------------------------------ path
     def position(self, t: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:

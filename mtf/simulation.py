@@ -10,6 +10,12 @@ rule, ``samples`` instants) and the spatial sampling (``step`` pixels).
 It is an independent check of the analytic model, not a fast method.
 
 :func:`average_relative_error` is the paper's eq. 27.
+
+Why two simulators: this one reproduces the paper's validation of the *MTF* (a 1-D
+curve, the optics divided out) and lives beside the model it checks;
+:func:`dynmtf.restore.simulate` makes blurred *frames* (a 2-D scene, noise, the detector)
+to test restorations without the inverse crime. They share no code on purpose: each is an
+independent reference for a different consumer.
 """
 
 from __future__ import annotations
@@ -18,6 +24,8 @@ import math
 
 import numpy as np
 from scipy import special
+
+from .model import Motion
 
 __all__ = ["average_relative_error", "simulate_mtf", "simulate_otf"]
 
@@ -70,13 +78,11 @@ def simulate_otf(
     f = np.asarray(f, dtype=float)
     te = motion.exposure
     if samples is None:
-        nu_max = max((v.frequency for v in getattr(motion, "vibrations", ())), default=0.0)
+        vibrations = motion.vibrations if isinstance(motion, Motion) else ()
+        nu_max = max((v.frequency for v in vibrations), default=0.0)
         x0, x1, _, _ = motion.extent()
         samples = max(256, int(64 * nu_max * te), int((x1 - x0) / step))
     t = (np.arange(samples) + 0.5) * (te / samples)
-    t0 = getattr(motion, "t", None)
-    if t0 is not None:
-        t = t + t0[0]
     xs, _ = motion.position(t)
     x0, x1 = float(xs.min()), float(xs.max())
     reach = 8.0 * width

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import _broadcast, _finite
+from .model import Motion, _broadcast, _finite
+from .protocol import grown
+from .trajectory import Trajectory
 
 __all__ = ["Detector", "DiffractionOptics", "GaussianOptics", "System"]
 
@@ -124,12 +126,12 @@ class System:
 
     ``otf``, ``otf_grid``, ``expected_otf`` and ``otf_second_moment`` are the
     motion's times the static transfer (squared for the second moment);
-    ``extent`` grows the motion's box by the static parts' radii; ``position``
-    and ``exposure`` are the motion's.
+    ``extent`` and ``position`` are the motion's path, ``support`` grows the motion's
+    support by the static parts' radii (see :mod:`dynmtf.mtf.protocol`).
     """
 
     def __init__(self, motion, optics=None, detector=None) -> None:
-        if not hasattr(motion, "otf_grid"):
+        if not isinstance(motion, Motion | Trajectory):
             raise ValueError(f"System.motion must be a Motion or Trajectory, got {motion!r}")
         if optics is not None and not isinstance(optics, DiffractionOptics | GaussianOptics):
             raise ValueError(
@@ -147,7 +149,11 @@ class System:
 
     @property
     def jitter(self):
-        return getattr(self.motion, "jitter", None)
+        return self.motion.jitter
+
+    @property
+    def phase_averageable(self) -> bool:
+        return self.motion.phase_averageable
 
     def _parts(self):
         return [p for p in (self.optics, self.detector) if p is not None]
@@ -186,9 +192,12 @@ class System:
         return h * self.static_otf(*np.broadcast_arrays(fx, fy))
 
     def extent(self) -> tuple[float, float, float, float]:
-        x0, x1, y0, y1 = self.motion.extent()
-        r = sum(p.radius() for p in self._parts())
-        return x0 - r, x1 + r, y0 - r, y1 + r
+        """The motion's path box (the PSF's is :meth:`support`)."""
+        return self.motion.extent()
+
+    def support(self) -> tuple[float, float, float, float]:
+        """The PSF's box: the motion's support grown by the optics' and detector's radii."""
+        return grown(self.motion.support(), sum(p.radius() for p in self._parts()))
 
     def position(self, t):
         return self.motion.position(t)

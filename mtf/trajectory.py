@@ -68,7 +68,19 @@ class Trajectory:
     def exposure(self) -> float:
         return float(self.t[-1] - self.t[0])
 
+    # BlurModel members (see dynmtf.mtf.protocol): a measured path and nothing else
     jitter = None
+    optics = None
+    detector = None
+    phase_averageable = False
+
+    @property
+    def motion(self) -> Trajectory:
+        return self
+
+    def support(self) -> tuple[float, float, float, float]:
+        """The PSF's box: the path's :meth:`extent` (a trajectory has no static parts)."""
+        return self.extent()
 
     @classmethod
     def from_csv(cls, path: str | Path) -> Trajectory:
@@ -109,7 +121,9 @@ class Trajectory:
             raise ValueError(f"{path}: {exc}") from None
 
     def position(self, t) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float) + 0.0
+        """The displacement ``(x, y)``, pixels, at times ``t`` in seconds from the start of
+        the exposure (``self.t[0]``), linear between the samples."""
+        t = np.asarray(t, dtype=float) + self.t[0]
         return np.interp(t, self.t, self.x), np.interp(t, self.t, self.y)
 
     def extent(self) -> tuple[float, float, float, float]:

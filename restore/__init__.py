@@ -9,14 +9,16 @@ the metrics. See ``docs/restore.md``.
 from __future__ import annotations
 
 from . import images, quality
-from ._common import check_blur_fits, otf_for
+from .domain import check_blur_fits
 from .lucy import estimate_noise, richardson_lucy
 from .options import validate
 from .simulate import Simulated, simulate
+from .transfer import Transfer, otf_for
 from .wiener import wiener
 
 __all__ = [
     "Simulated",
+    "Transfer",
     "check_blur_fits",
     "deconvolve",
     "estimate_noise",

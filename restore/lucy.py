@@ -44,7 +44,7 @@ Iteration (on the working domain, see :mod:`dynmtf.restore.boundary`)
   <= 11 (tested), the Poisson objective lower than RL's after every step (tested);
 * a blur along the rows only (the OTF has one row, e.g. drift and vibration at angle 0)
   is applied with 1-D transforms of the rows: half the work of the 2-D pair
-  (``restore._common.row_otf``);
+  (:func:`dynmtf.restore.fft.row_otf`);
 * stopping: the relative change ``||x_k - x_{k-1}|| / ||x_k|| < rtol``
   (``stop="change"``) or the discrepancy principle ``sum M (g - Hx)^2 <= n sigma^2``
   (``stop="discrepancy"``), always under the cap ``iterations``.
@@ -61,9 +61,12 @@ import numba
 import numpy as np
 from scipy import fft as sfft
 
-from . import _common as C
 from .boundary import extend
+from .fft import conv_rows, irfft2, rfft2
+from .frame import as_frame, finish
 from .options import validate
+from .reduce import median_nonneg
+from .transfer import get_transfer
 
 __all__ = ["estimate_noise", "richardson_lucy"]
 _EPS = 3.0  # smoothing of |grad x| in units of the noise sigma
@@ -98,7 +101,7 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
         v = valid[0:h:2, 0:w:2] & valid[0:h:2, 1:w:2] & valid[1:h:2, 0:w:2] & valid[1:h:2, 1:w:2]
         if not v.all():
             d = d[v]
-    return C.median_nonneg(d) / 2.0 / 0.6745 if d.size else 0.0
+    return median_nonneg(d) / 2.0 / 0.6745 if d.size else 0.0
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -442,10 +445,10 @@ class _State:
         """``h * x`` (``h^T x`` with ``conj``): one rfft2/irfft2 pair, the product in place
         (a pair of row transforms for a blur along the rows only)."""
         if self.h_row is not None:
-            return C.conv_rows(x, self.h_row, conj)
-        spec = C.rfft2(x)
+            return conv_rows(x, self.h_row, conj)
+        spec = rfft2(x)
         _k_cmul(spec, self.h, conj)
-        return C.irfft2(spec, self.work)
+        return irfft2(spec, self.work)
 
     def step(self, y, x, gprev, xn, gk):
         """One RL(+TV) update at ``y`` into ``xn`` (``gk = xn - y``); see :func:`_k_update`.
@@ -493,7 +496,7 @@ def _norm(h, h_row, work, mask, rect):
     indicator and one 1-D convolution)."""
     if h_row is not None:
         if rect is None:
-            return C.conv_rows(mask.astype(np.float32), h_row, conj=True)
+            return conv_rows(mask.astype(np.float32), h_row, conj=True)
         r0, r1, c0, c1 = rect
         b = np.zeros(work[1], np.float32)
         b[c0:c1] = 1.0
@@ -502,7 +505,7 @@ def _norm(h, h_row, work, mask, rect):
         _k_rows_of(row, r0, r1, out)
         return out
     if rect is None:
-        spec = C.rfft2(mask.astype(np.float32))
+        spec = rfft2(mask.astype(np.float32))
         _k_cmul(spec, h, True)
     else:
         r0, r1, c0, c1 = rect
@@ -511,7 +514,7 @@ def _norm(h, h_row, work, mask, rect):
         b = np.zeros(work[1], np.float32)
         b[c0:c1] = 1.0
         spec = _k_rect(h, sfft.fft(a).astype(np.complex64), sfft.rfft(b).astype(np.complex64))
-    return C.irfft2(spec, work)
+    return irfft2(spec, work)
 
 
 _REFRESH = 10  # subspace: recompute u = H x exactly every this many iterations
@@ -767,9 +770,9 @@ def richardson_lucy(
     iterations, tv, noise_sigma, pad, levels = o.iterations, o.tv, o.noise_sigma, o.pad, o.levels
     if callback is not None and not callable(callback):
         raise ValueError(f"rl: callback must be callable or None, got {callback!r}")
-    frame = C.as_frame(image, saturation=saturation)
+    frame = as_frame(image, saturation=saturation)
     shape = frame.data.shape[1:]
-    tr = C.get_transfer(
+    tr = get_transfer(
         model, shape, boundary=boundary, pad=pad, unknown_phase=unknown_phase, kernel="pixel"
     )
     if tr.power is not None:
@@ -777,12 +780,11 @@ def richardson_lucy(
             "Richardson-Lucy takes one OTF, not a pair (E[H], E|H|^2): pass the model with "
             "unknown_phase=True, or otf_for(model, shape, method='rl', unknown_phase=True)"
         )
-    if isinstance(model, np.ndarray | tuple | list):  # an explicit OTF: is its kernel >= 0?
-        C.check_nonnegative_kernel(tr)
+    tr.check_nonnegative()  # free for a pixel kernel (>= 0 by construction), once per Transfer
     work = tr.shape
     h = tr.mean
-    h_row = C.derived(h, "row", C.row_otf)  # blur along the rows only: 1-D transforms
-    k2 = C.derived(h, ("k2", work), lambda h: _kernel_power(h, work))
+    h_row = tr.row  # blur along the rows only: 1-D transforms
+    k2 = tr.derived(("k2", work), lambda h: _kernel_power(h, work))
 
     info: dict = {
         "iterations": [],
@@ -869,5 +871,5 @@ def richardson_lucy(
         info["tv"].append(lam)
         info["sigma"].append(sigma)
         info["restarts"].append(restarts)
-    result = C.finish(chans, frame, finite=finite)
+    result = finish(chans, frame, finite=finite)
     return (result, info) if return_info else result

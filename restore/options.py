@@ -22,8 +22,8 @@ from typing import Any
 __all__ = ["METHODS", "RLOptions", "WienerOptions", "option_names", "validate"]
 
 from .boundary import BOUNDARIES
+from .prior import PRIORS
 
-PRIORS = ("spectrum", "laplacian")
 STOPS = ("change", "discrepancy", "none")
 ACCELERATIONS = ("biggs-andrews", "subspace", "none")
 #: Largest iteration cap (Wiener's conjugate gradients, Richardson–Lucy's iterations).

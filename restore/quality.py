@@ -1,26 +1,45 @@
-"""Quality metrics of a restoration against a sharp reference (and of the filter).
+"""Quality figures of a restoration: against a sharp reference, of the filter, and without one.
 
 All image metrics take float arrays of equal shape ``(H, W)`` or ``(H, W, C)``
 in one intensity scale; ``data_range`` defaults to the reference's
 ``max - min``. PSNR/ISNR are in dB.
+
+The figures of the reports of ``dynmtf restore`` and ``dynmtf evaluate``:
+
+* :func:`no_reference` (what a restored frame alone, with its input and its model, tells):
+  ``noise_input`` / ``noise_output``, the noise standard deviation (wavelet MAD,
+  :func:`dynmtf.restore.estimate_noise`), mean over channels, and ``noise_ratio`` their
+  ratio (the restoration's noise amplification as seen on the data); ``overshoot``, the
+  over/undershoot of the restored values beyond the input's range,
+  ``max(p99.9(out) - p99.9(in), p0.1(in) - p0.1(out), 0) / (p99.9(in) - p0.1(in))``
+  (ringing at strong edges shows up here first); ``mtf_nyquist_{x,y}_{before,after}``,
+  the model's MTF at Nyquist and, for Wiener, the restored system's ``|W H|`` with the
+  fitted parameters and prior;
+* :func:`with_reference`: ``psnr``, ``ssim`` and, given the blurred input, ``isnr`` and
+  ``psnr_blurred``.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
+
+from .prior import prior_values
 
 __all__ = [
     "border_interior_psnr",
     "edge_ringing",
     "isnr",
     "mtf_nyquist",
+    "no_reference",
     "noise_gain",
     "overshoot",
     "psnr",
     "ssim",
+    "with_reference",
 ]
 
 
@@ -179,3 +198,96 @@ def edge_ringing(ref, img, *, width: int = 6, threshold: float = 0.25) -> float:
     band = ndimage.binary_dilation(g > threshold * g.max(), iterations=width)
     contrast = float(np.percentile(ref, 99) - np.percentile(ref, 1)) or 1.0
     return float(np.sqrt(np.mean((ref[band] - img[band]) ** 2))) / contrast
+
+
+def _channels(a: np.ndarray) -> list[np.ndarray]:
+    a = np.asarray(a, dtype=np.float32)
+    return [a] if a.ndim == 2 else [a[..., c] for c in range(a.shape[2])]
+
+
+def _noise(a: np.ndarray) -> float:
+    from .lucy import estimate_noise
+
+    vals = []
+    for c in _channels(a):
+        ok = np.isfinite(c)
+        vals.append(estimate_noise(np.where(ok, c, 0.0), ok))
+    return float(np.mean(vals))
+
+
+def _nyquist(model, method: str, info: dict[str, Any] | None) -> dict[str, float | None]:
+    out: dict[str, float | None] = {}
+    try:
+        reg = prior = beta = None
+        if method == "wiener" and info and info.get("reg"):
+            reg = float(info["reg"][0])
+            prior = info.get("prior", "spectrum")
+            beta = float(info["beta"][0]) if info.get("beta") else None
+        work = tuple((info or {}).get("work_shape") or (1024, 1024))
+
+        def prior_q(fx, fy):
+            return prior_values(fx, fy, work, prior, beta)
+
+        r = mtf_nyquist(model, reg=reg, prior_q=prior_q if reg is not None else None)
+    except (AttributeError, TypeError):  # an explicit OTF array has no otf(fx, fy)
+        return {
+            k: None
+            for k in (
+                "mtf_nyquist_x_before",
+                "mtf_nyquist_y_before",
+                "mtf_nyquist_x_after",
+                "mtf_nyquist_y_after",
+            )
+        }
+    out["mtf_nyquist_x_before"], out["mtf_nyquist_y_before"] = r["before"]
+    after = r["after"] or (None, None)
+    out["mtf_nyquist_x_after"], out["mtf_nyquist_y_after"] = after
+    return out
+
+
+def no_reference(
+    before: np.ndarray,
+    after: np.ndarray,
+    model,
+    method: str = "wiener",
+    info: dict[str, Any] | None = None,
+) -> dict[str, float | None]:
+    """No-reference figures of one restoration (see the module doc)."""
+    b = np.asarray(before, dtype=np.float32)
+    a = np.asarray(after, dtype=np.float32)
+    nb, na = _noise(b), _noise(a)
+    fb, fa = b[np.isfinite(b)], a[np.isfinite(a)]
+    lo, hi = np.percentile(fb, [0.1, 99.9])
+    alo, ahi = np.percentile(fa, [0.1, 99.9])
+    span = float(hi - lo) or 1.0
+    out: dict[str, float | None] = {
+        "noise_input": nb,
+        "noise_output": na,
+        "noise_ratio": (na / nb) if nb > 0 else None,
+        "overshoot": max(float(ahi - hi), float(lo - alo), 0.0) / span,
+    }
+    if model is not None:
+        out.update(_nyquist(model, method, info))
+    return out
+
+
+def with_reference(
+    reference: np.ndarray, restored: np.ndarray, blurred: np.ndarray | None = None
+) -> dict[str, float | None]:
+    """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given."""
+    ref = np.asarray(reference, dtype=np.float64)
+    img = np.asarray(restored, dtype=np.float64)
+    if ref.shape != img.shape:
+        raise ValueError(f"restored shape {img.shape} differs from the reference's {ref.shape}")
+    out: dict[str, float | None] = {"psnr": psnr(ref, img), "ssim": ssim(ref, img)}
+    out["isnr"] = None
+    if blurred is not None:
+        bl = np.asarray(blurred, dtype=np.float64)
+        if bl.shape != ref.shape:
+            raise ValueError(f"blurred shape {bl.shape} differs from the reference's {ref.shape}")
+        out["isnr"] = isnr(ref, bl, img)
+        out["psnr_blurred"] = psnr(ref, bl)
+    for k, v in out.items():
+        if isinstance(v, float) and math.isinf(v):
+            out[k] = 1e300 if v > 0 else -1e300
+    return out

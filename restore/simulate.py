@@ -16,6 +16,10 @@ from it in every step:
    the same way);
 5. Poisson noise on ``photons`` electrons per unit of scene value plus Gaussian
    read noise, from ``numpy.random.default_rng(seed)``.
+
+It is not :mod:`dynmtf.mtf.simulation`, the paper's shift-and-add of an optical PSF that
+checks the model's *MTF curve*; this one makes *frames* for restoration tests, and shares
+no code with the OTF the restorers use.
 """
 
 from __future__ import annotations
@@ -25,6 +29,9 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy import signal
+
+from ..mtf.protocol import check_model
+from ..mtf.system import DiffractionOptics, GaussianOptics
 
 __all__ = ["Simulated", "path_kernel", "simulate"]
 
@@ -51,15 +58,14 @@ def path_kernel(model, oversample: int, samples: int | None = None):
     kernel : (ky, kx) float64, sums to 1
     origin : (cy, cx) index of displacement 0 in ``kernel``
     """
-    motion = getattr(model, "motion", model)
+    motion = check_model(model).motion
     te = float(motion.exposure)
     x0, x1, y0, y1 = motion.extent()
     length = math.hypot(x1 - x0, y1 - y0)
     if samples is None:
         samples = int(min(max(4000, 40 * length * oversample), 400000))
     t = (np.arange(samples) + 0.5) / samples * te
-    t0 = float(motion.t[0]) if hasattr(motion, "t") else 0.0
-    px, py = motion.position(t + t0)
+    px, py = motion.position(t)
     k, (cy, cx) = _splat(np.asarray(px, float) * oversample, np.asarray(py, float) * oversample)
     for part, (oy, ox) in _static_kernels(model, oversample):
         k = signal.fftconvolve(k, part)
@@ -91,8 +97,7 @@ def _static_kernels(model, oversample: int):
     from scipy import special
 
     out = []
-    motion = getattr(model, "motion", model)
-    jit = getattr(motion, "jitter", None)
+    jit = model.jitter
     if jit is not None and jit.sigma > 0:
         s = jit.sigma * oversample
         if jit.angle is None:
@@ -101,10 +106,10 @@ def _static_kernels(model, oversample: int):
             u = np.linspace(-6 * s, 6 * s, max(64, int(24 * s)))
             w = np.exp(-0.5 * (u / s) ** 2)
             out.append(_splat(u * math.cos(jit.angle), u * math.sin(jit.angle), w))
-    optics = getattr(model, "optics", None)
-    if optics is not None and hasattr(optics, "sigma_px") and optics.sigma_px > 0:
+    optics = model.optics
+    if isinstance(optics, GaussianOptics) and optics.sigma_px > 0:
         out.append(_gaussian2d(optics.sigma_px * oversample))
-    elif optics is not None and hasattr(optics, "f_number"):
+    elif isinstance(optics, DiffractionOptics):
         # Airy pattern of first zero r0 = 1.22 lambda N; its encircled energy
         # 1 - J0^2 - J1^2 reaches 99 % near k r = 64
         r0 = 1.22 * optics.wavelength_um * optics.f_number / optics.pixel_pitch_um * oversample
@@ -116,7 +121,7 @@ def _static_kernels(model, oversample: int):
             a = np.where(r > 1e-12, (2 * special.j1(r) / r) ** 2, 1.0)
         a[r > 64.0] = 0.0
         out.append((a, (rad, rad)))
-    det = getattr(model, "detector", None)
+    det = model.detector
     if det is not None:
         half = 0.5 * math.sqrt(det.fill_factor) * oversample
         n = math.ceil(half + 0.5)

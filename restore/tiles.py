@@ -6,7 +6,7 @@ the frame edge, where the restorer's own boundary treatment applies, as for
 the whole frame: dask's ``boundary="none"``), and only the core is kept. Tiles
 are grouped into *bands* of rows: the tiles of a band run in parallel on a
 dask scheduler, the band is assembled and handed to a sink (e.g.
-:class:`dynmtf.restore.io.StreamingWriter`), so peak memory is about one band plus
+:class:`dynmtf.io.StreamingWriter`), so peak memory is about one band plus
 the tiles in flight, whatever the frame size.
 
 Equivalence with the whole-frame result
@@ -42,6 +42,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from ..mtf.protocol import BlurModel
+from .fft import fast_len
+from .prior import prior_beta, prior_grid
+from .transfer import Transfer, array_transfer
 
 __all__ = [
     "ArraySink",
@@ -107,29 +112,12 @@ class TilePlan:
         return sum(len(b) for b in self.bands())
 
 
-def _psf_size(model) -> tuple[int, int]:
-    """The odd kernel box ``(ky, kx)`` covering the blur: the path, jitter and, for a
-    :class:`dynmtf.mtf.System`, the optics and detector (its ``extent()`` includes their radii)."""
+def _psf_size(model: BlurModel) -> tuple[int, int]:
+    """The odd kernel box ``(ky, kx)`` covering the PSF's support: the path, jitter and, for
+    a :class:`dynmtf.mtf.System`, the optics and detector."""
     from ..mtf.grid import psf_shape
 
-    try:
-        return psf_shape(model)
-    except (AttributeError, TypeError):
-        return 2 * MIN_HALO + 1, 2 * MIN_HALO + 1
-
-
-def _prior64(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
-    """:func:`dynmtf.restore.wiener.prior_shape` in float64 (its float32 rounding would put a
-    noise floor of ~1e-7 * N under the impulse response and hide its true reach)."""
-    from scipy import fft as sfft
-
-    fy = sfft.fftfreq(work[0])[:, None]
-    fx = sfft.rfftfreq(work[1])[None, :]
-    f0 = 1.0 / max(work)
-    if prior == "laplacian":
-        lap = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
-        return lap * lap / 64.0 + f0**4
-    return (fy * fy + fx * fx) ** (0.5 * beta) + f0**beta
+    return psf_shape(model)
 
 
 def wiener_reach(
@@ -155,14 +143,12 @@ def wiener_reach(
     """
     from scipy import fft as sfft
 
-    from ._common import fast_len
-
     ky, kx = _psf_size(model)
     n = [fast_len(max(256, 8 * ky)), fast_len(max(256, 8 * kx))]
     while True:
         work = (n[0], n[1])
         h = np.asarray(model.otf_grid(work, tol=1e-11))
-        q = _prior64(work, prior, beta)
+        q = prior_grid(work, prior, beta, dtype=np.float64)
         w = sfft.irfft2(np.conj(h) / (np.abs(h) ** 2 + reg * q), s=work) ** 2
         total = float(w.sum())
         radii = []
@@ -209,10 +195,11 @@ def halo_for(
         factor = HALO_FACTOR.get(method, 3.0)
     if not (factor > 0 and math.isfinite(factor)):
         raise ValueError(f"halo factor must be a positive number, got {factor!r}")
+    if isinstance(model, Transfer):
+        hp, wp = model.shape
+        return max(MIN_HALO, hp // 4), max(MIN_HALO, wp // 4)
     if isinstance(model, np.ndarray | tuple | list):
         if frame_shape is not None:
-            from ._common import array_transfer
-
             hp, wp = array_transfer(model, tuple(frame_shape[:2])).shape
         else:
             arr = np.asarray(model[0] if isinstance(model, tuple | list) else model)
@@ -220,10 +207,10 @@ def halo_for(
         return max(MIN_HALO, hp // 4), max(MIN_HALO, wp // 4)
     ky, kx = _psf_size(model)
     opts = dict(options or {})
-    if method == "wiener" and opts.get("reg") is not None and hasattr(model, "otf_grid"):
+    if method == "wiener" and opts.get("reg") is not None:
         beta = opts.get("beta")
         prior = opts.get("prior", "spectrum")
-        beta = 4.0 if prior == "laplacian" else (2.0 if beta is None else float(beta))
+        beta = prior_beta(prior, beta)
         (ry, rx), _ = wiener_reach(
             model, float(opts["reg"]), beta, prior, tol=tol, max_reach=max_halo
         )
@@ -265,7 +252,7 @@ class ArraySource:
 
 @dataclass(frozen=True)
 class FileSource:
-    """A frame on disk read region by region (:func:`dynmtf.restore.io.read_region`).
+    """A frame on disk read region by region (:func:`dynmtf.io.read_region`).
 
     Picklable (a path and options): tiles can be read by dask workers that
     see the same filesystem.
@@ -289,13 +276,13 @@ class FileSource:
         nodata: float | None = None,
         valid: tuple[float, float] | None = None,
     ) -> FileSource:
-        from .io import probe
+        from ..io import probe
 
         info = probe(path, kind=kind)
         return cls(str(Path(path)), tuple(info.shape), kind, raw_mode, nodata, valid)
 
     def read(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
-        from .io import read_region
+        from ..io import read_region
 
         data = read_region(self.path, y0, y1, x0, x1, kind=self.kind, raw_mode=self.raw_mode)
         if self.nodata is not None:
@@ -442,7 +429,7 @@ def restore_tiled(
     halo : (int, int), optional
         Default :func:`halo_for`.
     sink : object with ``write_rows(rows, y0)``, optional
-        Receives the bands in order (e.g. an open :class:`dynmtf.restore.io.StreamingWriter`).
+        Receives the bands in order (e.g. an open :class:`dynmtf.io.StreamingWriter`).
         Default: an :class:`ArraySink`, whose array is returned.
     scheduler : "threads", "processes", "synchronous" or a ``distributed.Client``
     num_workers : int, optional

@@ -8,15 +8,11 @@ On the rfft2 grid of the working domain (see :mod:`dynmtf.restore.boundary`)
 
 with ``Hm = H`` and ``P = |H|^2`` for a known motion, ``Hm = E[H]`` and
 ``P = E|H|^2`` for vibrations of unknown phase (the filter that minimises the
-expected error over the phase), and the prior shape
-
-* ``prior="spectrum"`` (default): ``Q(f) = |f|^beta + f0^beta``, the inverse of a
-  power-law image spectrum ``S(f) = A / Q(f)`` (``f0 = 1/max(Hp, Wp)``);
-* ``prior="laplacian"``: ``Q(f) = |L(f)|^2 / 64 + f0^4`` with ``L`` the
-  5-point Laplacian, ``|L| = 4 sin^2(pi fx) + 4 sin^2(pi fy)``;
-
-and ``Q(0) = 0`` (the mean is not penalised; ``H(0) = 1``). The denominator is
-positive everywhere (``reg > 0``, ``Q > 0`` off DC), so exact zeros of H never divide.
+expected error over the phase), and the prior shape ``Q(f)`` of
+:mod:`dynmtf.restore.prior` (``prior="spectrum"``, ``|f|^beta + f0^beta``, the default;
+or ``prior="laplacian"``), the inverse of the image spectrum ``S(f) = A / Q(f)``, with
+``Q(0) = 0`` (the mean is not penalised). The denominator is positive everywhere
+(``reg > 0``, ``Q > 0`` off DC), so exact zeros of H never divide.
 
 Automatic regularisation
 ------------------------
@@ -49,48 +45,20 @@ import numpy as np
 from scipy import fft as sfft
 from scipy import optimize
 
-from . import _common as C
 from .boundary import extend, smooth_at, smooth_factors
-from .options import PRIORS, validate
+from .fft import irfft2, rfft2, scratch
+from .frame import as_frame, finish
+from .options import validate
+from .prior import PRIORS, prior_beta, prior_factors, prior_grid, prior_log_slope, prior_values
+from .transfer import Transfer, get_transfer
 
-__all__ = ["PRIORS", "fit_prior", "prior_shape", "wiener"]
+__all__ = ["PRIORS", "fit_prior", "wiener"]
 
 _N_FIT = 1 << 15  # frequencies used by the likelihood fit (a fixed random subset)
 #: The prior exponent's range in the fit: natural scenes have power spectra ~|f|^-beta
 #: with beta of 1.5-3.5; fits steeper than 3.5 appeared only on frames dominated by their
 #: border band (a 60 px blur on a 200 px frame), where they cost up to 2.5 dB.
 _BETA_MAX = 3.5
-
-
-def prior_factors(work: tuple[int, int], prior: str, beta: float):
-    """``Q(f) = scale (qy[row] + qx[col])^expo + const`` (and ``Q(0) = 0``): the 1-D factors
-    ``(qy, qx, expo, scale, const)`` of :func:`prior_shape`, for a fused pass."""
-    f0 = 1.0 / max(work)
-    if prior == "laplacian":
-        qy = (4 * np.sin(np.pi * sfft.fftfreq(work[0])) ** 2).astype(np.float32)
-        qx = (4 * np.sin(np.pi * sfft.rfftfreq(work[1])) ** 2).astype(np.float32)
-        return qy, qx, np.float32(2.0), np.float32(1.0 / 64.0), np.float32(f0**4)
-    fy = sfft.fftfreq(work[0]).astype(np.float32)
-    fx = sfft.rfftfreq(work[1]).astype(np.float32)
-    return fy * fy, fx * fx, np.float32(0.5 * beta), np.float32(1.0), np.float32(f0**beta)
-
-
-def prior_shape(work: tuple[int, int], prior: str, beta: float) -> np.ndarray:
-    """``Q(f)`` on the rfft2 grid of ``work`` (float32, ``(Hp, Wp//2+1)``); see the module doc."""
-    f0 = 1.0 / max(work)
-    if prior == "laplacian":
-        fy = sfft.fftfreq(work[0])[:, None]
-        fx = sfft.rfftfreq(work[1])[None, :]
-        lap = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
-        q = (lap * lap / 64.0 + f0**4).astype(np.float32)
-    else:
-        fy = sfft.fftfreq(work[0]).astype(np.float32)
-        fx = sfft.rfftfreq(work[1]).astype(np.float32)
-        q = np.add.outer(fy * fy, fx * fx)  # |f|^2, float32, one buffer for all steps
-        np.power(q, np.float32(0.5 * beta), out=q)
-        q += np.float32(f0**beta)
-    q[0, 0] = 0.0  # no prior on the mean: H(0) = 1 restores it exactly
-    return q
 
 
 #: Fewer pixels leave too few frequencies to fit three parameters (A, beta, sigma).
@@ -145,16 +113,8 @@ def fit_prior(
     else:
         pw = power.ravel()[idx]
     pw = (np.abs(pw) ** 2 if np.iscomplexobj(pw) else pw).astype(np.float64)
-    f0 = 1.0 / max(work)
-    if prior == "laplacian":
-        fy = sfft.fftfreq(work[0])[qi]
-        fx = sfft.rfftfreq(work[1])[ri]
-        lap = 4 * np.sin(np.pi * fy) ** 2 + 4 * np.sin(np.pi * fx) ** 2
-        q = (lap * lap / 64.0 + f0**4).astype(np.float32).astype(np.float64)
-        lr = None
-    else:
-        r2 = sfft.fftfreq(work[0])[qi] ** 2 + sfft.rfftfreq(work[1])[ri] ** 2
-        lr = 0.5 * np.log(r2)  # log |f|
+    fx_s, fy_s = sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]
+    fixed_q = prior_values(fx_s, fy_s, work, prior) if prior == "laplacian" else None
     scale = float(np.mean(per)) + 1e-30  # work in units of the mean periodogram
     per = per / scale
     # initial values: noise from the frequencies with the least signal, A from the rest
@@ -166,18 +126,15 @@ def fit_prior(
     s0 = max(s0, 1e-12)
     b0 = 2.0 if beta is None else float(beta)
 
-    def qv(b):
-        if lr is None:
-            return q, np.zeros_like(q)
-        e1 = np.exp(b * lr)
-        e0 = f0**b
-        qq = e1 + e0
-        return qq, (e1 * lr + e0 * math.log(f0)) / qq
+    def qv(b):  # Q and d log Q / d beta at the sampled frequencies
+        if fixed_q is not None:
+            return fixed_q, np.zeros_like(fixed_q)
+        return prior_log_slope(fx_s, fy_s, work, b)
 
     qq0, _ = qv(b0)
     k0 = pw / qq0
     a0 = max(float(np.sum(np.maximum(per - s0, 0) * k0) / np.sum(k0 * k0)), 1e-12)
-    free_b = beta is None and lr is not None
+    free_b = beta is None and fixed_q is None
     free_s = noise_sigma is None
 
     def unpack(th):
@@ -223,7 +180,7 @@ def fit_prior(
     s2 = math.exp(ls) * scale if noise_sigma is None else noise_sigma**2
     return {
         "A": a,
-        "beta": 4.0 if prior == "laplacian" else float(b),
+        "beta": prior_beta(prior, b),
         "sigma": math.sqrt(s2),
         "reg": s2 / a,
         "prior": prior,
@@ -304,9 +261,9 @@ def wiener(
         },
     )
     reg, beta, noise_sigma, pad = o.reg, o.beta, o.noise_sigma, o.pad
-    frame = C.as_frame(image, saturation=saturation)
+    frame = as_frame(image, saturation=saturation)
     shape = frame.data.shape[1:]
-    tr = C.get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
+    tr = get_transfer(model, shape, boundary=boundary, unknown_phase=unknown_phase, pad=pad)
     if reg is None and shape[0] * shape[1] < _MIN_FIT_PIXELS:
         raise ValueError(
             f"a {shape[0]} x {shape[1]} frame is too small to fit the noise and the prior "
@@ -314,6 +271,7 @@ def wiener(
         )
     work = tr.shape
     info: dict = {
+        "prior": prior,
         "reg": [],
         "beta": [],
         "sigma": [],
@@ -332,9 +290,9 @@ def wiener(
             work,
             boundary,
             need_mask=masked,
-            out=None if masked else C.scratch(work),  # one-shot: u dies in this loop
+            out=None if masked else scratch(work),  # one-shot: u dies in this loop
         )
-        spec = C.rfft2(u)
+        spec = rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
             # fitted on the frame itself (its periodic component, Moisan): the mirrored
@@ -342,7 +300,7 @@ def wiener(
             # and misled the fit (beta at its bound, -14 dB on 60 px oblique drifts)
             fr = np.ascontiguousarray(u[top : top + shape[0], left : left + shape[1]])
             fit = fit_prior(
-                C.rfft2(fr),
+                rfft2(fr),
                 _power_at(tr),
                 shape,
                 prior=prior,
@@ -354,24 +312,24 @@ def wiener(
             info["sigma"].append(fit["sigma"])
         else:
             r = reg
-            b = 4.0 if prior == "laplacian" else (2.0 if beta is None else beta)
+            b = prior_beta(prior, beta)
             info["sigma"].append(noise_sigma)
         # Q(f) is evaluated inside the fused filter pass; the array only where it is reused
         x_hat = _one_shot(spec, tr, sf, prior_factors(work, prior, b), r)  # in place on spec
         del spec
-        q = prior_shape(work, prior, b) if masked or return_info else None
+        q = prior_grid(work, prior, b) if masked or return_info else None
         if masked:
             x_hat, n_it, done = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
             info["iterations"].append(n_it)
             info["converged"].append(done)
         if return_info:
             info["noise_gain"].append(_noise_gain(tr, q, r, work))
-        est = C.irfft2(x_hat, work)
+        est = irfft2(x_hat, work)
         del x_hat
         chans.append(est[top : top + shape[0], left : left + shape[1]])
         info["reg"].append(float(r))
         info["beta"].append(float(b))
-    result = C.finish(chans, frame)
+    result = finish(chans, frame)
     return (result, info) if return_info else result
 
 
@@ -382,7 +340,7 @@ def wiener(
 _STEP_RTOL = 15.0
 
 
-def _power_at(tr: C.Transfer):
+def _power_at(tr: Transfer):
     """``P(fx, fy)`` (``|H|^2`` or ``E|H|^2``) at any frequencies, bilinear in the working
     grid's samples (which are finer than the frame's: ``Hp >= H``, ``Wp >= W``). Within 0.3 dB
     of the model evaluated exactly at the frame's frequencies on the hard round trips, at no
@@ -574,7 +532,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
     h = tr.mean
     hc = np.conj(h)
     rq = np.float32(reg) * q
-    p_full = C.power_of(tr)
+    p_full = tr.power_grid
     pinv = 1.0 / (p_full + rq)
     if tr.power is None:
         diag = rq
@@ -585,15 +543,15 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
 
     def operator(t, p):
         """``A p`` given ``t = H p`` (consumed)."""
-        y = C.irfft2(t, work)
+        y = irfft2(t, work)
         _k_mask(y, mask)
-        out = C.rfft2(y)
+        out = rfft2(y)
         del y
         pap = _k_apply(out, h, diag, p, wts)
         return out, pap
 
     mu = np.where(mask, u, np.float32(0.0))
-    b = C.rfft2(mu)
+    b = rfft2(mu)
     del mu
     b *= hc
     del hc

@@ -21,7 +21,7 @@ from click.testing import CliRunner
 from dynmtf import restore
 from dynmtf.cli import batch
 from dynmtf.cli.main import main
-from dynmtf.restore.io import read_frame, write_frame
+from dynmtf.io import read_frame, write_frame
 from tests.cli_helpers import SCENE_ARGS, blurred, motion, spawn
 from tests.test_io import GEO_EXTRATAGS
 
@@ -43,7 +43,7 @@ def psnr(a, b, peak):
 
 # --------------------------------------------------------------------------- 1. nodata, outliers
 def test_gdal_nodata_corner_is_missing_data_and_stays_nodata(tmp_path):
-    from dynmtf.restore.io import read_header
+    from dynmtf.io import read_header
 
     img = (blurred(96) / 60000.0).astype(np.float32)
     frame = img.copy()

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 
 from dynmtf import restore
 from dynmtf.cli.main import main
-from dynmtf.restore.io import probe, read_frame, write_frame
+from dynmtf.io import probe, read_frame, write_frame
 from tests.cli_helpers import SCENE_ARGS, blurred, spawn
 from tests.test_io import GEO_EXTRATAGS, _mosaic, _write_dng
 

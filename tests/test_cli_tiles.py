@@ -10,8 +10,8 @@ from click.testing import CliRunner
 
 from dynmtf import mtf, restore
 from dynmtf.cli.main import main
+from dynmtf.io import read_frame, write_frame
 from dynmtf.restore import tiles
-from dynmtf.restore.io import read_frame, write_frame
 from tests.cli_helpers import SCENE_ARGS, blurred, motion
 
 BORDER = 20  # the frame's own border (not the seams) is where the boundary treatment differs
@@ -46,8 +46,9 @@ def test_halo_axes_and_system_extent():
     from dynmtf.mtf.system import GaussianOptics, System
 
     otf = restore.otf_for(mtf.Motion(1.0, mtf.Linear(8.0)), (64, 300))
-    hy, hx = tiles.halo_for(otf, "rl")
-    assert (hy, hx) == (max(tiles.MIN_HALO, otf.shape[0] // 4), 2 * (otf.shape[1] - 1) // 4)
+    want = (max(tiles.MIN_HALO, otf.shape[0] // 4), otf.shape[1] // 4)
+    assert tiles.halo_for(otf, "rl") == want
+    assert tiles.halo_for(otf.mean, "rl") == want  # the bare array: its half grid read right
     m = mtf.Motion(1.0, mtf.Linear(8.0))
     assert tiles._psf_size(System(m, GaussianOptics(3.0)))[0] >= 2 * 12 + 1  # 4 sigma each side
     assert tiles._psf_size(System(m, GaussianOptics(3.0)))[1] > tiles._psf_size(m)[1] + 20

@@ -19,7 +19,7 @@ MODULES = [
     "dynmtf",
     *sorted(
         info.name
-        for sub in ("mtf", "restore", "cli")
+        for sub in ("io", "mtf", "restore", "cli")
         for info in pkgutil.walk_packages(
             importlib.import_module(f"dynmtf.{sub}").__path__, prefix=f"dynmtf.{sub}."
         )
@@ -29,7 +29,12 @@ FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 
 
 def test_every_subpackage_is_found():
-    assert {"dynmtf.mtf.series", "dynmtf.restore.wiener", "dynmtf.cli.batch"} <= set(MODULES)
+    assert {
+        "dynmtf.io.read",
+        "dynmtf.mtf.series",
+        "dynmtf.restore.wiener",
+        "dynmtf.cli.batch",
+    } <= set(MODULES)
 
 
 @pytest.mark.parametrize("name", MODULES)

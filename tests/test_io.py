@@ -1,4 +1,4 @@
-"""Tests of restore.io on real files written in the test (OpenImageIO, tifffile, rawpy)."""
+"""Tests of dynmtf.io on real files written in the test (OpenImageIO, tifffile, rawpy)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import OpenImageIO as oiio
 import pytest
 import tifffile
 
+from dynmtf import io as rio
 from dynmtf import mtf
-from dynmtf.restore import io as rio
-from dynmtf.restore.io import (
+from dynmtf.io import (
     FrameIOError,
     StreamingWriter,
     probe,
@@ -431,7 +431,7 @@ def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
     def boom(*args, **kwargs):
         raise KeyboardInterrupt("simulated interruption after the pixels were written")
 
-    monkeypatch.setattr(rio, "_post_tags", boom)
+    monkeypatch.setattr(rio.write, "_post_tags", boom)
     out = tmp_path / "o.tif"
     with pytest.raises(KeyboardInterrupt):
         write_frame(out, np.ones((64, 64), np.float32))
@@ -439,7 +439,7 @@ def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
     # with overwrite=True the previous output survives intact
     monkeypatch.undo()
     write_frame(out, np.full((4, 4), 3.0, np.float32))
-    monkeypatch.setattr(rio, "_post_tags", boom)
+    monkeypatch.setattr(rio.write, "_post_tags", boom)
     with pytest.raises(KeyboardInterrupt):
         write_frame(out, np.ones((64, 64), np.float32), overwrite=True)
     assert _listing(tmp_path) == ["o.tif"]

@@ -16,7 +16,7 @@ import pytest
 from dynmtf import mtf
 from dynmtf.mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
 from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from dynmtf.restore import _common, otf_for, richardson_lucy, wiener
+from dynmtf.restore import fft, frame, otf_for, reduce, richardson_lucy, transfer, wiener
 from dynmtf.restore import lucy as L
 from dynmtf.restore.boundary import extend
 from tests import plain
@@ -59,8 +59,8 @@ def test_mirror_extension_and_mask_are_np_pad(shape):
 def test_one_shot_wiener_is_the_formula(channels):
     g = _frame(channels=channels)
     shape = g.shape[:2]
-    otf = otf_for(SMALL, shape, boundary="reflect")
-    work = _common.array_transfer(otf, shape).shape
+    tr = otf_for(SMALL, shape, boundary="reflect")
+    otf, work = tr.mean, tr.shape
     reg, beta = 3e-3, 2.4
     x = wiener(g, otf, reg=reg, beta=beta, boundary="reflect")
     q = plain.spectrum_prior(work, beta)
@@ -79,8 +79,8 @@ def test_masked_wiener_is_the_dense_least_squares_solution(holes):
     g = _frame((20, 22), seed=3)
     valid = _holes(g.shape) if holes else np.ones(g.shape, bool)
     img = np.where(valid, g, np.nan)
-    otf = otf_for(SMALL, g.shape, boundary="masked")
-    work = _common.array_transfer(otf, g.shape).shape
+    tr = otf_for(SMALL, g.shape, boundary="masked")
+    otf, work = tr.mean, tr.shape
     reg, beta = 1e-3, 2.0
     x = wiener(img, otf, reg=reg, beta=beta, rtol=1e-7, iterations=5000)
     u, (top, left) = plain.mirror_extend(np.where(valid, g, 0.0), work)
@@ -96,8 +96,8 @@ def test_masked_wiener_is_the_dense_least_squares_solution(holes):
 def test_masked_wiener_unknown_phase_is_the_dense_solution():
     g = _frame((18, 20), seed=4)
     model = mtf.Motion(1.0, mtf.Linear(3.0, 0.4), [mtf.Vibration(1.5, 0.7, 0.0, 1.9)])
-    mean, power = otf_for(model, g.shape, boundary="masked", unknown_phase=True)
-    work = _common.array_transfer((mean, power), g.shape).shape
+    tr = otf_for(model, g.shape, boundary="masked", unknown_phase=True)
+    mean, power, work = tr.mean, tr.power, tr.shape
     reg, beta = 2e-3, 2.0
     x = wiener(g, (mean, power), reg=reg, beta=beta, rtol=1e-7, iterations=5000)
     u, (top, left) = plain.mirror_extend(g, work)
@@ -116,8 +116,8 @@ def test_masked_wiener_unknown_phase_is_the_dense_solution():
 # ------------------------------------------------------------------ Richardson–Lucy
 def _rl_reference(g, valid, model, boundary, lam, sigma, levels):
     shape = g.shape
-    otf = otf_for(model, shape, method="rl", boundary=boundary)
-    work = _common.array_transfer(otf, shape).shape
+    tr = otf_for(model, shape, method="rl", boundary=boundary)
+    otf, work = tr.mean, tr.shape
     u, _, (top, left) = extend(np.where(valid, g, 0).astype(np.float32), valid, work, boundary)
     u = u.astype(np.float64)
     if boundary == "masked":
@@ -191,9 +191,9 @@ def test_rl_channels_are_the_formula_each():
 def test_rl_normaliser_is_the_adjoint_of_the_mask():
     shape = (21, 25)
     for model in (SMALL, ROW):
-        otf = otf_for(model, shape, method="rl")
-        work = _common.array_transfer(otf, shape).shape
-        h_row = _common.row_otf(otf)
+        tr = otf_for(model, shape, method="rl")
+        otf, work = tr.mean, tr.shape
+        h_row = fft.row_otf(otf)
         assert (h_row is not None) == (model is ROW)
         for valid in (np.ones(shape, bool), _holes(shape)):
             _, mask, (top, left) = extend(np.ones(shape, np.float32), valid, work, "masked")
@@ -208,8 +208,9 @@ def test_plane_step_derivatives_are_the_objectives():
     Poisson + weighted-TV objective written out in numpy."""
     rng = np.random.default_rng(7)
     work = (20, 24)
-    otf = otf_for(SMALL, (12, 14), method="rl", boundary="periodic", pad=(4, 5))
-    assert _common.array_transfer(otf, (12, 14)).shape == work
+    tr = otf_for(SMALL, (12, 14), method="rl", boundary="periodic", pad=(4, 5))
+    otf = tr.mean
+    assert tr.shape == work
     x = rng.uniform(0.5, 1.0, work).astype(np.float32)
     d = rng.normal(0, 0.05, work).astype(np.float32)
     p = rng.normal(0, 0.05, work).astype(np.float32)
@@ -274,8 +275,8 @@ def test_small_rl_kernels_against_numpy():
     out = np.empty_like(a)
     L._k_extrap(a, prev, np.float32(0.7), np.float32(0.1), out)
     assert np.allclose(out, np.maximum(a + 0.7 * (a - prev), 0.1), atol=1e-6)
-    h = otf_for(SMALL, (16, 18), method="rl")
-    work = _common.array_transfer(h, (16, 18)).shape
+    tr = otf_for(SMALL, (16, 18), method="rl")
+    h, work = tr.mean, tr.shape
     k = plain.kernel_of(h, work)
     assert L._kernel_power(h, work) == pytest.approx(np.sum(k * k), rel=1e-5)
     y = rng.normal(size=h.shape).astype(np.complex64)
@@ -292,29 +293,29 @@ def test_noise_estimate_kernel_is_the_formula():
     assert L.estimate_noise(f.astype(np.float32)) == pytest.approx(ref, rel=1e-5)
 
 
-# ------------------------------------------------------------------ _common
+# ------------------------------------------------------------------ frames, reductions, FFTs
 def test_validity_finiteness_and_row_kernels_against_numpy():
     rng = np.random.default_rng(10)
     a = rng.uniform(0, 300, (15, 19, 2))
     a[2, 3, 0] = np.nan
     a[4, 5, 1] = np.inf
     a[6, 7, 0] = 255.0
-    fr = _common.as_frame(a, saturation=255.0)
+    fr = frame.as_frame(a, saturation=255.0)
     ref = np.moveaxis(np.isfinite(a) & (a < 255.0), -1, 0)
     assert np.array_equal(fr.valid, ref)
     f32 = rng.uniform(size=(9, 11)).astype(np.float32)
-    assert _common.all_finite(f32)
+    assert reduce.all_finite(f32)
     f32[3, 3] = np.nan
-    assert not _common.all_finite(f32)
-    h = otf_for(SMALL, (16, 18))
-    top, finite = _common._otf_stats(h)
+    assert not reduce.all_finite(f32)
+    h = otf_for(SMALL, (16, 18)).mean
+    top, finite = reduce._otf_stats(h)
     assert finite and top == pytest.approx(float(np.max(np.abs(h) ** 2)), rel=1e-6)
-    hr = otf_for(ROW, (16, 18), method="rl")
-    row = _common.row_otf(hr)
+    hr = otf_for(ROW, (16, 18), method="rl").mean
+    row = fft.row_otf(hr)
     assert row is not None and np.array_equal(row, hr[0])
-    assert _common.row_otf(otf_for(SMALL, (16, 18), method="rl")) is None
-    x = rng.uniform(size=(_common.array_transfer(hr, (16, 18)).shape)).astype(np.float32)
-    assert np.allclose(_common.conv_rows(x, row), plain.circular(x, hr.astype(complex)), atol=1e-5)
+    assert fft.row_otf(otf_for(SMALL, (16, 18), method="rl").mean) is None
+    x = rng.uniform(size=(transfer.array_transfer(hr, (16, 18)).shape)).astype(np.float32)
+    assert np.allclose(fft.conv_rows(x, row), plain.circular(x, hr.astype(complex)), atol=1e-5)
 
 
 def test_kaiser_bessel_window_transform_is_the_formula():
@@ -335,8 +336,7 @@ def test_kaiser_bessel_window_transform_is_the_formula():
 # ------------------------------------------------------------------ the pixel kernel
 def _path_samples(motion, n):
     t = (np.arange(n) + 0.5) / n * motion.exposure
-    t0 = motion.t[0] if hasattr(motion, "t") else 0.0
-    return motion.position(t + t0)
+    return motion.position(t)
 
 
 def _brute_kernel(model, n=400_000, static=None):

@@ -10,11 +10,20 @@ from skimage import restoration
 
 from dynmtf import mtf
 from dynmtf.mtf.baselines import former_method_otf, product_otf
-from dynmtf.restore import _common, images, otf_for, quality, richardson_lucy, simulate, wiener
+from dynmtf.restore import (
+    domain,
+    images,
+    otf_for,
+    quality,
+    richardson_lucy,
+    simulate,
+    transfer,
+    wiener,
+)
 
 
 def _grid(model, shape):
-    work = _common.work_shape_for(model, shape, boundary="masked")
+    work = domain.work_shape_for(model, shape, boundary="masked")
     fy = sfft.fftfreq(work[0])[:, None]
     fx = sfft.rfftfreq(work[1])[None, :]
     return np.broadcast_arrays(fx, fy)
@@ -145,7 +154,7 @@ def test_rl_subspace_descends_the_likelihood():
     """Each plane step lowers the Poisson objective, and more than an RL step does."""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     # RL's own (non-negative, pixel) kernel on the periodic 128 x 128 frame
-    otf = otf_for(model, (128, 128), method="rl", boundary="periodic").astype(np.complex128)
+    otf = otf_for(model, (128, 128), method="rl", boundary="periodic").mean.astype(np.complex128)
     rng = np.random.default_rng(5)
     src = 0.2 + ndimage.gaussian_filter(rng.uniform(0, 1, (128, 128)), 2.0)
     blurred = np.fft.irfft2(np.fft.rfft2(src) * otf, s=src.shape)
@@ -192,15 +201,15 @@ def test_unknown_phase_uses_expected_otf():
 def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
     """Motion along the rows has one OTF row: 1-D transforms give the 2-D result."""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
-    assert _common.row_otf(otf_for(model, (96, 96), method="rl")) is not None
-    assert _common.row_otf(otf_for(ANGLED, (96, 96), method="rl")) is None
+    assert otf_for(model, (96, 96), method="rl").row is not None
+    assert otf_for(ANGLED, (96, 96), method="rl").row is None
     sim = simulate(images.camera()[:200, :200], model, photons=4000, read_noise=2.0, seed=6)
     g = sim.blurred.copy()
     g[50:60, 70:90] = np.nan  # a masked patch: the general normaliser path too
     for frame in (sim.blurred, g):
         fast = richardson_lucy(frame, model, accelerate=acc, iterations=20, stop="none")
         with monkeypatch.context() as mp:
-            mp.setattr(_common, "row_otf", lambda h: None)
+            mp.setattr(transfer, "row_otf", lambda h: None)
             full = richardson_lucy(frame, model, accelerate=acc, iterations=20, stop="none")
         assert np.max(np.abs(fast - full)) < 1e-4
 

@@ -50,3 +50,48 @@ def test_estimate_noise_recovers_sigma(sigma, smooth):
     valid = np.ones(img.shape, bool)
     valid[100:200, 50:300] = False
     assert estimate_noise(noisy, valid) == pytest.approx(sigma, rel=0.03)
+
+
+@pytest.mark.parametrize("prior", ["spectrum", "laplacian"])
+def test_prior_grid_and_values_follow_the_formula(prior):
+    """Q on the rfft2 grid and at points, against the formulas written out here."""
+    from dynmtf.restore.prior import prior_grid, prior_values
+
+    work, beta = (12, 10), 2.6
+    fy = np.fft.fftfreq(work[0])[:, None]
+    fx = np.fft.rfftfreq(work[1])[None, :]
+    f0 = 1 / 12
+    if prior == "laplacian":
+        lap = 4 * np.sin(np.pi * fx) ** 2 + 4 * np.sin(np.pi * fy) ** 2
+        want = lap**2 / 64 + f0**4
+    else:
+        want = (fx**2 + fy**2) ** (beta / 2) + f0**beta
+    want[0, 0] = 0.0
+    np.testing.assert_allclose(prior_grid(work, prior, beta), want, rtol=3e-7, atol=1e-12)
+    np.testing.assert_allclose(prior_grid(work, prior, beta, dtype=np.float64), want, rtol=1e-14)
+    fxx, fyy = np.broadcast_arrays(fx, fy)
+    np.testing.assert_allclose(prior_values(fxx, fyy, work, prior, beta), want, rtol=1e-14)
+
+
+@pytest.mark.parametrize("prior", ["spectrum", "laplacian"])
+def test_nyquist_figures_use_the_fitted_prior(prior):
+    """The report's MTF at Nyquist after a Wiener restoration is |H|^2 / (|H|^2 + reg Q) with
+    the prior the restoration used (the CLI's figure once ignored the Laplacian)."""
+    from dynmtf.restore import deconvolve
+    from dynmtf.restore.quality import no_reference
+
+    frame = ndimage.uniform_filter(images.mosaic((96, 96)), 5)
+    blurred = ndimage.convolve1d(frame, np.ones(9) / 9, axis=1, mode="wrap")
+    model = mtf.Motion(1.0, mtf.Linear(9.0))
+    out, info = deconvolve(blurred, model, prior=prior, return_info=True)
+    figures = no_reference(blurred, out, model, "wiener", info)
+    reg, work = info["reg"][0], info["work_shape"]
+    f0 = 1 / max(work)
+    h = abs(np.sinc(9 * 0.5))  # the drift's OTF at fx = 1/2
+    q = (
+        4**2 / 64 + f0**4
+        if prior == "laplacian"
+        else 0.5 ** info["beta"][0] + f0 ** info["beta"][0]
+    )
+    assert figures["mtf_nyquist_x_before"] == pytest.approx(h, abs=1e-12)
+    assert figures["mtf_nyquist_x_after"] == pytest.approx(h * h / (h * h + reg * q), rel=1e-9)

@@ -9,7 +9,7 @@ import pytest
 from scipy import fft as sfft
 
 from dynmtf import mtf
-from dynmtf.restore import _common, deconvolve, images, otf_for, quality, simulate
+from dynmtf.restore import deconvolve, images, otf_for, quality, reduce, simulate
 from dynmtf.restore.boundary import smooth_component_spectrum
 
 PAPER = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
@@ -36,7 +36,7 @@ def test_exact_otf_zeros_never_divide(method):
     if method == "wiener":
         otf = DRIFT.otf_grid((128, 128))
     else:
-        otf = otf_for(DRIFT, (128, 128), method="rl", boundary="periodic")
+        otf = otf_for(DRIFT, (128, 128), method="rl", boundary="periodic").mean
     assert np.min(np.abs(otf[0, 1:])) < 1e-6
     rng = np.random.default_rng(0)
     src = rng.uniform(0.2, 0.8, (128, 128))
@@ -142,18 +142,20 @@ def test_the_noise_median_is_numpys(n):
     for v in (*cases, far, mixed):
         for dtype in (np.float32, np.float64):
             w = v.astype(dtype)
-            assert _common.median_nonneg(w) == np.median(w.astype(np.float64))
+            assert reduce.median_nonneg(w) == np.median(w.astype(np.float64))
 
 
-def test_values_derived_from_a_precomputed_otf_follow_its_contents():
-    """What RL derives from an OTF made by otf_for (its one row for a blur along the rows) is
-    computed once; an array made writeable again is no longer trusted, so it is recomputed."""
-    otf = otf_for(PAPER, (64, 64), boundary="masked")
-    row = _common.derived(otf, "row", _common.row_otf)
-    assert row is not None and _common.derived(otf, "row", lambda h: 1 / 0) is row
-    otf.flags.writeable = True
-    otf[3] *= 0.5
-    assert _common.derived(otf, "row", _common.row_otf) is None
+def test_values_derived_from_a_precomputed_otf_cannot_go_stale():
+    """What RL derives from a Transfer made by otf_for (its one row for a blur along the
+    rows) is computed once, and its arrays are read-only, so the cache cannot go stale."""
+    t = otf_for(PAPER, (64, 64), boundary="masked")
+    row = t.row
+    assert row is not None and np.array_equal(row, t.mean[0])
+    assert t.derived("row", lambda h: 1 / 0) is row
+    with pytest.raises(ValueError, match="read-only"):
+        t.mean[3] *= 0.5
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        t.mean.flags.writeable = True
 
 
 @pytest.mark.parametrize(

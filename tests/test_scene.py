@@ -1,4 +1,4 @@
-"""Tests of cli.scene: TOML scene files, per-frame overrides, trajectories, options."""
+"""Tests of dynmtf.mtf.scene: TOML scene files, per-frame overrides, trajectories, options."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from dynmtf import mtf
-from dynmtf.cli.scene import SceneError, load_scene, options_table, scene_from_options
+from dynmtf.mtf.scene import SceneError, load_scene, options_table, scene_from_options
 
 SAMPLES = Path(__file__).resolve().parents[1] / "samples" / "scenes"
 

@@ -62,9 +62,11 @@ def test_system_composes_and_matches_jitter():
     assert np.allclose(
         System(m, optics=GaussianOptics(0.9)).otf(fx, fy), jit.otf(fx, fy), atol=1e-12
     )
-    x0, x1, _y0, _y1 = s.extent()
-    mx0, mx1, _, _ = m.extent()
-    assert x0 < mx0 and x1 > mx1
+    # the path is the motion's; the PSF's support adds the static parts' radii
+    assert s.extent() == m.extent()
+    r = GaussianOptics(0.9).radius() + Detector(0.8).radius()
+    mx0, mx1, my0, my1 = m.extent()
+    assert s.support() == pytest.approx((mx0 - r, mx1 + r, my0 - r, my1 + r), abs=1e-12)
     k = s.psf()
     assert k.sum() == pytest.approx(1.0)
     assert System(m).otf_grid((16, 16)) is not None

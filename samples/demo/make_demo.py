@@ -25,8 +25,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def main() -> None:
     from dynmtf import restore
-    from dynmtf.cli.scene import load_scene
-    from dynmtf.restore.io import write_frame
+    from dynmtf.mtf.scene import load_scene
+    from dynmtf.io import write_frame
 
     scene = load_scene(ROOT / "samples/scenes/paper.toml").for_frame(None)
     sim = restore.simulate(restore.images.moon(), scene.model, oversample=2, photons=2000.0,

@@ -72,7 +72,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .. import mtf
+from . import system
+from .model import Jitter, Linear, Motion, Vibration
+from .trajectory import Trajectory
 
 __all__ = [
     "Scene",
@@ -138,7 +140,7 @@ class Scene:
 
     Attributes
     ----------
-    model : mtf.Motion, mtf.Trajectory or mtf.system.System
+    model : Motion, Trajectory or mtf.system.System
         A ``System`` when the scene has optics or a detector, else the motion.
     random_phase : bool
         The vibration phases are unknown (``phase_deg = "random"``): restore
@@ -160,8 +162,8 @@ class Scene:
 
     @property
     def motion(self) -> Any:
-        """The motion part (``mtf.Motion`` or ``mtf.Trajectory``) of the model."""
-        return getattr(self.model, "motion", self.model)
+        """The motion part (:class:`Motion` or :class:`Trajectory`) of the model."""
+        return self.model.motion
 
     def provenance(self) -> dict[str, Any]:
         """A JSON-friendly description for output metadata."""
@@ -363,7 +365,7 @@ def _build(ctx: _Ctx, table: dict[str, Any], frame: str | None) -> Scene:
         if not csv.is_absolute() and ctx.base_dir is not None:
             csv = ctx.base_dir / csv
         try:
-            motion: Any = mtf.Trajectory.from_csv(csv)
+            motion: Any = Trajectory.from_csv(csv)
         except ValueError as exc:
             raise ctx.error("trajectory", table["trajectory"], str(exc)) from None
         if "exposure_s" in table:
@@ -382,7 +384,7 @@ def _build(ctx: _Ctx, table: dict[str, Any], frame: str | None) -> Scene:
         if _present(table, "drift"):
             drift = table["drift"]
             v = _require(ctx, "drift", drift, "velocity_px_s")
-            linear = mtf.Linear(float(v), float(_angle(ctx, "drift", drift, "angle")))
+            linear = Linear(float(v), float(_angle(ctx, "drift", drift, "angle")))
         vibs = []
         phases = []
         for i, vib in enumerate(table.get("vibrations", [])):
@@ -392,7 +394,7 @@ def _build(ctx: _Ctx, table: dict[str, Any], frame: str | None) -> Scene:
             phase = _angle(ctx, w, vib, "phase", allow_random=True)
             phases.append(phase == "random")
             vibs.append(
-                mtf.Vibration(
+                Vibration(
                     float(amp),
                     float(freq),
                     0.0 if phase == "random" else float(phase),
@@ -416,9 +418,9 @@ def _build(ctx: _Ctx, table: dict[str, Any], frame: str | None) -> Scene:
         if _present(table, "jitter"):
             jt = table["jitter"]
             sigma = _require(ctx, "jitter", jt, "sigma_px")
-            jitter = mtf.Jitter(float(sigma), _angle(ctx, "jitter", jt, "angle", default=None))
+            jitter = Jitter(float(sigma), _angle(ctx, "jitter", jt, "angle", default=None))
         try:
-            motion = mtf.Motion(te, linear, tuple(vibs), jitter)
+            motion = Motion(te, linear, tuple(vibs), jitter)
         except ValueError as exc:  # pragma: no cover - values were checked above
             raise ctx.error(None, _NOVALUE, str(exc)) from None
     model = motion
@@ -437,8 +439,6 @@ def _build_system(ctx: _Ctx, table: dict[str, Any], motion: Any) -> Any:
         kind = _require(ctx, "optics", optics_t, "type")
         for key in _OPTICS_KEYS[kind][1:]:
             _require(ctx, "optics", optics_t, key)
-    from ..mtf import system
-
     optics = None
     if optics_t is not None:
         if optics_t["type"] == "diffraction":

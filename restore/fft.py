@@ -1,0 +1,104 @@
+"""FFTs of the solvers: scipy.fft on all cores, split into 1-D passes that reuse buffers.
+
+The 2-D real transforms are done as a real transform of the rows and an in-place complex
+transform of the columns (measured faster than the 2-D calls at 4096^2, and with no
+temporary copy of the spectrum on the inverse); a blur along the rows only is applied with
+1-D transforms of the rows (:func:`row_otf`, :func:`conv_rows`).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numba
+import numpy as np
+from scipy import fft as sfft
+
+__all__ = ["WORKERS", "conv_rows", "fast_len", "irfft2", "rfft2", "row_otf", "scratch"]
+
+
+WORKERS = -1  # scipy.fft workers: all cores
+
+
+def rfft2(x: np.ndarray) -> np.ndarray:
+    """``scipy.fft.rfft2(x)`` on all cores, as a real transform of the rows then an in-place
+    complex transform of the columns (measured faster than the 2-D call at 4096^2)."""
+    if x.ndim != 2 or min(x.shape) < 2:
+        return sfft.rfft2(x, workers=WORKERS)
+    return sfft.fft(
+        sfft.rfft(x, axis=1, workers=WORKERS), axis=0, workers=WORKERS, overwrite_x=True
+    )
+
+
+def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
+    """``scipy.fft.irfft2(spec, s)`` that consumes ``spec`` (overwritten): the column transform
+    in place, then the real inverse transform of the rows (no temporary copy of the spectrum,
+    measured ~2x faster than the 2-D call at 4096^2)."""
+    if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
+        return sfft.irfft2(spec, s=s, workers=WORKERS, overwrite_x=True)
+    t = sfft.ifft(spec, axis=0, workers=WORKERS, overwrite_x=True)
+    return sfft.irfft(t, n=s[1], axis=1, workers=WORKERS, overwrite_x=True)
+
+
+def fast_len(n: int) -> int:
+    return int(sfft.next_fast_len(int(n), real=True))
+
+
+@numba.njit(parallel=True, cache=True)
+def _rows_equal_bits(b):  # pragma: no cover - compiled
+    m, n = b.shape
+    differ = np.zeros(m, np.bool_)
+    for i in numba.prange(1, m):
+        for j in range(n):
+            if b[i, j] != b[0, j]:
+                differ[i] = True
+                break
+    return not differ.any()
+
+
+def row_otf(h: np.ndarray) -> np.ndarray | None:
+    """The one row of an rfft2-grid OTF that does not depend on the vertical frequency.
+
+    Motion along the rows only (drift and vibrations at angle 0, no jitter or optics
+    across) has ``H(fy, fx) = H(fx)``: every row of the grid is the same, bit for bit
+    (``mtf`` builds it so). A convolution with it is then a 1-D convolution of each
+    row, half the transforms of the 2-D one. Returns that row (complex64 ``(Wp//2+1,)``)
+    or ``None`` when the rows differ (compared exactly, bits, one parallel pass).
+    """
+    if h.ndim != 2 or h.shape[0] < 2 or h.dtype != np.complex64 or not h.flags.c_contiguous:
+        return None
+    if not _rows_equal_bits(h.view(np.uint64)):
+        return None
+    row = h[0].copy()
+    row.flags.writeable = False
+    return row
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_cmul_row(y, h, conj):  # pragma: no cover - compiled
+    """``y *= h[None, :]`` (or ``conj(h)``) in place."""
+    m, n = y.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            y[i, j] *= np.conj(h[j]) if conj else h[j]
+
+
+def conv_rows(x: np.ndarray, h_row: np.ndarray, conj: bool = False) -> np.ndarray:
+    """Periodic convolution of every row of ``x`` (float32 ``(Hp, Wp)``) with the kernel whose
+    rfft is ``h_row`` (its adjoint with ``conj``): one real transform pair along the rows."""
+    spec = sfft.rfft(x, axis=1, workers=WORKERS)
+    _k_cmul_row(spec, h_row, conj)
+    return sfft.irfft(spec, n=x.shape[1], axis=1, workers=WORKERS, overwrite_x=True)
+
+
+_SCRATCH = threading.local()
+
+
+def scratch(shape: tuple[int, int], dtype=np.float32) -> np.ndarray:
+    """A per-thread working buffer of ``shape`` (reused from call to call: no fresh pages
+    to fault in). Its contents are undefined; it must not escape the caller."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
+        buf = np.empty(shape, dtype)
+        _SCRATCH.buf = buf
+    return buf

@@ -404,7 +404,7 @@ def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
     keys = (
         ("reg", "beta", "sigma", "noise_gain", "iterations", "converged")
         if method == "wiener"
-        else ("iterations", "tv", "sigma", "restarts")
+        else ("iterations", "converged", "tv", "sigma", "restarts")
     )
     out = {}
     for k in keys:
@@ -474,9 +474,8 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             frame.pixels, nodata=frame.nodata, outliers=not np.issubdtype(frame.dtype, np.integer)
         )
         notes += found
-        out, info = restore.deconvolve(
-            pixels, job.model, method=job.method, return_info=True, **opts
-        )
+        result = restore.deconvolve(pixels, job.model, method=job.method, return_info=True, **opts)
+        out, info = result.image, result.info
         bad = degenerate_output(pixels, out)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
@@ -487,10 +486,14 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             out[frame.pixels == np.float32(frame.nodata)] = np.float32(frame.nodata)
         chosen = _chosen(job.method, info)
         prov["parameters"] = chosen
-        if not all(info.get("converged", [True])):
+        if not result.converged:
+            cap = result.options.cg_iterations if job.method == "wiener" else None
             notes.append(
-                f"the masked solver stopped at its cap of {opts.get('iterations', 1000)} "
-                "iterations before its tolerance (raise --option iterations=N)"
+                f"the masked solver stopped at its cap of {cap} conjugate-gradient "
+                "iterations before its tolerance (raise --option cg_iterations=N)"
+                if job.method == "wiener"
+                else f"Richardson-Lucy reached its cap of {result.options.iterations} "
+                "iterations before its stop rule (raise --iterations)"
             )
         rep = write_frame(
             job.output,

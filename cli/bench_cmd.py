@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import contextlib
-import importlib.util
 import io
 import json
 import math
-import sys
 import time
 from pathlib import Path
 
@@ -18,27 +16,11 @@ from ._files import atomic_write, save_figure
 SUITES = ("otf", "restore")
 
 
-def bench_dir() -> Path:
-    """The repository's ``benchmarks/`` folder: next to the ``cli`` package (a source
-    checkout or editable install), else ``./benchmarks`` (an installed wheel run from
-    the source tree)."""
-    beside = Path(__file__).resolve().parents[1] / "benchmarks"
-    return beside if beside.is_dir() else Path.cwd() / "benchmarks"
+def load_suite(name: str):
+    """The packaged suite :mod:`dynmtf.bench.<name>` (shipped in the wheel)."""
+    import importlib
 
-
-def load_suite(name: str, where: Path):
-    """Import ``benchmarks/bench_<name>.py`` as a module (or None if absent)."""
-    path = where / f"bench_{name}.py"
-    if not path.is_file():
-        return None
-    spec = importlib.util.spec_from_file_location(f"dynmtf_bench_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.path.insert(0, str(where.parent))
-    try:
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(where.parent))
-    return mod
+    return importlib.import_module(f"dynmtf.bench.{name}")
 
 
 def run_suite(mod, quick: bool) -> tuple[list[dict], str]:
@@ -127,11 +109,6 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
     help="Which benchmarks (repeatable; default all present).",
 )
 @click.option(
-    "--bench-dir",
-    type=click.Path(file_okay=False, exists=True, path_type=Path),
-    help="Folder of bench_*.py (default: the repository's benchmarks/).",
-)
-@click.option(
     "-o",
     "--out-dir",
     type=click.Path(file_okay=False, path_type=Path),
@@ -139,12 +116,13 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
     show_default=True,
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
-def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite: bool) -> None:
+def bench(quick: bool, suites, out_dir: Path, overwrite: bool) -> None:
     """Speed against error of the exact OTF and of the restorations, next to their peers.
 
-    Runs benchmarks/bench_otf.py (dynmtf series vs Gauss-Legendre vs the
-    scipy.special.jv series, against mpmath) and benchmarks/bench_restore.py
-    (Wiener and accelerated RL vs scikit-image), and writes OUT_DIR/bench.json,
+    Runs the suites of dynmtf.bench: otf (dynmtf series vs Gauss-Legendre vs the
+    scipy.special.jv series, against an mpmath reference: needs mpmath, the
+    'bench' extra) and restore (Wiener and accelerated RL vs scikit-image), and
+    writes OUT_DIR/bench.json,
     OUT_DIR/bench.png and the benchmarks' own text in OUT_DIR/bench.txt.
 
     \b
@@ -152,12 +130,6 @@ def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite:
       dynmtf bench --quick
       dynmtf bench --suite otf -o results/
     """
-    where = bench_dir or globals()["bench_dir"]()
-    if not where.is_dir():
-        raise click.UsageError(
-            f"no benchmarks folder at {where} (the benchmarks ship with the "
-            f"source tree, not the wheel); pass --bench-dir"
-        )
     names = suites or SUITES
     out_dir.mkdir(parents=True, exist_ok=True)
     outs = [out_dir / n for n in ("bench.json", "bench.png", "bench.txt")]
@@ -168,15 +140,10 @@ def bench(quick: bool, suites, bench_dir: Path | None, out_dir: Path, overwrite:
     texts: dict[str, str] = {}
     t0 = time.perf_counter()
     for name in names:
-        mod = load_suite(name, where)
-        if mod is None:
-            click.echo(f"benchmarks/bench_{name}.py not found: skipped", err=True)
-            continue
+        mod = load_suite(name)
         click.echo(f"running {name} ({'quick' if quick else 'full'}) ...", err=True)
         rows, text = run_suite(mod, quick)
         results[name], texts[name] = rows, text
-    if not results:
-        raise click.UsageError(f"no benchmark found in {where}")
     for name, rows in results.items():
         click.echo(f"\n{name}:")
         if rows:

@@ -50,14 +50,50 @@ def _finite(owner: str, name: str, value: object) -> float:
 
 
 def lpmm_to_cpp(f_lpmm: np.ndarray | float, pixel_pitch_um: float) -> np.ndarray | float:
-    """Convert line pairs per millimetre to cycles per pixel for a pitch in micrometres."""
+    """Convert line pairs per millimetre to cycles per pixel for a pitch in micrometres.
+
+    Parameters
+    ----------
+    f_lpmm : float or array_like
+        Spatial frequency in line pairs (cycles) per millimetre.
+    pixel_pitch_um : float
+        Pixel pitch in micrometres (> 0).
+
+    Returns
+    -------
+    float or ndarray
+        The frequency in cycles per pixel.
+
+    Examples
+    --------
+    >>> float(lpmm_to_cpp(50.0, 10.0))
+    0.5
+    """
     if not (pixel_pitch_um > 0 and math.isfinite(pixel_pitch_um)):
         raise ValueError(f"pixel_pitch_um must be a positive finite number, got {pixel_pitch_um!r}")
     return np.asarray(f_lpmm) * (pixel_pitch_um * 1e-3)
 
 
 def cpp_to_lpmm(f_cpp: np.ndarray | float, pixel_pitch_um: float) -> np.ndarray | float:
-    """Convert cycles per pixel to line pairs per millimetre for a pitch in micrometres."""
+    """Convert cycles per pixel to line pairs per millimetre for a pitch in micrometres.
+
+    Parameters
+    ----------
+    f_cpp : float or array_like
+        Spatial frequency in cycles per pixel.
+    pixel_pitch_um : float
+        Pixel pitch in micrometres (> 0).
+
+    Returns
+    -------
+    float or ndarray
+        The frequency in line pairs per millimetre.
+
+    Examples
+    --------
+    >>> float(cpp_to_lpmm(0.5, 10.0))  # Nyquist of a 10 um pixel
+    50.0
+    """
     if not (pixel_pitch_um > 0 and math.isfinite(pixel_pitch_um)):
         raise ValueError(f"pixel_pitch_um must be a positive finite number, got {pixel_pitch_um!r}")
     return np.asarray(f_cpp) / (pixel_pitch_um * 1e-3)
@@ -73,6 +109,13 @@ class Linear:
         Image velocity in pixels/second (any sign).
     angle : float
         Direction of the drift in radians (0 = along +x, the column axis).
+
+    Examples
+    --------
+    >>> import math
+    >>> m = Motion(1.0, Linear(12.0, math.radians(30)))
+    >>> [round(v, 3) for v in m.extent()]
+    [0.0, 10.392, 0.0, 6.0]
     """
 
     velocity: float
@@ -97,6 +140,12 @@ class Vibration:
         Phase phi at the start of the exposure, radians.
     angle : float
         Direction of the vibration, radians.
+
+    Examples
+    --------
+    >>> m = Motion(1.0, vibrations=[Vibration(8.0, 1.0)])
+    >>> round(float(m.mtf(0.05)), 6)  # a whole period: |J0(2 pi f D)| = |J0(2.513)|
+    0.05496
     """
 
     amplitude: float
@@ -121,6 +170,11 @@ class Jitter:
     along ``u(angle)``. Its (expected) OTF is the closed form
     ``exp(-2 pi^2 sigma^2 f^2)`` with ``f^2 = fx^2 + fy^2`` (isotropic) or
     ``f = f . u(angle)``; it is real and positive.
+
+    Examples
+    --------
+    >>> round(float(Jitter(0.5).otf(0.25)), 6)  # exp(-2 pi^2 sigma^2 f^2)
+    0.734603
     """
 
     sigma: float
@@ -143,7 +197,15 @@ class Jitter:
 
 
 class Simplified(NamedTuple):
-    """Result of :meth:`Motion.simplify`."""
+    """Result of :meth:`Motion.simplify`.
+
+    Examples
+    --------
+    >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0), Vibration(1e-4, 40.0)])
+    >>> s = m.simplify(tol=1e-3)
+    >>> len(s.motion.vibrations), bool(s.error <= 1e-3)
+    (1, True)
+    """
 
     motion: Motion
     error: float  # max |H_simple - H_full| measured on a dense grid, |f| <= fmax

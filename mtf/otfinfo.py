@@ -15,6 +15,13 @@ class OTFInfo(NamedTuple):
     orders : truncation order per vibration, shape ``(K, ...)`` (0 where unused).
     error_bound : rigorous bound of the absolute truncation / quadrature error
         (rounding excluded), always <= the requested tol.
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion, Vibration
+    >>> h, info = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)]).otf(0.1, info=True)
+    >>> str(info.method), bool(info.error_bound <= 1e-12)
+    ('series', True)
     """
 
     method: np.ndarray

@@ -561,6 +561,25 @@ def load_scene(path: PathLike) -> SceneFile:
     SceneError
         Unreadable file, TOML syntax error, unknown key, missing field, bad
         value; the message names the file, the key and the value.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The TOML file (see the module doc for its keys).
+
+    Returns
+    -------
+    SceneFile
+        ``.for_frame(name)`` gives the :class:`Scene` (model, random-phase flag) of a frame,
+        with the file's per-frame overrides applied.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "s.toml"
+    >>> _ = p.write_text("\\n".join(["exposure_s = 1.0", "[drift]", "velocity_px_s = 12.0"]))
+    >>> load_scene(p).for_frame("a.tif").model.extent()
+    (0.0, 12.0, 0.0, 0.0)
     """
     path = Path(path)
     try:

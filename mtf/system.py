@@ -34,6 +34,16 @@ class DiffractionOptics:
     f_number : float > 0
     wavelength_um : float > 0, micrometres
     pixel_pitch_um : float > 0, micrometres
+
+    Examples
+    --------
+    >>> o = DiffractionOptics(f_number=8.0, wavelength_um=0.55, pixel_pitch_um=6.5)
+    >>> round(o.cutoff, 4), round(float(o.otf(0.0)), 6)
+    (1.4773, 1.0)
+
+    References
+    ----------
+    .. [1] Goodman, J. W. Introduction to Fourier Optics, 3rd ed., Roberts (2005), 6.3.
     """
 
     f_number: float
@@ -67,6 +77,11 @@ class GaussianOptics:
     """Gaussian optical blur of standard deviation ``sigma_px`` pixels per axis.
 
     ``H(f) = exp(-2 pi^2 sigma^2 (fx^2 + fy^2))``.
+
+    Examples
+    --------
+    >>> round(float(GaussianOptics(1.0).otf(0.1)), 6)
+    0.820869
     """
 
     sigma_px: float
@@ -92,6 +107,11 @@ class Detector:
     The sensitive area is a centred square of side ``a = sqrt(fill_factor)`` pixels,
     ``H(f) = sinc(a fx) sinc(a fy)`` (``sinc(x) = sin(pi x)/(pi x)``); at
     Nyquist and full fill ``2/pi = 0.637``.
+
+    Examples
+    --------
+    >>> round(float(Detector(1.0).otf(0.5, 0.0)), 6)  # 2 / pi
+    0.63662
     """
 
     fill_factor: float = 1.0
@@ -128,6 +148,16 @@ class System:
     motion's times the static transfer (squared for the second moment);
     ``extent`` and ``position`` are the motion's path, ``support`` grows the motion's
     support by the static parts' radii (see :mod:`dynmtf.mtf.protocol`).
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> s = System(Motion(1.0, Linear(6.0)), optics=GaussianOptics(0.8), detector=Detector())
+    >>> h = s.otf(0.1, 0.0)
+    >>> bool(abs(h) < abs(Motion(1.0, Linear(6.0)).otf(0.1, 0.0)))
+    True
+    >>> [round(v, 2) for v in s.support()]  # the path grown by the static parts' radii
+    [-3.7, 9.7, -3.7, 3.7]
     """
 
     def __init__(self, motion, optics=None, detector=None) -> None:

@@ -37,6 +37,17 @@ class Trajectory:
     t : (n,) array, seconds, strictly increasing, n >= 2. The exposure is
         ``t[-1] - t[0]``.
     x, y : (n,) arrays of positions in pixels (``y=None``: 0).
+
+    Examples
+    --------
+    A measured drift of 6 px in 1 s, sampled at 5 instants:
+
+    >>> import numpy as np
+    >>> tr = Trajectory(np.linspace(0, 1, 5), np.linspace(0, 6, 5))
+    >>> tr.exposure, tr.extent()
+    (1.0, (0.0, 6.0, 0.0, 0.0))
+    >>> round(abs(complex(tr.otf(0.1))), 6)  # |sinc(0.6)| of the uniform drift
+    0.504551
     """
 
     def __init__(self, t, x, y=None) -> None:

@@ -123,7 +123,30 @@ def check_memory(work: tuple[int, int], frame_shape: tuple[int, int], *, pad=Non
 
 def check_blur_fits(model, frame_shape: tuple[int, int]) -> None:
     """Raise when the blur spans more pixels than the frame along an axis: nothing in the
-    frame then constrains the deconvolution along it (the result would be meaningless)."""
+    frame then constrains the deconvolution along it (the result would be meaningless).
+
+    Parameters
+    ----------
+    model : BlurModel
+    frame_shape : (int, int)
+
+    Returns
+    -------
+    None
+
+    Raises
+    ------
+    ValueError
+        The blur's span exceeds the frame along an axis (the message names both).
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> check_blur_fits(mtf.Motion(1.0, mtf.Linear(80.0)), (64, 64))
+    Traceback (most recent call last):
+    ...
+    ValueError: the blur spans 80 px along the columns (x), more than the frame's 64 px ...
+    """
     sy, sx = psf_span(model)
     h, w = frame_shape
     for span, size, axis in ((sx, w, "columns (x)"), (sy, h, "rows (y)")):

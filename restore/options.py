@@ -97,8 +97,18 @@ class WienerOptions:
 
     ``reg > 0``, ``beta > 0``, ``noise_sigma >= 0`` (None: fitted); ``prior`` in
     :data:`PRIORS`; ``boundary`` in :data:`BOUNDARIES`; ``pad >= 0`` pixels (None: the
-    PSF's half span + 4); ``iterations`` in 1..100000 and ``0 < rtol < 1`` (the masked
-    solver's conjugate gradients); ``saturation`` a number or None.
+    PSF's half span + 4); ``cg_iterations`` in 1..100000 and ``0 < cg_rtol < 1`` (the
+    masked solver's conjugate gradients); ``saturation`` a number or None.
+
+    Examples
+    --------
+    >>> o = WienerOptions(boundary="reflect", reg=1e-3)
+    >>> o.boundary, o.cg_iterations
+    ('reflect', 1000)
+    >>> WienerOptions(cg_rtol=2.0)
+    Traceback (most recent call last):
+    ...
+    ValueError: wiener: cg_rtol must be < 1, got 2.0
     """
 
     reg: float | None = None
@@ -109,8 +119,8 @@ class WienerOptions:
     pad: int | tuple[int, int] | None = None
     unknown_phase: bool = False
     saturation: float | None = None
-    iterations: int = 1000
-    rtol: float = 2e-5
+    cg_iterations: int = 1000
+    cg_rtol: float = 2e-5
 
     def __post_init__(self) -> None:
         o = "wiener"
@@ -135,26 +145,35 @@ class WienerOptions:
             "saturation",
             _optional(lambda v: _number(o, "saturation", v), self.saturation),
         )
-        s(self, "iterations", _integer(o, "iterations", self.iterations, 1, MAX_ITERATIONS))
         s(
             self,
-            "rtol",
-            _number(o, "rtol", self.rtol, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+            "cg_iterations",
+            _integer(o, "cg_iterations", self.cg_iterations, 1, MAX_ITERATIONS),
         )
-
-
-_ACCELERATE_ALIASES = {True: "biggs-andrews", False: "none", None: "none"}
+        s(
+            self,
+            "cg_rtol",
+            _number(o, "cg_rtol", self.cg_rtol, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+        )
 
 
 @dataclass(frozen=True)
 class RLOptions:
     """Options of :func:`dynmtf.restore.lucy.richardson_lucy` (see it for their meaning).
 
-    ``iterations`` in 1..100000; ``accelerate`` in :data:`ACCELERATIONS` (``True`` /
-    ``False`` / ``None`` are read as ``"biggs-andrews"`` / ``"none"``); ``tv`` ``"auto"``,
+    ``iterations`` in 1..100000; ``accelerate`` in :data:`ACCELERATIONS`; ``tv`` ``"auto"``,
     a number ``>= 0`` or None; ``stop`` in :data:`STOPS`; ``0 < rtol < 1``;
     ``0 <= alpha_max < 1``; ``noise_sigma >= 0`` or None; ``boundary``, ``pad``,
     ``saturation``, ``unknown_phase`` as for Wiener; ``levels`` three numbers or None.
+
+    Examples
+    --------
+    >>> RLOptions(iterations=30, accelerate="subspace").accelerate
+    'subspace'
+    >>> RLOptions(accelerate=True)
+    Traceback (most recent call last):
+    ...
+    ValueError: rl: accelerate must be one of 'biggs-andrews', 'subspace', 'none', got True
     """
 
     iterations: int = 100
@@ -174,10 +193,7 @@ class RLOptions:
         o = "rl"
         s = object.__setattr__
         s(self, "iterations", _integer(o, "iterations", self.iterations, 1, MAX_ITERATIONS))
-        acc = self.accelerate
-        if acc is None or type(acc).__name__ in ("bool", "bool_"):
-            acc = _ACCELERATE_ALIASES[bool(acc) if acc is not None else None]
-        s(self, "accelerate", _choice(o, "accelerate", acc, ACCELERATIONS))
+        s(self, "accelerate", _choice(o, "accelerate", self.accelerate, ACCELERATIONS))
         tv = self.tv
         if isinstance(tv, str):
             tv = _choice(o, "tv", tv, ("auto",))

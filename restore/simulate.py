@@ -182,6 +182,20 @@ def simulate(
     -------
     Simulated(blurred, sharp, noise_sigma): float64 ``(h, w)`` with
     ``h = (Hs - ky + 1) // oversample - 2 margin`` (``ky`` the fine path kernel's height).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> scene = np.random.default_rng(0).random((96, 96))
+    >>> sim = simulate(scene, mtf.Motion(1.0, mtf.Linear(6.0)), oversample=2, seed=1)
+    >>> sim.blurred.shape == sim.sharp.shape, sim.noise_sigma > 0
+    (True, True)
+
+    References
+    ----------
+    .. [1] Kaipio, J., Somersalo, E. "Statistical inverse problems: discretization, model
+       reduction and inverse crimes." J. Comput. Appl. Math. 198 (2007): 493-504.
     """
     f = np.asarray(scene, dtype=float)
     if f.ndim != 2 or f.size == 0:

@@ -18,7 +18,7 @@ noise level) are fitted once, on a central crop of the frame
 re-fits them. With fixed parameters Wiener is a linear filter; the default
 halo is the reach of its impulse response (:func:`wiener_reach`), which for a
 motion with near-zeros of its OTF is far larger than the PSF. With the default
-``boundary="masked"`` (and a tight ``rtol`` for its conjugate gradients) the
+``boundary="masked"`` (and a tight ``cg_rtol`` for its conjugate gradients) the
 tiled result equals the whole-frame result to ~1e-5 of the frame's range
 beyond ~20 px of the frame's border (``tests/test_cli_tiles.py``).
 ``boundary="reflect"`` is *not* tile-local: its periodic-plus-smooth
@@ -345,7 +345,7 @@ def fixed_options(
     y0, x0 = (h - fh) // 2, (w - fw) // 2
     crop = source.read(y0, y0 + fh, x0, x0 + fw)
     nch = 1 if crop.ndim == 2 else crop.shape[2]
-    _, info = deconvolve(crop, model, method=method, return_info=True, **options)
+    info = deconvolve(crop, model, method=method, return_info=True, **options).info
     per = []
     for c in range(nch):
         opts = dict(options)
@@ -360,7 +360,7 @@ def fixed_options(
             # The Biggs-Andrews step is a per-image scalar too, so tiles run unaccelerated.
             opts["iterations"] = int(info["iterations"][c])
             opts["stop"] = "none"
-            opts["accelerate"] = False
+            opts["accelerate"] = "none"
             if opts.get("tv", "auto") == "auto":
                 opts["tv"] = float(info["tv"][c])
             opts["noise_sigma"] = float(info["sigma"][c])

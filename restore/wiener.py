@@ -50,6 +50,7 @@ from .fft import irfft2, rfft2, scratch
 from .frame import as_frame, finish
 from .options import validate
 from .prior import PRIORS, prior_beta, prior_factors, prior_grid, prior_log_slope, prior_values
+from .result import Restoration
 from .transfer import Transfer, get_transfer
 
 __all__ = ["PRIORS", "fit_prior", "wiener"]
@@ -199,8 +200,8 @@ def wiener(
     pad: int | tuple[int, int] | None = None,
     unknown_phase: bool = False,
     saturation: float | None = None,
-    iterations: int = 1000,
-    rtol: float = 2e-5,
+    cg_iterations: int = 1000,
+    cg_rtol: float = 2e-5,
     return_info: bool = False,
 ):
     """Wiener deconvolution of a frame blurred by ``model``.
@@ -231,19 +232,39 @@ def wiener(
         Vibrations of unknown phase: use ``E[H]`` and ``E|H|^2`` (model must be a Motion).
     saturation : float, optional
         Pixels ``>=`` this are missing. Default: the integer dtype's maximum.
-    iterations, rtol : int, float
+    cg_iterations, cg_rtol : int, float
         With ``boundary="masked"`` or missing pixels: the cap on the preconditioned
         conjugate gradients that solve the masked problem, and their tolerance (the
-        relative residual, and 15 ``rtol`` on the last step's size relative to the estimate;
-        see :func:`_masked_pcg`).
+        relative residual, and 15 ``cg_rtol`` on the last step's size relative to the
+        estimate; see :func:`_masked_pcg`). (Richardson–Lucy's ``iterations`` and ``rtol``
+        are its own iteration count and relative change.)
     return_info : bool
-        Also return a dict (per channel lists of ``reg``, ``beta``, ``sigma``, the CG
-        ``iterations`` and whether they ``converged`` within the cap, the working shape and
-        the filter's white-noise gain).
+        Return a :class:`dynmtf.restore.result.Restoration` (the image, the options, and
+        per channel ``reg``, ``beta``, ``sigma``, the CG ``iterations``, whether they
+        ``converged`` within the cap, and the filter's white-noise gain ``noise_gain``)
+        instead of the image alone.
 
     Returns
     -------
-    ndarray float32 of the input's shape (and the info dict if asked).
+    ndarray of float32, the input's shape, or a Restoration with ``return_info=True``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> model = mtf.Motion(1.0, mtf.Linear(6.0, 0.5))
+    >>> g = np.random.default_rng(1).random((40, 50)).astype(np.float32)
+    >>> wiener(g, model).shape
+    (40, 50)
+    >>> r = wiener(g, model, return_info=True)
+    >>> r.converged, r.options.boundary
+    (True, 'masked')
+
+    References
+    ----------
+    .. [1] Whittle, P. "Curve and periodogram smoothing." J. R. Stat. Soc. B 19 (1957).
+    .. [2] Moisan, L. "Periodic plus smooth image decomposition." J. Math. Imaging Vis. 39
+       (2011): 161-179.
     """
     o = validate(
         "wiener",
@@ -256,8 +277,8 @@ def wiener(
             "pad": pad,
             "unknown_phase": unknown_phase,
             "saturation": saturation,
-            "iterations": iterations,
-            "rtol": rtol,
+            "cg_iterations": cg_iterations,
+            "cg_rtol": cg_rtol,
         },
     )
     reg, beta, noise_sigma, pad = o.reg, o.beta, o.noise_sigma, o.pad
@@ -271,11 +292,9 @@ def wiener(
         )
     work = tr.shape
     info: dict = {
-        "prior": prior,
         "reg": [],
         "beta": [],
         "sigma": [],
-        "work_shape": work,
         "noise_gain": [],
         "iterations": [],
         "converged": [],
@@ -319,9 +338,13 @@ def wiener(
         del spec
         q = prior_grid(work, prior, b) if masked or return_info else None
         if masked:
-            x_hat, n_it, done = _masked_pcg(x_hat, u, mask, tr, q, r, work, iterations, rtol)
-            info["iterations"].append(n_it)
-            info["converged"].append(done)
+            x_hat, n_it, done = _masked_pcg(
+                x_hat, u, mask, tr, q, r, work, o.cg_iterations, o.cg_rtol
+            )
+        else:
+            n_it, done = 0, True  # the one-shot filter: nothing to converge
+        info["iterations"].append(n_it)
+        info["converged"].append(done)
         if return_info:
             info["noise_gain"].append(_noise_gain(tr, q, r, work))
         est = irfft2(x_hat, work)
@@ -330,7 +353,9 @@ def wiener(
         info["reg"].append(float(r))
         info["beta"].append(float(b))
     result = finish(chans, frame)
-    return (result, info) if return_info else result
+    if not return_info:
+        return result
+    return Restoration.from_lists(result, "wiener", o, info, work, prior=prior)
 
 
 #: The conjugate gradients stop when the preconditioned residual is below ``rtol`` and the
@@ -376,14 +401,15 @@ def _power_at(tr: Transfer):
 def _one_shot(spec, tr, sf, qf, reg):
     """``conj(Hm) (U - S) / (P + reg Q) + S`` in place on ``spec`` (S: the smooth
     component, none if ``sf`` is None; ``Q`` from its factors ``qf``, see
-    :func:`prior_factors`), one fused parallel pass in float32."""
+    :func:`dynmtf.restore.prior.prior_factors`), one fused parallel pass in float32."""
     if sf is None:
         zc = np.zeros(1, np.complex64)
         zr = np.ones(1, np.float32)
-        f = (zc, zc, zc, zc, zr, zr)
+        smooth = (False, zc, zc, zc, zc, zr, zr)
     else:
         aq, dr, dc, br, cq, cr = sf
-        f = (
+        smooth = (
+            True,
             aq.astype(np.complex64),
             dr.astype(np.complex64),
             dc.astype(np.complex64),
@@ -391,49 +417,71 @@ def _one_shot(spec, tr, sf, qf, reg):
             cq.astype(np.float32),
             cr.astype(np.float32),
         )
-    power = tr.power if tr.power is not None else np.zeros((1, 1), np.float32)
-    _fused(spec, tr.mean, power, tr.power is not None, *f, sf is not None, *qf, np.float32(reg))
+    known = tr.power is None
+    power = np.zeros((1, 1), np.float32) if known else tr.power
+    _k_filter(spec, (tr.mean, power, known), qf, smooth, np.float32(reg))
     return spec
 
 
+@numba.njit(inline="always")
+def _power_ij(transfer, i, j):  # pragma: no cover - compiled
+    """``P = |H|^2`` for a known motion, ``E|H|^2`` for vibrations of unknown phase."""
+    h, power, known = transfer
+    hij = h[i, j]
+    return hij.real * hij.real + hij.imag * hij.imag if known else power[i, j]
+
+
+@numba.njit(inline="always")
+def _prior_at(prior, i, j):  # pragma: no cover - compiled
+    """``Q = scale (qy[i] + qx[j])^expo + const``, 0 at the origin (dynmtf.restore.prior)."""
+    qy, qx, expo, scale, const = prior
+    if i == 0 and j == 0:
+        return np.float32(0.0)
+    v = qy[i] + qx[j]
+    if expo == np.float32(1.0):
+        q = v
+    elif expo == np.float32(2.0):
+        q = v * v
+    else:
+        q = v**expo
+    return scale * q + const
+
+
+@numba.njit(inline="always")
+def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
+    """The smooth component's spectrum ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])``
+    (Moisan's periodic-plus-smooth split, :func:`dynmtf.restore.boundary.smooth_factors`),
+    as ``(re, im)`` (real arithmetic: measured faster than complex64 products here)."""
+    use, aq, dr, dc, br, cq, cr = smooth
+    zero = np.float32(0.0)
+    if not use:
+        return zero, zero
+    den = cq[i] + cr[j]
+    if den == 0:
+        return zero, zero
+    a, d, e, b = aq[i], dr[j], dc[i], br[j]
+    k = np.float32(1.0) / den
+    re = (d.real * a.real - d.imag * a.imag + e.real * b.real - e.imag * b.imag) * k
+    im = (d.real * a.imag + d.imag * a.real + e.real * b.imag + e.imag * b.real) * k
+    return re, im
+
+
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _fused(u, h, p, use_p, aq, dr, dc, br, cq, cr, use_s, qy, qx, qe, qs, qc, reg):
-    # pragma: no cover - compiled
-    m, n2 = u.shape
-    one = np.float32(1.0)
+def _k_filter(spec, transfer, prior, smooth, reg):  # pragma: no cover - compiled
+    """``spec <- conj(Hm) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place.
+
+    ``transfer = (Hm, E|H|^2, known)``, ``prior`` the factors of ``Q``, ``smooth`` those of
+    ``S`` (with a flag: no smooth component for the periodic boundary)."""
+    h = transfer[0]
+    m, n = spec.shape
     for i in numba.prange(m):
-        for j in range(n2):
-            hr = h[i, j].real
-            hi = h[i, j].imag
-            pp = p[i, j] if use_p else hr * hr + hi * hi
-            v = qy[i] + qx[j]
-            if qe == one:
-                qq = v
-            elif qe == np.float32(2.0):
-                qq = v * v
-            else:
-                qq = v**qe
-            qq = qs * qq + qc
-            if i == 0 and j == 0:
-                qq = np.float32(0.0)
-            inv = one / (pp + reg * qq)
-            vr = u[i, j].real
-            vi = u[i, j].imag
-            sr = np.float32(0.0)
-            si = np.float32(0.0)
-            if use_s:
-                den = cq[i] + cr[j]
-                if den != 0:
-                    a = aq[i]
-                    d = dr[j]
-                    e = dc[i]
-                    b = br[j]
-                    k = one / den
-                    sr = (d.real * a.real - d.imag * a.imag + e.real * b.real - e.imag * b.imag) * k
-                    si = (d.real * a.imag + d.imag * a.real + e.real * b.imag + e.imag * b.real) * k
-                vr -= sr
-                vi -= si
-            u[i, j] = complex((hr * vr + hi * vi) * inv + sr, (hr * vi - hi * vr) * inv + si)
+        for j in range(n):
+            sr, si = _smooth_at(smooth, i, j)
+            gain = np.float32(1.0) / (_power_ij(transfer, i, j) + reg * _prior_at(prior, i, j))
+            hr, hi = h[i, j].real, h[i, j].imag
+            vr, vi = spec[i, j].real - sr, spec[i, j].imag - si
+            # conj(H) (U - S) gain + S
+            spec[i, j] = complex((hr * vr + hi * vi) * gain + sr, (hr * vi - hi * vr) * gain + si)
 
 
 def _half_weights(work: tuple[int, int]) -> np.ndarray:

@@ -22,6 +22,7 @@ from dynmtf import restore
 from dynmtf.cli import batch
 from dynmtf.cli.main import main
 from dynmtf.io import read_frame, write_frame
+from dynmtf.restore.result import Restoration
 from tests.cli_helpers import SCENE_ARGS, blurred, motion, spawn
 from tests.test_io import GEO_EXTRATAGS
 
@@ -126,8 +127,8 @@ def test_degenerate_restoration_is_failed_and_not_written(tmp_path, monkeypatch)
     monkeypatch.setattr(
         restore,
         "deconvolve",
-        lambda image, model, **kw: (
-            (np.zeros(np.shape(image), np.float32), {})
+        lambda image, model, method="wiener", **kw: (
+            Restoration(np.zeros(np.shape(image), np.float32), method, None, (1, 1), ({},))
             if kw.get("return_info")
             else np.zeros(np.shape(image), np.float32)
         ),

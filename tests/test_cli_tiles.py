@@ -20,7 +20,7 @@ BORDER = 20  # the frame's own border (not the seams) is where the boundary trea
 def test_tiled_equals_whole_frame_in_the_interior():
     img = blurred(256).astype(np.float32)
     m = motion()
-    opts = {"rtol": 1e-7}
+    opts = {"cg_rtol": 1e-7}
     src = tiles.ArraySource(img)
     per, _fit = tiles.fixed_options(src, m, "wiener", opts)
     halo = tiles.halo_for(m, "wiener", options=per[0])
@@ -61,13 +61,13 @@ def test_tiled_rl_matches_whole_frame_with_the_fitted_options():
     m = motion()
     per, _fit = tiles.fixed_options(tiles.ArraySource(img), m, "rl", {}, fit_size=96)
     opts = per[0]
-    assert opts["tv"] > 0 and opts["accelerate"] is False and len(opts["levels"]) == 3
+    assert opts["tv"] > 0 and opts["accelerate"] == "none" and len(opts["levels"]) == 3
     whole = restore.deconvolve(img, m, method="rl", **opts)
     tiled, _info = tiles.restore_tiled(img, m, "rl", per_channel=per, tile=64)
     rng = float(whole.max() - whole.min())
     assert np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng < 1e-4
     # the Biggs-Andrews step is a per-image scalar: accelerated tiles differ from the frame
-    accel = dict(opts, accelerate=True)
+    accel = dict(opts, accelerate="biggs-andrews")
     whole_a = restore.deconvolve(img, m, method="rl", **accel)
     tiled_a, _ = tiles.restore_tiled(img, m, "rl", per_channel=[accel], tile=64)
     assert np.abs(tiled_a - whole_a)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-4
@@ -85,7 +85,7 @@ def test_cli_tiled_streaming_equals_whole(tmp_path):
             "-o",
             str(tmp_path / "w"),
             "--option",
-            "rtol=1e-7",
+            "cg_rtol=1e-7",
             "--no-preview",
         ],
     )
@@ -98,7 +98,7 @@ def test_cli_tiled_streaming_equals_whole(tmp_path):
             "-o",
             str(tmp_path / "t"),
             "--option",
-            "rtol=1e-7",
+            "cg_rtol=1e-7",
             "--tile",
             "64",
             "--jobs",

@@ -19,7 +19,7 @@ MODULES = [
     "dynmtf",
     *sorted(
         info.name
-        for sub in ("io", "mtf", "restore", "cli")
+        for sub in ("bench", "io", "mtf", "restore", "cli")
         for info in pkgutil.walk_packages(
             importlib.import_module(f"dynmtf.{sub}").__path__, prefix=f"dynmtf.{sub}."
         )

@@ -82,7 +82,7 @@ def test_masked_wiener_is_the_dense_least_squares_solution(holes):
     tr = otf_for(SMALL, g.shape, boundary="masked")
     otf, work = tr.mean, tr.shape
     reg, beta = 1e-3, 2.0
-    x = wiener(img, otf, reg=reg, beta=beta, rtol=1e-7, iterations=5000)
+    x = wiener(img, otf, reg=reg, beta=beta, cg_rtol=1e-7, cg_iterations=5000)
     u, (top, left) = plain.mirror_extend(np.where(valid, g, 0.0), work)
     mask = plain.frame_mask(valid, work, top, left)
     ref = plain.masked_wiener_dense(
@@ -99,7 +99,7 @@ def test_masked_wiener_unknown_phase_is_the_dense_solution():
     tr = otf_for(model, g.shape, boundary="masked", unknown_phase=True)
     mean, power, work = tr.mean, tr.power, tr.shape
     reg, beta = 2e-3, 2.0
-    x = wiener(g, (mean, power), reg=reg, beta=beta, rtol=1e-7, iterations=5000)
+    x = wiener(g, (mean, power), reg=reg, beta=beta, cg_rtol=1e-7, cg_iterations=5000)
     u, (top, left) = plain.mirror_extend(g, work)
     mask = plain.frame_mask(np.ones(g.shape, bool), work, top, left)
     ref = plain.masked_wiener_dense(
@@ -160,7 +160,7 @@ def test_one_rl_and_rl_tv_step_is_the_formula(boundary, lam, model):
         otf,
         boundary=boundary,
         iterations=1,
-        accelerate=False,
+        accelerate="none",
         stop="none",
         tv=lam,
         noise_sigma=sigma,
@@ -177,7 +177,7 @@ def test_rl_channels_are_the_formula_each():
         g,
         otf_for(SMALL, g.shape, method="rl"),
         iterations=1,
-        accelerate=False,
+        accelerate="none",
         stop="none",
         tv=0.02,
         noise_sigma=0.01,
@@ -225,21 +225,15 @@ def test_plane_step_derivatives_are_the_objectives():
     hp = plain.circular(p, cplx).astype(np.float32)
     a0, b0 = 0.8, 0.3
     out = L._k_plane(
-        u,
-        hd,
-        hp,
-        g,
+        (u, hd, hp),
+        (x, d, p),
+        (g, np.float32(tiny)),
+        (norm, np.float32(eps * eps)),
         mask,
-        x,
-        d,
-        p,
+        seen,
         a0,
         b0,
         np.float32(lam),
-        np.float32(eps * eps),
-        np.float32(tiny),
-        norm,
-        seen,
     )
     weight = np.where(seen, norm, 0.0)
 

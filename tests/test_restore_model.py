@@ -78,7 +78,8 @@ def test_rl_beats_skimage_rl_best_iterations(peer_case):
 
 def test_rl_more_iterations_do_not_destroy(peer_case):
     model, sim, _, _ = peer_case
-    x, info = richardson_lucy(sim.blurred, model, return_info=True)
+    r = richardson_lucy(sim.blurred, model, return_info=True)
+    x, info = r.image, r.info
     long = richardson_lucy(sim.blurred, model, iterations=150, stop="none")
     p_stop = quality.psnr(sim.sharp, x, data_range=1.0)
     p_long = quality.psnr(sim.sharp, long, data_range=1.0)
@@ -92,7 +93,7 @@ def test_rl_more_iterations_do_not_destroy(peer_case):
         sim.blurred,
         model,
         tv=None,
-        accelerate=False,
+        accelerate="none",
         stop="none",
         iterations=60,
         callback=lambda k, z: curve.append(quality.psnr(sim.sharp, z, data_range=1)),
@@ -116,7 +117,7 @@ def _psnr_curve(sim, model, accelerate, iterations, **psnr_kw):
 
 def test_rl_acceleration_needs_fewer_iterations(peer_case):
     model, sim, _, _ = peer_case
-    plain, fast = (_psnr_curve(sim, model, acc, 40) for acc in (False, True))
+    plain, fast = (_psnr_curve(sim, model, acc, 40) for acc in ("none", "biggs-andrews"))
     target = plain[-1] - 0.05
     k_plain = int(np.argmax(plain >= target)) + 1
     k_fast = int(np.argmax(fast >= target)) + 1
@@ -138,7 +139,9 @@ def test_rl_subspace_needs_fewer_iterations_than_biggs_andrews(motion):
         else mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
     )
     sim = simulate(images.camera()[:256, :256], model, photons=40000, read_noise=2.0, seed=4)
-    ba, sub = (_psnr_curve(sim, model, acc, 16, data_range=1) for acc in (True, "subspace"))
+    ba, sub = (
+        _psnr_curve(sim, model, acc, 16, data_range=1) for acc in ("biggs-andrews", "subspace")
+    )
     k_sub = int(np.argmax(sub >= ba[-1])) + 1
     assert sub.max() >= ba[-1] and k_sub <= 11, (k_sub, ba, sub)
 
@@ -160,9 +163,9 @@ def test_rl_subspace_descends_the_likelihood():
     blurred = np.fft.irfft2(np.fft.rfft2(src) * otf, s=src.shape)
     g = rng.poisson(blurred * 2000.0) / 2000.0
     curves = {}
-    for acc in (False, "subspace"):
+    for acc in ("none", "subspace"):
         xs = []
-        _, info = richardson_lucy(
+        info = richardson_lucy(
             g,
             otf,
             boundary="periodic",
@@ -172,13 +175,13 @@ def test_rl_subspace_descends_the_likelihood():
             iterations=25,
             callback=lambda k, z, xs=xs: xs.append(z.copy()),
             return_info=True,
-        )
+        ).info
         # RL works on data + offset (the positivity shift, restore.lucy): the objective is
         # that of the shifted data
         lo, hi, _ = info["levels"][0]
         off = max(0.0, -lo) + 1e-3 * (hi - lo) + 1e-6 * max(abs(hi), abs(lo))
         curves[acc] = np.array([_poisson_objective(g + off, otf, x + off) for x in xs])
-    sub, plain = curves["subspace"], curves[False]
+    sub, plain = curves["subspace"], curves["none"]
     assert np.all(np.diff(sub) <= 1e-9 * np.abs(sub[:-1])), np.diff(sub)
     assert np.all(sub[1:] < plain[1:])
 
@@ -197,7 +200,7 @@ def test_unknown_phase_uses_expected_otf():
     assert np.mean(gains_u) > np.mean(gains_0) + 1.0, (gains_u, gains_0)
 
 
-@pytest.mark.parametrize("acc", [True, "subspace"])
+@pytest.mark.parametrize("acc", ["biggs-andrews", "subspace"])
 def test_rl_row_blur_fast_path_equals_the_2d_transforms(monkeypatch, acc):
     """Motion along the rows has one OTF row: 1-D transforms give the 2-D result."""
     model = mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)])
@@ -229,7 +232,7 @@ def test_rl_subspace_converges_to_the_biggs_andrews_restoration(photons, hole):
     assert min(g.shape) >= 40 and np.isnan(g).any() == hole
     ba, sub = (
         richardson_lucy(g, model, accelerate=acc, iterations=200, stop="none")
-        for acc in (True, "subspace")
+        for acc in ("biggs-andrews", "subspace")
     )
     span = float(np.nanmax(g) - np.nanmin(g))
     assert np.sqrt(np.mean((ba - sub) ** 2)) < 3e-3 * span  # measured 3e-4 to 5e-4

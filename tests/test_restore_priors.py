@@ -83,7 +83,8 @@ def test_nyquist_figures_use_the_fitted_prior(prior):
     frame = ndimage.uniform_filter(images.mosaic((96, 96)), 5)
     blurred = ndimage.convolve1d(frame, np.ones(9) / 9, axis=1, mode="wrap")
     model = mtf.Motion(1.0, mtf.Linear(9.0))
-    out, info = deconvolve(blurred, model, prior=prior, return_info=True)
+    r = deconvolve(blurred, model, prior=prior, return_info=True)
+    out, info = r.image, r.info
     figures = no_reference(blurred, out, model, "wiener", info)
     reg, work = info["reg"][0], info["work_shape"]
     f0 = 1 / max(work)

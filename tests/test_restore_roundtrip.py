@@ -56,7 +56,8 @@ def test_auto_wiener_round_trip(scene_data, scene, motion, noise):
     )
     ref, g = sim.sharp, sim.blurred
     otf = otf_for(model, g.shape)
-    x, info = wiener(g, otf, return_info=True)
+    r = wiener(g, otf, return_info=True)
+    x, info = r.image, r.info
     assert x.dtype == np.float32 and x.shape == g.shape
     p_auto = quality.psnr(ref, x, data_range=1.0)
     gain = quality.isnr(ref, g, x)

@@ -81,5 +81,21 @@ def _provenance_json(provenance: Mapping[str, Any] | None) -> str:
 
 def stored_provenance(provenance: Mapping[str, Any] | None) -> dict[str, Any]:
     """``provenance`` as :func:`write_frame` stores it (JSON types, the version added): what
-    :attr:`Frame.provenance` and :func:`read_header` read back from the file."""
+    :attr:`Frame.provenance` and :func:`read_header` read back from the file.
+
+    Parameters
+    ----------
+    provenance : mapping or None
+        The caller's record (dataclasses, arrays and paths are converted).
+
+    Returns
+    -------
+    dict
+
+    Examples
+    --------
+    >>> p = stored_provenance({"method": "rl", "pad": (3, 4)})
+    >>> p["tool"], p["method"], p["pad"]
+    ('dynmtf', 'rl', [3, 4])
+    """
     return json.loads(_provenance_json(provenance))

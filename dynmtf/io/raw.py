@@ -124,6 +124,14 @@ def split_cfa(mosaic: np.ndarray, pattern: np.ndarray | CFA) -> np.ndarray:
         Plane ``k = i*Q + j`` is ``mosaic[i::P, j::Q]``; a plane shorter than
         the others (odd sizes) is padded by repeating its last row/column.
         Names: :meth:`CFA.plane_names`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = np.arange(16.0).reshape(4, 4)
+    >>> planes = split_cfa(m, np.array([[0, 1], [1, 2]]))
+    >>> planes.shape, planes[0].tolist()
+    ((4, 2, 2), [[0.0, 2.0], [8.0, 10.0]])
     """
     pat = pattern.pattern if isinstance(pattern, CFA) else np.asarray(pattern)
     mosaic = np.asarray(mosaic)
@@ -143,7 +151,28 @@ def split_cfa(mosaic: np.ndarray, pattern: np.ndarray | CFA) -> np.ndarray:
 
 
 def merge_cfa(planes: np.ndarray, pattern: np.ndarray | CFA, shape: tuple[int, int]) -> np.ndarray:
-    """Inverse of :func:`split_cfa`: interleave the planes into a mosaic of ``shape``."""
+    """Inverse of :func:`split_cfa`: interleave the planes into a mosaic of ``shape``.
+
+    Parameters
+    ----------
+    planes : ndarray, (P*Q, h, w)
+        As :func:`split_cfa` returns them.
+    pattern : (P, Q) array or CFA
+    shape : (int, int)
+        The mosaic's shape.
+
+    Returns
+    -------
+    ndarray, ``shape``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> m = np.arange(15.0).reshape(3, 5)
+    >>> pat = np.array([[0, 1], [1, 2]])
+    >>> bool(np.array_equal(merge_cfa(split_cfa(m, pat), pat, m.shape), m))
+    True
+    """
     pat = pattern.pattern if isinstance(pattern, CFA) else np.asarray(pattern)
     p, q = pat.shape
     h, w = shape

@@ -39,6 +39,17 @@ def probe(path: PathLike, *, kind: Literal["auto", "oiio", "raw"] = "auto") -> F
     FrameInfo
         For RAW files, the shape of the demosaiced RGB frame ``(H, W, 3)`` of
         ``read_frame(path, raw_mode="rgb")`` and dtype uint16.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> from dynmtf.io import write_frame
+    >>> p = Path(tempfile.mkdtemp()) / "a.png"
+    >>> _ = write_frame(p, np.zeros((4, 6, 3), np.float32), dtype="uint8")
+    >>> i = probe(p)
+    >>> i.shape, i.dtype, i.format
+    ((4, 6, 3), dtype('uint8'), 'png')
     """
     path = Path(path)
     if _is_raw(path, kind):
@@ -198,6 +209,17 @@ def read_frame(
     ------
     FrameIOError
         Missing, unreadable, truncated or corrupt file, unknown format.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> from dynmtf.io import write_frame
+    >>> p = Path(tempfile.mkdtemp()) / "a.tif"
+    >>> _ = write_frame(p, np.full((3, 4), 1000.0), dtype="uint16")
+    >>> f = read_frame(p)
+    >>> f.pixels.dtype, f.dtype, float(f.pixels[0, 0])
+    (dtype('float32'), dtype('uint16'), 1000.0)
     """
     path = Path(path)
     if raw_mode not in ("rgb", "cfa"):
@@ -254,6 +276,23 @@ def read_region(
     -------
     ndarray of float32, (y1-y0, x1-x0) or (y1-y0, x1-x0, C)
         Equal to ``read_frame(path).pixels[y0:y1, x0:x1]``.
+
+    Parameters
+    ----------
+    path : str or path-like
+    y0, y1, x0, x1 : int
+        The rows ``y0:y1`` and columns ``x0:x1``, inside the image and not empty.
+    kind, raw_mode : as for :func:`read_frame`.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> from dynmtf.io import write_frame
+    >>> p = Path(tempfile.mkdtemp()) / "a.tif"
+    >>> _ = write_frame(p, np.arange(20.0).reshape(4, 5))
+    >>> read_region(p, 1, 3, 2, 4).tolist()
+    [[7.0, 8.0], [12.0, 13.0]]
     """
     path = Path(path)
     if _is_raw(path, kind):

@@ -286,6 +286,19 @@ def write_frame(
     Returns
     -------
     WriteReport
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> p = Path(tempfile.mkdtemp()) / "out.tif"
+    >>> r = write_frame(p, np.array([[-5.0, 70000.0]]), dtype="uint16")
+    >>> r.clipped, r.dtype
+    (2, dtype('uint16'))
+    >>> write_frame(p, np.zeros((2, 2)))
+    Traceback (most recent call last):
+    ...
+    dynmtf.io.errors.FrameIOError: .../out.tif: output exists; pass overwrite=True to replace it
     """
     path = Path(path)
     arr = np.asarray(pixels)

@@ -89,6 +89,23 @@ def expand_inputs(
     errors : list of dict
         One failed record per input that names nothing (no such file, empty
         folder, glob without match).
+
+    Parameters
+    ----------
+    inputs : sequence of str or path-like
+    recursive : bool
+        Folders' subfolders too.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> d = Path(tempfile.mkdtemp())
+    >>> for n in ("b.tif", "a.png", "notes.txt"):
+    ...     _ = (d / n).write_bytes(b"")
+    >>> files, problems = expand_inputs([d])
+    >>> [f.name for f in files], problems
+    (['a.png', 'b.tif'], [])
     """
     files: list[Path] = []
     errors: list[dict[str, Any]] = []
@@ -139,7 +156,15 @@ def expand_inputs(
 # --------------------------------------------------------------------------- jobs
 @dataclass
 class Job:
-    """Everything needed to restore one file (picklable, for process/cluster workers)."""
+    """Everything needed to restore one file (picklable, for process/cluster workers).
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> j = Job("in.tif", "out/in_restored.tif", None, mtf.Motion(1.0, mtf.Linear(5.0)), {})
+    >>> j.method, j.tile, j.max_pixels == 16384**2
+    ('wiener', None, True)
+    """
 
     input: str
     output: str
@@ -256,6 +281,27 @@ def remove_stale_temps(out_dir: Path, outputs: Sequence[Path]) -> list[Path]:
 
     Only names of the exact form :mod:`dynmtf.io` uses for these outputs
     (``.<stem>.<8 hex>.tmp.<ext>``, plus ``.<name>.*.tmp`` of the reports) are touched.
+
+    Parameters
+    ----------
+    out_dir : Path
+    outputs : sequence of Path
+        The outputs this run will write.
+
+    Returns
+    -------
+    list of Path
+        The files removed.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> d = Path(tempfile.mkdtemp())
+    >>> _ = (d / ".a_restored.0123abcd.tmp.tif").write_bytes(b"x")
+    >>> _ = (d / ".other.0123abcd.tmp.tif").write_bytes(b"x")
+    >>> [p.name for p in remove_stale_temps(d, [d / "a_restored.tif"])]
+    ['.a_restored.0123abcd.tmp.tif']
     """
     wanted = {(p.stem, p.suffix) for p in outputs}
     removed = []
@@ -423,7 +469,28 @@ def run_job(
     job: Job, *, scheduler: Any = "synchronous", progress: Callable[[int], None] | None = None
 ) -> dict[str, Any]:
     """Restore ``job.input`` into ``job.output``; returns the report record (never raises
-    for a bad input: the error is in the record)."""
+    for a bad input: the error is in the record).
+
+    Parameters
+    ----------
+    job : Job
+    scheduler : str or distributed.Client
+        For a tiled job.
+    progress : callable, optional
+        Called with the rows done.
+
+    Returns
+    -------
+    dict
+        The report record (``status``, ``error``, ``parameters``, figures, ``seconds``).
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> rec = run_job(Job("missing.tif", "out.tif", None, mtf.Motion(1.0, mtf.Linear(5.0)), {}))
+    >>> rec["status"], "missing.tif" in rec["error"]
+    ('failed', True)
+    """
     t0 = time.perf_counter()
     rec: dict[str, Any] = {
         "input": job.input,
@@ -618,6 +685,24 @@ def open_scheduler(spec: str, jobs: int):
     ``jobs`` workers; ``local``: start a ``distributed.LocalCluster`` of
     ``jobs`` single-threaded worker processes; ``tcp://host:port``: connect to
     an existing cluster.
+
+    Parameters
+    ----------
+    spec : str
+        As for :func:`check_scheduler`.
+    jobs : int
+        Workers.
+
+    Returns
+    -------
+    scheduler, close : (str or distributed.Client, callable)
+
+    Examples
+    --------
+    >>> sched, close = open_scheduler("threads", 1)
+    >>> sched
+    'synchronous'
+    >>> close()
     """
     check_scheduler(spec)
     if spec in LOCAL_SCHEDULERS:
@@ -655,7 +740,27 @@ CLUSTER_PROTOCOLS = ("tcp://", "tls://", "ucx://", "inproc://")
 
 
 def check_scheduler(spec: str) -> str:
-    """``spec`` if it names a scheduler :func:`open_scheduler` can open, else ValueError."""
+    """``spec`` if it names a scheduler :func:`open_scheduler` can open, else ValueError.
+
+    Parameters
+    ----------
+    spec : str
+        ``threads``, ``processes``, ``synchronous``, ``local`` or a ``tcp://`` / ``tls://``
+        address.
+
+    Returns
+    -------
+    str
+
+    Examples
+    --------
+    >>> check_scheduler("threads")
+    'threads'
+    >>> check_scheduler("thread")
+    Traceback (most recent call last):
+    ...
+    ValueError: --scheduler must be threads, processes, synchronous, local or a ...
+    """
     if spec in (*LOCAL_SCHEDULERS, "local") or spec.startswith(CLUSTER_PROTOCOLS):
         return spec
     raise ValueError(
@@ -708,7 +813,29 @@ def run_batch(
     on_record: Callable[[dict[str, Any]], None] | None = None,
     on_tiles: Callable[[int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Run the jobs; records come back in the jobs' order (``on_record`` as each finishes)."""
+    """Run the jobs; records come back in the jobs' order (``on_record`` as each finishes).
+
+    Parameters
+    ----------
+    jobs : sequence of Job
+    scheduler : str or distributed.Client
+    num_workers : int
+    on_record : callable, optional
+        Called with each record as its job finishes.
+
+    Returns
+    -------
+    list of dict
+        One record per job, in order.
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> m = mtf.Motion(1.0, mtf.Linear(5.0))
+    >>> recs = run_batch([Job(f"no{i}.tif", f"o{i}.tif", None, m, {}) for i in range(2)])
+    >>> [r["status"] for r in recs]
+    ['failed', 'failed']
+    """
     import dask
     from dask.callbacks import Callback
 
@@ -813,6 +940,28 @@ def write_reports(
     the last ``ok`` record of the same output from earlier reports (``previous``), and the
     records of earlier runs for files this run did not touch are kept under ``earlier``:
     rerunning loses nothing.
+
+    Parameters
+    ----------
+    out_dir : Path
+    records : sequence of dict
+    meta : dict
+        The run's metadata.
+
+    Returns
+    -------
+    (Path, Path)
+        ``report.json`` and ``report.csv``.
+
+    Examples
+    --------
+    >>> import json, tempfile
+    >>> from pathlib import Path
+    >>> d = Path(tempfile.mkdtemp())
+    >>> rec = {"input": "a.tif", "output": str(d / "a_r.tif"), "status": "failed", "error": "x"}
+    >>> j, c = write_reports(d, [rec], {"tool": "dynmtf"})
+    >>> json.loads(j.read_text())["files"][0]["status"], c.name
+    ('failed', 'report.csv')
     """
     jpath, cpath = out_dir / "report.json", out_dir / "report.csv"
     previous: dict[str, Any] = {}

@@ -43,6 +43,26 @@ def linear_mtf(f, v: float, te: float, *, as_printed: bool = False) -> np.ndarra
     """MTF of uniform drift (eq. 26): ``|sinc(f v te)|`` (``np.sinc`` is normalised).
 
     ``as_printed=True`` gives the paper's ``|sin(2 pi f v te)/(2 pi f v te)|``.
+
+    Parameters
+    ----------
+    f : array_like
+        Frequency along the drift, cycles/pixel.
+    v : float
+        Drift speed, pixels/second.
+    te : float
+        Exposure, seconds.
+    as_printed : bool
+        The paper's printed form (its erratum kept) instead of the correct one.
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> round(float(linear_mtf(0.05, 10.0, 1.0)), 6)  # sinc(0.5) = 2 / pi
+    0.63662
     """
     f = np.asarray(f, dtype=float)
     k = 2.0 if as_printed else 1.0
@@ -54,6 +74,23 @@ def j0_mtf(f, amplitude: float) -> np.ndarray:
 
     Exact only for an integer number of periods in the exposure (or in the
     limit te/T -> inf); the long-exposure classic.
+
+    Parameters
+    ----------
+    f : array_like
+        Frequency along the vibration, cycles/pixel.
+    amplitude : float
+        The vibration's amplitude D, pixels.
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> from scipy.special import j0
+    >>> bool(abs(float(j0_mtf(0.1, 3.0)) - abs(j0(2 * 3.141592653589793 * 0.3))) < 1e-15)
+    True
     """
     return np.abs(special.j0(2.0 * math.pi * np.asarray(f, dtype=float) * amplitude))
 
@@ -78,6 +115,24 @@ def former_method_otf(motion: Motion, fx, fy=None) -> np.ndarray:
     its value at the start of the exposure,
     ``r'(0) = v u_lin - sum_k 2 pi nu_k D_k sin(phi_k) u_k``, and the OTF is
     that of the drift ``r'(0) t`` (a sinc with its linear phase).
+
+    Parameters
+    ----------
+    motion : Motion
+    fx, fy : array_like
+        Frequencies, cycles/pixel (``fy=None``: 0).
+
+    Returns
+    -------
+    ndarray of complex
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> import numpy as np
+    >>> h = former_method_otf(Motion(1.0, Linear(10.0)), 0.05)
+    >>> bool(np.isclose(abs(h), abs(np.sinc(0.5))))  # a pure drift: the exact sinc
+    True
     """
     fx, fy = _broadcast(fx, fy)
     vx, vy = _start_velocity(motion)
@@ -89,6 +144,25 @@ def product_otf(motion: Motion, fx, fy=None, *, tol: float = 1e-12) -> np.ndarra
 
     The usual error-budget shortcut; wrong for mixed motion because the
     exposure average of a product is not the product of the averages.
+
+    Parameters
+    ----------
+    motion : Motion
+    fx, fy : array_like
+    tol : float
+        Accuracy of each factor.
+
+    Returns
+    -------
+    ndarray of complex
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf.mtf import Linear, Motion, Vibration
+    >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])
+    >>> bool(abs(product_otf(m, 0.05) - m.otf(0.05)) > 1e-3)  # the product is not the OTF
+    True
     """
     fx, fy = _broadcast(fx, fy)
     out = np.ones(fx.shape, dtype=complex)
@@ -132,6 +206,29 @@ def paper_eq14(
     every ``sin(y te)/y``, ``(1 - cos(y te))/y`` evaluated in a form finite at
     resonance. ``as_printed=True``: exactly as printed (no 1/te; NaN at
     resonance) to document the errata.
+
+    Parameters
+    ----------
+    f : array_like
+        Frequency along the (common) direction, cycles/pixel.
+    v, amplitude, frequency, te : float
+        Drift speed (px/s), vibration amplitude (px) and frequency (Hz), exposure (s).
+    order : int
+        Highest Bessel order kept.
+    as_printed : bool
+        The equation as printed (with the paper's erratum) instead of the corrected one.
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf.mtf import Linear, Motion, Vibration
+    >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])
+    >>> bool(np.isclose(paper_eq14(0.05, 12.0, 8.0, 1.0, 1.0), m.mtf(0.05), atol=1e-9))
+    True
     """
     f = np.asarray(f, dtype=float)
     w = 2.0 * math.pi * frequency

@@ -33,7 +33,23 @@ def _check_shape(shape) -> tuple[int, int]:
 
 
 def fft_frequencies(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """``(fy, fx)`` of the rfft2 grid: ``fftfreq(H)[:, None]``, ``rfftfreq(W)[None, :]``."""
+    """``(fy, fx)`` of the rfft2 grid: ``fftfreq(H)[:, None]``, ``rfftfreq(W)[None, :]``.
+
+    Parameters
+    ----------
+    shape : (int, int)
+
+    Returns
+    -------
+    fy, fx : ndarray
+        Column and row vectors that broadcast to ``(H, W // 2 + 1)``.
+
+    Examples
+    --------
+    >>> fy, fx = fft_frequencies((4, 6))
+    >>> fy.ravel().tolist(), fx.ravel().tolist()
+    ([0.0, 0.25, -0.5, -0.25], [0.0, 0.16666666666666666, 0.3333333333333333, 0.5])
+    """
     h, w = _check_shape(shape)
     return sfft.fftfreq(h)[:, None], sfft.rfftfreq(w)[None, :]
 
@@ -60,6 +76,28 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     within tol of the direct evaluation (checked in ``tests/test_grid.py``).
     Small frames are evaluated directly.
     Gaussian jitter is applied afterwards in closed form.
+
+    Parameters
+    ----------
+    model : BlurModel
+    shape : (int, int)
+        The frame's ``(H, W)``.
+    tol : float
+        Absolute accuracy of every grid value.
+
+    Returns
+    -------
+    ndarray of complex128, ``(H, W // 2 + 1)``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> m = Motion(1.0, Linear(7.0, 0.4))
+    >>> g = otf_grid(m, (64, 64))
+    >>> fy, fx = fft_frequencies((64, 64))
+    >>> bool(np.abs(g - m.otf(*np.broadcast_arrays(fx, fy))).max() < 1e-9)
+    True
     """
     series_mod._check_tol(tol)
     h, w = _check_shape(shape)
@@ -164,7 +202,24 @@ def _interpolated(model, fy: np.ndarray, fx: np.ndarray, tol: float) -> np.ndarr
 
 def psf_shape(model, margin: int = 2) -> tuple[int, int]:
     """Odd kernel shape whose centre is displacement 0 and which covers the PSF's
-    :meth:`~dynmtf.mtf.protocol.BlurModel.support` (plus ``margin`` pixels)."""
+    :meth:`~dynmtf.mtf.protocol.BlurModel.support` (plus ``margin`` pixels).
+
+    Parameters
+    ----------
+    model : BlurModel
+    margin : int
+        Pixels added on each side.
+
+    Returns
+    -------
+    (int, int)
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> psf_shape(Motion(1.0, Linear(6.0)))  # 6 px along +x: half-width 6 + 2
+    (5, 17)
+    """
     x0, x1, y0, y1 = check_model(model).support()
     hx = math.ceil(max(abs(x0), abs(x1))) + margin
     hy = math.ceil(max(abs(y0), abs(y1))) + margin

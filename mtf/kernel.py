@@ -85,6 +85,13 @@ class Kernel(NamedTuple):
     ``weights`` is float64 ``(ky, kx)``, non-negative, summing to 1; ``origin`` the
     ``(row, column)`` index of displacement 0; ``error_bound`` a bound (pixels) on how far
     the piecewise-linear path used lies from the model's path (0: exact).
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> k = pixel_kernel(Motion(1.0, Linear(4.0)))
+    >>> round(float(k.weights.sum()), 12), bool(k.weights.min() >= 0)
+    (1.0, True)
     """
 
     weights: np.ndarray
@@ -505,6 +512,25 @@ def band_limited_kernel(model, shape: tuple[int, int], *, tol: float = 1e-9) -> 
     Exactly the circular convolution kernel whose DFT is ``model.otf_grid(shape)``: an FFT
     filter on a frame of ``shape`` applies this kernel. It is not compact (see the module
     doc) and may have large negative lobes. ``[H//2, W//2]`` is displacement 0.
+
+    Parameters
+    ----------
+    model : BlurModel
+    shape : (int, int)
+        The periodic grid.
+    tol : float
+        Accuracy of the OTF samples.
+
+    Returns
+    -------
+    ndarray of float64, ``shape``, summing to 1 (the centre at ``shape // 2``)
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> k = band_limited_kernel(Motion(1.0, Linear(5.0, 0.6)), (32, 32))
+    >>> k.shape, round(float(k.sum()), 9), bool(k.min() < 0)  # band-limited: it rings
+    ((32, 32), 1.0, True)
     """
     from scipy import fft as sfft
 

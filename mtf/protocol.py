@@ -83,6 +83,17 @@ class BlurModel(Protocol):
 def check_model(model: Any, name: str = "model") -> BlurModel:
     """``model`` if it implements :class:`BlurModel`, else a ValueError that says what it is.
 
+    Parameters
+    ----------
+    model : object
+    name : str
+        What to call it in the message.
+
+    Returns
+    -------
+    BlurModel
+        ``model`` itself.
+
     Examples
     --------
     >>> check_model(3.0)

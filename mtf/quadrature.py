@@ -45,6 +45,22 @@ def quadrature_plan(
 
     d : (m,) drift cycles; z : (K, m) vibration arguments; c : (K,) cycles per exposure.
     Returns (P, n, bound) arrays of shape (m,).
+
+    Parameters
+    ----------
+    d : (m,) drift phase in cycles; z : (K, m); c : (K,) ``nu_k te``.
+    tol : float
+
+    Returns
+    -------
+    panels, nodes, bound : (m,) arrays
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> p, n, b = quadrature_plan(np.array([0.6]), np.array([[2.5]]), np.array([1.0]), 1e-12)
+    >>> bool(b[0] <= 1e-12)
+    True
     """
     d = np.abs(np.asarray(d, float))
     z = np.abs(np.atleast_2d(np.asarray(z, float)))
@@ -111,6 +127,15 @@ def gauss_legendre_otf(
     Returns
     -------
     values (m,) complex128 and the error bounds (m,).
+
+    Examples
+    --------
+    A pure drift is ``exp(-i pi d) sinc(d)``:
+
+    >>> import numpy as np
+    >>> h, b = gauss_legendre_otf(np.array([0.3]), np.zeros((1, 1)), np.ones(1), np.zeros(1))
+    >>> bool(abs(h[0] - np.exp(-1j * np.pi * 0.3) * np.sinc(0.3)) < 1e-13)
+    True
     """
     d = np.asarray(d, float).ravel()
     z = np.atleast_2d(np.asarray(z, float))

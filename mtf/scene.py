@@ -111,7 +111,17 @@ _REMOVABLE = ("drift", "jitter", "optics", "detector", "trajectory")
 
 
 class SceneError(ValueError):
-    """An invalid scene: the message names the file, the key and the value."""
+    """An invalid scene: the message names the file, the key and the value.
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import scene
+    >>> try:
+    ...     scene.scene_from_table({"exposure_s": -1.0})
+    ... except scene.SceneError as e:
+    ...     print(e.key, e.value)
+    exposure_s -1.0
+    """
 
     def __init__(self, source: str, key: str | None, value: Any, reason: str) -> None:
         self.source = source
@@ -152,6 +162,12 @@ class Scene:
     raw : dict
         The effective table (base merged with the frame's overrides), as in
         the file, for provenance.
+
+    Examples
+    --------
+    >>> s = scene_from_options(exposure=0.5, velocity=10.0)
+    >>> s.model.extent(), s.random_phase
+    ((0.0, 5.0, 0.0, 0.0), False)
     """
 
     model: Any
@@ -460,6 +476,13 @@ class SceneFile:
     """A loaded scene file: a base scene plus per-frame overrides.
 
     Use :meth:`for_frame` to get the :class:`Scene` of one frame.
+
+    Examples
+    --------
+    >>> sf = SceneFile({"exposure_s": 1.0, "drift": {"velocity_px_s": 4.0},
+    ...                 "frames": {"long*.tif": {"exposure_s": 2.0}}})
+    >>> sf.for_frame("a.tif").model.exposure, sf.for_frame("long_1.tif").model.exposure
+    (1.0, 2.0)
     """
 
     def __init__(self, table: dict[str, Any], path: Path | None = None) -> None:
@@ -556,12 +579,6 @@ class SceneFile:
 def load_scene(path: PathLike) -> SceneFile:
     """Read and validate a TOML scene file.
 
-    Raises
-    ------
-    SceneError
-        Unreadable file, TOML syntax error, unknown key, missing field, bad
-        value; the message names the file, the key and the value.
-
     Parameters
     ----------
     path : str or path-like
@@ -572,6 +589,12 @@ def load_scene(path: PathLike) -> SceneFile:
     SceneFile
         ``.for_frame(name)`` gives the :class:`Scene` (model, random-phase flag) of a frame,
         with the file's per-frame overrides applied.
+
+    Raises
+    ------
+    SceneError
+        Unreadable file, TOML syntax error, unknown key, missing field, bad
+        value; the message names the file, the key and the value.
 
     Examples
     --------
@@ -601,7 +624,26 @@ def load_scene(path: PathLike) -> SceneFile:
 def scene_from_table(
     table: Mapping[str, Any], *, source: str = "<scene>", base_dir: PathLike | None = None
 ) -> Scene:
-    """Build the base scene of a table in the file schema (no ``frames``)."""
+    """Build the base scene of a table in the file schema (no ``frames``).
+
+    Parameters
+    ----------
+    table : mapping
+        The scene-file schema (see the module doc), without ``frames``.
+    source : str
+        What to call it in error messages.
+    base_dir : path-like, optional
+        The folder a relative ``trajectory`` path is read from.
+
+    Returns
+    -------
+    Scene
+
+    Examples
+    --------
+    >>> scene_from_table({"exposure_s": 1.0, "jitter": {"sigma_px": 0.4}}).model.jitter.sigma
+    0.4
+    """
     table = dict(table)
     if "frames" in table:
         raise SceneError(source, "frames", table["frames"], "use SceneFile for frames")
@@ -705,6 +747,11 @@ def options_table(
         ``--optics-sigma`` pixels: Gaussian optics.
     fill_factor : float
         ``--fill-factor`` detector fill factor in (0, 1].
+
+    Examples
+    --------
+    >>> options_table(exposure=2.0, velocity=6.0, drift_angle=30.0)
+    {'exposure_s': 2.0, 'drift': {'velocity_px_s': 6.0, 'angle_deg': 30.0}}
     """
     table: dict[str, Any] = {}
     if exposure is not None:
@@ -754,6 +801,15 @@ def options_table(
 
 def scene_from_options(**options: Any) -> Scene:
     """Build a scene from command-line option values (see :func:`options_table`).
+
+    Parameters
+    ----------
+    **options
+        The keyword arguments of :func:`options_table`.
+
+    Returns
+    -------
+    Scene
 
     Examples
     --------

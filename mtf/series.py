@@ -171,6 +171,28 @@ def bessel_bound(n: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
     """Kapteyn's rigorous bound on ``|J_n(z)|`` (1 where ``|n| <= |z|``).
 
     Valid for integer n and real z; within a factor ``~sqrt(2 pi n)`` of the truth.
+
+    Parameters
+    ----------
+    n : int or array of int
+        The order.
+    z : float or array
+        The argument.
+
+    Returns
+    -------
+    ndarray
+        ``B >= |J_n(z)|``.
+
+    Examples
+    --------
+    >>> from scipy.special import jv
+    >>> bool(bessel_bound(30, 10.0) >= abs(jv(30, 10.0)))
+    True
+
+    References
+    ----------
+    .. [1] Watson, G. N. A Treatise on the Theory of Bessel Functions, 2nd ed. (1944), 8.7.
     """
     n = np.abs(np.asarray(n, dtype=float))
     z = np.abs(np.asarray(z, dtype=float))
@@ -182,7 +204,26 @@ def bessel_bound(n: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
 
 
 def tail_bound(N: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
-    """Rigorous bound on ``sum_{|n| > N} |J_n(z)|`` (inf where ``N + 1 <= |z|``)."""
+    """Rigorous bound on ``sum_{|n| > N} |J_n(z)|`` (inf where ``N + 1 <= |z|``).
+
+    Parameters
+    ----------
+    N : int or array of int
+        The last order kept.
+    z : float or array
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.special import jv
+    >>> n = np.arange(21, 200)
+    >>> bool(tail_bound(20, 8.0) >= 2 * np.abs(jv(n, 8.0)).sum())  # both signs of n
+    True
+    """
     N = np.asarray(N, dtype=float)
     z = np.abs(np.asarray(z, dtype=float))
     N, z = np.broadcast_arrays(N, z)
@@ -193,7 +234,23 @@ def tail_bound(N: np.ndarray | int, z: np.ndarray | float) -> np.ndarray:
 
 
 def truncation_order(z: np.ndarray | float, tol: float = 1e-12) -> np.ndarray:
-    """Smallest order N with ``tail_bound(N, z) <= tol`` (per element of z)."""
+    """Smallest order N with ``tail_bound(N, z) <= tol`` (per element of z).
+
+    Parameters
+    ----------
+    z : float or array
+    tol : float
+        The tail's tolerance, in ``[1e-16, 1)``.
+
+    Returns
+    -------
+    ndarray of int
+
+    Examples
+    --------
+    >>> int(truncation_order(50.0, 1e-12)) > 50  # the series needs orders past |z|
+    True
+    """
     _check_tol(tol)
     z = np.abs(np.asarray(z, dtype=float))
     out = np.empty(z.shape, dtype=np.int64)
@@ -276,7 +333,25 @@ def _miller(x, M, out):
 
 
 def miller_bessel(x: float, nmax: int) -> np.ndarray:
-    """``J_0(x) .. J_nmax(x)`` for real x by Miller's algorithm (abs. error ~1e-16)."""
+    """``J_0(x) .. J_nmax(x)`` for real x by Miller's algorithm (abs. error ~1e-16).
+
+    Parameters
+    ----------
+    x : float
+    nmax : int
+        The highest order returned.
+
+    Returns
+    -------
+    ndarray of float64, ``(nmax + 1,)``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.special import jv
+    >>> bool(np.abs(miller_bessel(7.5, 20) - jv(np.arange(21), 7.5)).max() < 1e-15)
+    True
+    """
     ax = abs(float(x))
     M = max(_order(ax, _MILLER_TOL), nmax) + 2
     out = np.empty(M + 1)
@@ -533,6 +608,27 @@ def otf_series(
     Returns
     -------
     values : (n,) complex128; orders : (K, n) int; bounds : (n,) error bounds.
+
+    Examples
+    --------
+    The paper's scene at one frequency, against its one-vibration closed form
+    ``sum_n (-i)^n J_n(z) E(2 pi (n nu te - d))``:
+
+    >>> import numpy as np
+    >>> from scipy.special import jv
+    >>> f = np.array([0.05])
+    >>> z = 2 * np.pi * f[None, :] * 8.0
+    >>> h, orders, bound = otf_series(f, 12.0, 1.0, z, np.array([1.0]), np.array([0.0]))
+    >>> n = np.arange(-60, 61)
+    >>> b = 2 * np.pi * (n - 0.05 * 12.0)
+    >>> ref = np.sum((-1j) ** n * jv(n, z[0, 0]) * (np.exp(1j * b) - 1) / (1j * b))
+    >>> bool(abs(h[0] - ref) < 1e-12), bool(bound[0] <= 1e-12)
+    (True, True)
+
+    References
+    ----------
+    .. [1] Xu, Y. et al. "Analysis of Dynamic Modulation Transfer Function for Complex
+       Image Motion." Sensors 19 (2019): 5142. doi:10.3390/s19235142.
     """
     _check_tol(tol)
     fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, phi)
@@ -558,7 +654,25 @@ def second_moment_series(
     nu: np.ndarray,
     tol: float = 1e-12,
 ) -> np.ndarray:
-    """``E|H|^2`` over uniform random phases (see :meth:`dynmtf.mtf.Motion.otf_second_moment`)."""
+    """``E|H|^2`` over uniform random phases (see :meth:`dynmtf.mtf.Motion.otf_second_moment`).
+
+    Parameters
+    ----------
+    fpar, v, te, z, nu : as for :func:`otf_series`.
+    tol : float
+
+    Returns
+    -------
+    ndarray of float64, ``(n,)``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = np.array([0.0, 0.05])
+    >>> m2 = second_moment_series(f, 12.0, 1.0, 2 * np.pi * f[None, :] * 8.0, np.array([1.0]))
+    >>> float(m2[0]), bool(0 <= m2[1] <= 1)
+    (1.0, True)
+    """
     _check_tol(tol)
     fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, np.zeros(len(nu)))
     K, n_f = z.shape

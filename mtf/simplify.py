@@ -62,6 +62,14 @@ def simplify(motion: Motion, tol: float = 1e-3, fmax: float = 0.5) -> Simplified
     Simplified(motion, error, bound, changes): ``error`` is the measured
     max ``|H_simple - H_full|`` on a dense grid, ``bound`` the a-priori bound
     (``error <= bound <= tol``), ``changes`` a description of each step.
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion, Vibration
+    >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0), Vibration(0.001, 200.0)])
+    >>> s = simplify(m, tol=1e-2)
+    >>> len(s.motion.vibrations), s.changes[:1]
+    (1, ...)
     """
     if not (isinstance(tol, (int, float)) and 0 < tol < 2 and math.isfinite(tol)):
         raise ValueError(f"tol must be a number in (0, 2), got {tol!r}")

@@ -74,6 +74,20 @@ def simulate_otf(
     -------
     complex ndarray like f: the accumulated PSF's transform divided by the
     static PSF's.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> f = np.array([0.02, 0.05])
+    >>> h = simulate_otf(Motion(1.0, Linear(10.0)), f)
+    >>> bool(np.abs(np.abs(h) - np.abs(np.sinc(f * 10.0))).max() < 1e-3)
+    True
+
+    References
+    ----------
+    .. [1] Xu, Y. et al. "Analysis of Dynamic Modulation Transfer Function for Complex
+       Image Motion." Sensors 19 (2019): 5142. doi:10.3390/s19235142.
     """
     f = np.asarray(f, dtype=float)
     te = motion.exposure
@@ -110,7 +124,25 @@ def simulate_otf(
 
 
 def simulate_mtf(motion, f: np.ndarray, **kw) -> np.ndarray:
-    """``|simulate_otf|`` (see :func:`simulate_otf`)."""
+    """``|simulate_otf|`` (see :func:`simulate_otf`).
+
+    Parameters
+    ----------
+    motion : Motion or Trajectory
+    f : array_like
+    **kw
+        As for :func:`simulate_otf`.
+
+    Returns
+    -------
+    ndarray
+
+    Examples
+    --------
+    >>> from dynmtf.mtf import Linear, Motion
+    >>> round(float(simulate_mtf(Motion(1.0, Linear(10.0)), [0.0])[0]), 6)
+    1.0
+    """
     return np.abs(simulate_otf(motion, f, **kw))
 
 
@@ -118,6 +150,26 @@ def average_relative_error(mtf_simulated, mtf_theory) -> float:
     """The paper's eq. 27, in percent: ``mean |(MTF_n - MTF'_n)/MTF'_n| * 100``.
 
     ``mtf_simulated`` plays MTF_n, ``mtf_theory`` MTF'_n (the method under test).
+
+    Parameters
+    ----------
+    mtf_simulated, mtf_theory : array_like
+        The same frequencies; ``mtf_theory`` nonzero.
+
+    Returns
+    -------
+    float
+        Percent.
+
+    Examples
+    --------
+    >>> round(average_relative_error([1.0, 0.5], [1.0, 0.4]), 9)
+    12.5
+
+    References
+    ----------
+    .. [1] Xu, Y. et al. "Analysis of Dynamic Modulation Transfer Function for Complex
+       Image Motion." Sensors 19 (2019): 5142. doi:10.3390/s19235142.
     """
     a = np.asarray(mtf_simulated, dtype=float)
     b = np.asarray(mtf_theory, dtype=float)

@@ -48,6 +48,13 @@ def fill_missing(data: np.ndarray, valid: np.ndarray) -> np.ndarray:
     (H, W) float32 array equal to ``data`` on valid pixels; holes get a local
     weighted mean of the valid neighbours, with a growing radius until every
     hole is reached.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> d = np.ones((8, 8)); v = np.ones((8, 8), bool); v[3, 3] = False; d[3, 3] = 0
+    >>> float(fill_missing(d, v)[3, 3])
+    1.0
     """
     if valid.all():
         return data.astype(np.float32, copy=False)
@@ -104,6 +111,14 @@ def extend(
     mask : (Hp, Wp) bool or None
         True on the valid pixels of the frame, False on holes and extension.
     offset : (top, left) of the frame in the working domain.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> u, mask, (top, left) = extend(np.ones((4, 5), np.float32), np.ones((4, 5), bool),
+    ...                               (8, 10), "reflect")
+    >>> u.shape, bool(mask[top : top + 4, left : left + 5].all()), int(mask.sum())
+    ((8, 10), True, 20)
     """
     h, w = data.shape
     top, left = placement((h, w), work)
@@ -182,6 +197,17 @@ def smooth_component_spectrum(u: np.ndarray) -> np.ndarray:
     Returns
     -------
     (M, N//2 + 1) complex64, ``S[0, 0] = 0`` (s has zero mean).
+
+    Examples
+    --------
+    A frame without jumps across its opposite edges has no smooth component; a ramp has:
+
+    >>> import numpy as np
+    >>> bool(np.abs(smooth_component_spectrum(np.full((16, 16), 3.0))).max() < 1e-9)
+    True
+    >>> ramp = np.add.outer(np.zeros(16), np.arange(16.0))
+    >>> bool(np.abs(smooth_component_spectrum(ramp)).max() > 1.0)
+    True
     """
     f = smooth_factors(u)
     s = smooth_at(f, np.arange(u.shape[0])[:, None], np.arange(u.shape[1] // 2 + 1)[None, :])

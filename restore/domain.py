@@ -33,7 +33,22 @@ _MARGIN = 4  # pixels added on each side to the PSF's half span (see pad_for)
 
 def psf_span(model: BlurModel) -> tuple[float, float]:
     """Rows and columns ``(sy, sx)`` in pixels spanned by the PSF together with displacement 0:
-    the model's :meth:`~dynmtf.mtf.protocol.BlurModel.support` joined with 0."""
+    the model's :meth:`~dynmtf.mtf.protocol.BlurModel.support` joined with 0.
+
+    Parameters
+    ----------
+    model : BlurModel
+
+    Returns
+    -------
+    (float, float)
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> psf_span(mtf.Motion(1.0, mtf.Linear(-6.0)))
+    (0.0, 6.0)
+    """
     x0, x1, y0, y1 = check_model(model).support()
     return max(y1, 0.0) - min(y0, 0.0), max(x1, 0.0) - min(x0, 0.0)
 
@@ -45,6 +60,21 @@ def working_shape(shape: tuple[int, int], pad: tuple[int, int]) -> tuple[int, in
     the columns the real one (5-smooth). An even width makes an rfft2 half grid
     ``(Hp, Wp//2+1)`` unambiguous (``Wp = 2 n - 2``), so a precomputed OTF
     (:func:`dynmtf.restore.otf_for`) maps back to its domain.
+
+    Parameters
+    ----------
+    shape : (int, int)
+    pad : (int, int)
+        Pixels on each side.
+
+    Returns
+    -------
+    (int, int)
+
+    Examples
+    --------
+    >>> working_shape((100, 100), (7, 7))
+    (120, 120)
     """
     wp = fast_len(shape[1] + 2 * pad[1])
     while wp % 2:
@@ -53,6 +83,25 @@ def working_shape(shape: tuple[int, int], pad: tuple[int, int]) -> tuple[int, in
 
 
 def pad_for(model, boundary: str, pad) -> tuple[int, int]:
+    """The extension ``(py, px)`` on each side of the frame: ``pad`` when given (checked),
+    none for the periodic boundary, else half the PSF's span plus a margin of 4.
+
+    Parameters
+    ----------
+    model : BlurModel
+    boundary : {"masked", "reflect", "periodic"}
+    pad : int or (int, int) or None
+
+    Returns
+    -------
+    (int, int)
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> pad_for(mtf.Motion(1.0, mtf.Linear(10.0)), "masked", None)
+    (4, 9)
+    """
     if pad is not None:
         if np.isscalar(pad):
             pad = (pad, pad)
@@ -76,7 +125,25 @@ def pad_for(model, boundary: str, pad) -> tuple[int, int]:
 
 def work_shape_for(model, frame_shape, *, boundary: str, pad=None) -> tuple[int, int]:
     """The working shape for a frame: the frame plus the pad, at fast FFT lengths. The blur
-    is checked against the frame and the domain against the memory first."""
+    is checked against the frame and the domain against the memory first.
+
+    Parameters
+    ----------
+    model : BlurModel
+    frame_shape : (int, int)
+    boundary : {"masked", "reflect", "periodic"}
+    pad : int or (int, int), optional
+
+    Returns
+    -------
+    (int, int)
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> work_shape_for(mtf.Motion(1.0, mtf.Linear(10.0)), (64, 64), boundary="periodic")
+    (64, 64)
+    """
     check_blur_fits(model, frame_shape)
     py, px = pad_for(model, boundary, pad)
     if boundary == "periodic" and pad is None:
@@ -108,7 +175,27 @@ def available_memory() -> int:
 
 
 def check_memory(work: tuple[int, int], frame_shape: tuple[int, int], *, pad=None) -> None:
-    """Raise before allocating when the working domain cannot fit in the available memory."""
+    """Raise before allocating when the working domain cannot fit in the available memory.
+
+    Parameters
+    ----------
+    work : (int, int)
+        The working domain.
+    frame_shape : (int, int)
+    pad : optional
+        Named in the message.
+
+    Returns
+    -------
+    None
+
+    Examples
+    --------
+    >>> check_memory((1 << 20, 1 << 20), (10, 10))
+    Traceback (most recent call last):
+    ...
+    ValueError: the working domain of 1048576 x 1048576 pixels ... GiB available: ...
+    """
     need = BYTES_PER_WORK_PIXEL * work[0] * work[1]
     avail = available_memory()
     if need > avail:

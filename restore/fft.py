@@ -22,7 +22,23 @@ WORKERS = -1  # scipy.fft workers: all cores
 
 def rfft2(x: np.ndarray) -> np.ndarray:
     """``scipy.fft.rfft2(x)`` on all cores, as a real transform of the rows then an in-place
-    complex transform of the columns (measured faster than the 2-D call at 4096^2)."""
+    complex transform of the columns (measured faster than the 2-D call at 4096^2).
+
+    Parameters
+    ----------
+    x : ndarray, (H, W), real
+
+    Returns
+    -------
+    ndarray, complex, (H, W // 2 + 1)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).random((8, 6)).astype(np.float32)
+    >>> bool(np.allclose(rfft2(x), np.fft.rfft2(x), atol=1e-5))
+    True
+    """
     if x.ndim != 2 or min(x.shape) < 2:
         return sfft.rfft2(x, workers=WORKERS)
     return sfft.fft(
@@ -33,7 +49,26 @@ def rfft2(x: np.ndarray) -> np.ndarray:
 def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     """``scipy.fft.irfft2(spec, s)`` that consumes ``spec`` (overwritten): the column transform
     in place, then the real inverse transform of the rows (no temporary copy of the spectrum,
-    measured ~2x faster than the 2-D call at 4096^2)."""
+    measured ~2x faster than the 2-D call at 4096^2).
+
+    Parameters
+    ----------
+    spec : ndarray, complex, (H, W // 2 + 1)
+        Overwritten.
+    s : (int, int)
+        The real shape ``(H, W)``.
+
+    Returns
+    -------
+    ndarray, real, ``s``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).random((8, 6))
+    >>> bool(np.allclose(irfft2(np.fft.rfft2(x), (8, 6)), x))
+    True
+    """
     if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
         return sfft.irfft2(spec, s=s, workers=WORKERS, overwrite_x=True)
     t = sfft.ifft(spec, axis=0, workers=WORKERS, overwrite_x=True)
@@ -41,6 +76,21 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
 
 
 def fast_len(n: int) -> int:
+    """The smallest length ``>= n`` that scipy's real FFT does fast (5-smooth).
+
+    Parameters
+    ----------
+    n : int
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> fast_len(97)
+    100
+    """
     return int(sfft.next_fast_len(int(n), real=True))
 
 
@@ -64,6 +114,21 @@ def row_otf(h: np.ndarray) -> np.ndarray | None:
     (``mtf`` builds it so). A convolution with it is then a 1-D convolution of each
     row, half the transforms of the 2-D one. Returns that row (complex64 ``(Wp//2+1,)``)
     or ``None`` when the rows differ (compared exactly, bits, one parallel pass).
+
+    Parameters
+    ----------
+    h : ndarray of complex64, (Hp, Wp // 2 + 1)
+
+    Returns
+    -------
+    ndarray of complex64 or None
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> h = np.tile(np.arange(5, dtype=np.complex64), (4, 1))
+    >>> row_otf(h).tolist() == h[0].tolist(), row_otf(h + np.eye(4, 5, dtype=np.complex64))
+    (True, None)
     """
     if h.ndim != 2 or h.shape[0] < 2 or h.dtype != np.complex64 or not h.flags.c_contiguous:
         return None
@@ -85,7 +150,27 @@ def _k_cmul_row(y, h, conj):  # pragma: no cover - compiled
 
 def conv_rows(x: np.ndarray, h_row: np.ndarray, conj: bool = False) -> np.ndarray:
     """Periodic convolution of every row of ``x`` (float32 ``(Hp, Wp)``) with the kernel whose
-    rfft is ``h_row`` (its adjoint with ``conj``): one real transform pair along the rows."""
+    rfft is ``h_row`` (its adjoint with ``conj``): one real transform pair along the rows.
+
+    Parameters
+    ----------
+    x : ndarray of float32, (Hp, Wp)
+    h_row : ndarray of complex64, (Wp // 2 + 1,)
+    conj : bool
+        The adjoint (correlation) instead.
+
+    Returns
+    -------
+    ndarray of float32, (Hp, Wp)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.zeros((2, 8), np.float32); x[:, 0] = 1
+    >>> shift = np.fft.rfft(np.eye(1, 8, 1)[0]).astype(np.complex64)  # a one-pixel shift
+    >>> np.round(conv_rows(x, shift), 6)[0].tolist()
+    [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    """
     spec = sfft.rfft(x, axis=1, workers=WORKERS)
     _k_cmul_row(spec, h_row, conj)
     return sfft.irfft(spec, n=x.shape[1], axis=1, workers=WORKERS, overwrite_x=True)
@@ -96,7 +181,22 @@ _SCRATCH = threading.local()
 
 def scratch(shape: tuple[int, int], dtype=np.float32) -> np.ndarray:
     """A per-thread working buffer of ``shape`` (reused from call to call: no fresh pages
-    to fault in). Its contents are undefined; it must not escape the caller."""
+    to fault in). Its contents are undefined; it must not escape the caller.
+
+    Parameters
+    ----------
+    shape : (int, int)
+    dtype : numpy dtype
+
+    Returns
+    -------
+    ndarray (uninitialised)
+
+    Examples
+    --------
+    >>> scratch((4, 4)) is scratch((4, 4))
+    True
+    """
     buf = getattr(_SCRATCH, "buf", None)
     if buf is None or buf.shape != tuple(shape) or buf.dtype != dtype:
         buf = np.empty(shape, dtype)

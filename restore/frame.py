@@ -22,6 +22,13 @@ class MaskedFrame(NamedTuple):
     """A validated frame: ``data`` float32 ``(C, H, W)``, ``valid`` bool ``(C, H, W)``.
 
     ``data`` may be a view of the caller's float32 array: never write to it.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = as_frame(np.array([[1.0, np.nan], [3.0, 4.0]]))
+    >>> f.data.shape, f.valid[0].tolist(), float(f.data[0, 0, 1])
+    ((1, 2, 2), [[True, False], [True, True]], 0.0)
     """
 
     data: np.ndarray
@@ -46,6 +53,13 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
     ValueError
         Empty array, wrong number of dimensions, a non-numeric dtype, or a
         frame with no valid pixel at all.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = as_frame(np.array([[10, 255]], np.uint8))  # 255: saturated in a uint8 frame
+    >>> f.valid.tolist(), f.channels_last
+    ([[[True, False]]], False)
     """
     arr = np.asarray(image)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
@@ -111,6 +125,24 @@ def finish(chans: list[np.ndarray], frame: MaskedFrame, *, finite: bool = False)
     The result is a compact array of its own: a channel that is a view into a solver's
     working buffer is copied out, so the buffer is freed. ``finite``: the caller has checked
     every channel (no second pass).
+
+    Parameters
+    ----------
+    chans : list of ndarray, (H, W)
+    frame : MaskedFrame
+        The input's layout.
+    finite : bool
+
+    Returns
+    -------
+    ndarray of float32
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = as_frame(np.zeros((2, 3, 2)))
+    >>> finish([np.ones((2, 3)), np.full((2, 3), np.inf)], f)[..., 1].tolist()
+    [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0]]
     """
     if frame.channels_last:
         out = np.stack(chans, axis=-1).astype(np.float32, copy=False)

@@ -19,12 +19,26 @@ __all__ = ["SCENES", "camera", "edge", "get", "moon", "mosaic"]
 
 
 def moon() -> np.ndarray:
+    """scikit-image's lunar surface (512 x 512, float64 in [0, 1]).
+
+    Examples
+    --------
+    >>> moon().shape
+    (512, 512)
+    """
     from skimage import data
 
     return data.moon().astype(float) / 255.0
 
 
 def camera() -> np.ndarray:
+    """scikit-image's cameraman (512 x 512, float64 in [0, 1]).
+
+    Examples
+    --------
+    >>> float(camera().max()) <= 1.0
+    True
+    """
     from skimage import data
 
     return data.camera().astype(float) / 255.0
@@ -44,6 +58,24 @@ def mosaic(
     Given, the features keep that size (``scale=1``: crop rows of 5-14 px, roads 1-3 px
     wide, at any canvas size) and their numbers grow with the canvas: a wider area seen at
     the same resolution, as a big sensor frame is. ``fields`` overrides the field count.
+
+    Parameters
+    ----------
+    shape : (int, int)
+    seed : int
+        The mosaic's random layout.
+    fields, scale : optional
+        Number of fields and their typical size (default: from the shape).
+
+    Returns
+    -------
+    ndarray of float64
+
+    Examples
+    --------
+    >>> m = mosaic((64, 80))
+    >>> m.shape, bool(0.03 <= m.min() and m.max() <= 0.97)
+    ((64, 80), True)
     """
     from scipy.spatial import cKDTree
 
@@ -86,7 +118,26 @@ def mosaic(
 def edge(
     shape: tuple[int, int] = (256, 256), angle_deg: float = 5.0, low: float = 0.2, high: float = 0.8
 ) -> np.ndarray:
-    """Slanted step edge through the centre (``low`` left, ``high`` right)."""
+    """Slanted step edge through the centre (``low`` left, ``high`` right).
+
+    Parameters
+    ----------
+    shape : (int, int)
+    angle_deg : float
+        The edge's tilt from the columns, degrees.
+    low, high : float
+        The two levels.
+
+    Returns
+    -------
+    ndarray of float64
+
+    Examples
+    --------
+    >>> e = edge((32, 32), 0.0)
+    >>> float(e[16, 0]), float(e[16, -1])
+    (0.2, 0.8)
+    """
     h, w = shape
     yy, xx = np.mgrid[0:h, 0:w].astype(float)
     a = math.radians(angle_deg)
@@ -98,7 +149,21 @@ SCENES = {"moon": moon, "mosaic": mosaic, "camera": camera}
 
 
 def get(name: str) -> np.ndarray:
-    """Scene by name (one of :data:`SCENES`)."""
+    """Scene by name (one of :data:`SCENES`).
+
+    Parameters
+    ----------
+    name : {"moon", "mosaic", "camera"}
+
+    Returns
+    -------
+    ndarray of float64
+
+    Examples
+    --------
+    >>> get("mosaic").shape
+    (512, 512)
+    """
     if name not in SCENES:
         raise ValueError(f"unknown scene {name!r}; choose from {sorted(SCENES)}")
     return SCENES[name]()

@@ -240,13 +240,36 @@ METHODS: dict[str, type] = {"wiener": WienerOptions, "rl": RLOptions}
 
 
 def option_names(method: str) -> tuple[str, ...]:
-    """The option names of ``method``."""
+    """The option names of ``method``.
+
+    Parameters
+    ----------
+    method : {"wiener", "rl"}
+
+    Returns
+    -------
+    tuple of str
+
+    Examples
+    --------
+    >>> option_names("wiener")[:3]
+    ('reg', 'prior', 'beta')
+    """
     return tuple(f.name for f in dataclasses.fields(METHODS[method]))
 
 
 def validate(method: str, options: Mapping[str, Any]):
     """Check ``options`` of ``method`` and return them as a :class:`WienerOptions` or
     :class:`RLOptions` (values normalised, defaults filled in).
+
+    Parameters
+    ----------
+    method : {"wiener", "rl"}
+    options : mapping of str to value
+
+    Returns
+    -------
+    WienerOptions or RLOptions
 
     Raises
     ------

@@ -37,6 +37,15 @@ def prior_beta(prior: str, beta: float | None) -> float:
     """The exponent of ``Q`` at high frequency: 4 for the Laplacian, ``beta`` (default 2)
     for the power law.
 
+    Parameters
+    ----------
+    prior : {"spectrum", "laplacian"}
+    beta : float or None
+
+    Returns
+    -------
+    float
+
     Examples
     --------
     >>> prior_beta("spectrum", None), prior_beta("spectrum", 2.7), prior_beta("laplacian", 1.0)
@@ -100,6 +109,24 @@ def prior_log_slope(fx, fy, work: tuple[int, int], beta: float) -> tuple[np.ndar
     """``Q`` of the power law and ``d log Q / d beta`` at the given (nonzero) frequencies.
 
     For the likelihood fit of ``beta``: ``dQ/dbeta = |f|^beta ln|f| + f0^beta ln f0``.
+
+    Parameters
+    ----------
+    fx, fy : array_like
+        Nonzero frequencies.
+    work : (int, int)
+    beta : float
+
+    Returns
+    -------
+    q, dlogq : ndarray of float64
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> q, s = prior_log_slope(np.array([0.3]), np.array([0.4]), (10, 10), 2.0)
+    >>> round(float(q[0]), 6)  # |f|^2 + f0^2 = 0.25 + 0.01
+    0.26
     """
     f0 = _floor(work)
     log_f = 0.5 * np.log(np.asarray(fx, np.float64) ** 2 + np.asarray(fy, np.float64) ** 2)
@@ -117,6 +144,17 @@ def prior_grid(
     ``dtype=float32`` (the filter's) builds it in one buffer; ``float64`` is for the reach of
     the filter's impulse response, whose float32 rounding would put a floor of about
     ``1e-7 N`` under it.
+
+    Parameters
+    ----------
+    work : (int, int)
+    prior : {"spectrum", "laplacian"}
+    beta : float, optional
+    dtype : numpy.float32 or numpy.float64
+
+    Returns
+    -------
+    ndarray, ``(Hp, Wp // 2 + 1)``
 
     Examples
     --------
@@ -144,6 +182,17 @@ def prior_factors(work: tuple[int, int], prior: str = "spectrum", beta=None):
     """The separable form ``Q = scale (qy[row] + qx[col])^expo + const`` of :func:`prior_grid`
     (float32 ``qy``, ``qx``, ``expo``, ``scale``, ``const``), for a fused pass that never
     stores the grid. ``Q[0, 0]`` is the caller's to zero.
+
+    Parameters
+    ----------
+    work : (int, int)
+    prior : {"spectrum", "laplacian"}
+    beta : float, optional
+
+    Returns
+    -------
+    qy, qx : ndarray of float32
+    expo, scale, const : numpy.float32
 
     Examples
     --------

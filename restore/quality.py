@@ -62,19 +62,66 @@ def _range(ref, data_range):
 
 
 def psnr(ref, img, *, data_range: float | None = None) -> float:
-    """Peak signal-to-noise ratio ``10 log10(range^2 / MSE)`` in dB (inf if identical)."""
+    """Peak signal-to-noise ratio ``10 log10(range^2 / MSE)`` in dB (inf if identical).
+
+    Parameters
+    ----------
+    ref, img : array_like, equal shapes
+    data_range : float, optional
+        The intensity range (default: the reference's ``max - min``).
+
+    Returns
+    -------
+    float
+        dB.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = np.array([[0.0, 1.0]]); img = ref + 0.1
+    >>> round(psnr(ref, img), 6)  # 10 log10(1 / 0.01)
+    20.0
+    """
     ref, img = _pair(ref, img)
     dr = _range(ref, data_range)
     mse = float(np.mean((ref - img) ** 2))
     return math.inf if mse == 0 else 10.0 * math.log10(dr * dr / mse)
 
 
+#: The Gaussian window of SSIM (sigma 1.5, Wang et al. 2004) spans 11 pixels.
+_SSIM_WINDOW = 11
+
+
 def ssim(ref, img, *, data_range: float | None = None) -> float:
-    """Structural similarity (scikit-image ``structural_similarity``, Gaussian window)."""
+    """Structural similarity (scikit-image ``structural_similarity``, Gaussian window).
+
+    Parameters
+    ----------
+    ref, img : array_like, equal shapes
+    data_range : float, optional
+        The intensity range (default: the reference's ``max - min``).
+
+    Returns
+    -------
+    float
+        In [-1, 1]; 1 for identical images.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).random((32, 32))
+    >>> ssim(x, x)
+    1.0
+    """
     from skimage.metrics import structural_similarity
 
     ref, img = _pair(ref, img)
     dr = _range(ref, data_range)
+    if min(ref.shape[:2]) < _SSIM_WINDOW:
+        raise ValueError(
+            f"ssim needs frames of at least {_SSIM_WINDOW} x {_SSIM_WINDOW} pixels (its "
+            f"Gaussian window), got {ref.shape[0]} x {ref.shape[1]}"
+        )
     kw = {"channel_axis": -1} if ref.ndim == 3 else {}
     return float(
         structural_similarity(
@@ -90,7 +137,24 @@ def ssim(ref, img, *, data_range: float | None = None) -> float:
 
 
 def isnr(ref, blurred, restored) -> float:
-    """Improvement in SNR, ``10 log10(||ref - blurred||^2 / ||ref - restored||^2)`` dB."""
+    """Improvement in SNR, ``10 log10(||ref - blurred||^2 / ||ref - restored||^2)`` dB.
+
+    Parameters
+    ----------
+    ref, blurred, restored : array_like, equal shapes
+
+    Returns
+    -------
+    float
+        dB; positive when the restoration is closer to ``ref`` than the blurred frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = np.zeros((2, 2))
+    >>> round(isnr(ref, ref + 1.0, ref + 0.1), 6)
+    20.0
+    """
     ref, blurred = _pair(ref, blurred, "blurred")
     _, restored = _pair(ref, restored, "restored")
     return 10.0 * math.log10(
@@ -110,6 +174,14 @@ def border_interior_psnr(ref, img, width, *, data_range: float | None = None):
     Returns
     -------
     (interior_psnr, border_psnr) in dB.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = np.zeros((10, 10)); img = ref.copy(); img[0] = 0.1; ref[5, 5] = 1
+    >>> b, i = border_interior_psnr(ref, img, 2)
+    >>> bool(b < i)
+    True
     """
     ref, img = _pair(ref, img)
     dr = _range(ref, data_range)
@@ -135,6 +207,21 @@ def noise_gain(filt) -> float:
     ``sqrt(mean |W(f)|^2)``: the ratio of output to input noise standard
     deviation (Parseval). For a restoration returned with ``return_info=True``
     the Wiener solver reports the same figure computed on its rfft2 grid.
+
+    Parameters
+    ----------
+    filt : array_like, complex
+        The filter's transfer ``W(f)`` on the full fft2 grid.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> noise_gain(np.full((4, 4), 2.0))
+    2.0
     """
     w = np.asarray(filt)
     if w.size == 0:
@@ -157,6 +244,13 @@ def mtf_nyquist(model, filt_gain=None, *, reg: float | None = None, prior_q=None
     Returns
     -------
     dict ``{"before": (mtf_x, mtf_y), "after": (mtf_x, mtf_y) or None}``.
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> r = mtf_nyquist(mtf.Motion(1.0, mtf.Linear(1.0)))
+    >>> [round(v, 6) for v in r["before"]], r["after"]  # sinc(1/2) = 2/pi along the drift
+    ([0.63662, 1.0], None)
     """
     fx = np.array([0.5, 0.0])
     fy = np.array([0.0, 0.5])
@@ -172,7 +266,25 @@ def mtf_nyquist(model, filt_gain=None, *, reg: float | None = None, prior_q=None
 
 
 def overshoot(profile, low: float, high: float) -> float:
-    """Overshoot of a step-edge profile: ``max(max - high, low - min, 0) / (high - low)``."""
+    """Overshoot of a step-edge profile: ``max(max - high, low - min, 0) / (high - low)``.
+
+    Parameters
+    ----------
+    profile : array_like
+        Values across the edge.
+    low, high : float
+        The levels on either side.
+
+    Returns
+    -------
+    float
+        A fraction of the step.
+
+    Examples
+    --------
+    >>> overshoot([0.0, 0.0, 1.1, 1.0], 0.0, 1.0)
+    0.10000000000000009
+    """
     p = np.asarray(profile, dtype=float)
     step = float(high - low)
     if step == 0:
@@ -188,6 +300,25 @@ def edge_ringing(ref, img, *, width: int = 6, threshold: float = 0.25) -> float:
     The band is the pixels within ``width`` of where the reference's gradient
     magnitude exceeds ``threshold`` times its maximum; the contrast is the
     reference's 99th minus 1st percentile. 0 for a perfect restoration.
+
+    Parameters
+    ----------
+    ref, img : array_like, (H, W)
+    width : int
+        Pixels around each edge.
+    threshold : float
+        Edges are where the gradient exceeds this fraction of its maximum.
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> from dynmtf.restore import images
+    >>> e = images.edge((64, 64))
+    >>> edge_ringing(e, e)
+    0.0
     """
     ref, img = _pair(ref, img)
     if ref.ndim == 3:
@@ -252,7 +383,31 @@ def no_reference(
     method: str = "wiener",
     info: dict[str, Any] | None = None,
 ) -> dict[str, float | None]:
-    """No-reference figures of one restoration (see the module doc)."""
+    """No-reference figures of one restoration (see the module doc).
+
+    Parameters
+    ----------
+    before, after : ndarray
+        The input and the restored frame (the same shape).
+    model : BlurModel or None
+        For the MTF at Nyquist (None: those figures are left out).
+    method : {"wiener", "rl"}
+    info : dict, optional
+        :attr:`Restoration.info` of the restoration (Wiener: its fitted ``reg``, ``beta`` and
+        prior give the restored system's MTF).
+
+    Returns
+    -------
+    dict of str to float or None
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.random.default_rng(0).random((32, 32))
+    >>> f = no_reference(g, g, None)
+    >>> f["noise_ratio"], f["overshoot"]
+    (1.0, 0.0)
+    """
     b = np.asarray(before, dtype=np.float32)
     a = np.asarray(after, dtype=np.float32)
     nb, na = _noise(b), _noise(a)
@@ -274,12 +429,36 @@ def no_reference(
 def with_reference(
     reference: np.ndarray, restored: np.ndarray, blurred: np.ndarray | None = None
 ) -> dict[str, float | None]:
-    """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given."""
+    """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given.
+
+    Parameters
+    ----------
+    reference, restored : array_like, equal shapes
+    blurred : array_like, optional
+
+    Returns
+    -------
+    dict
+        ``psnr``, ``ssim``, ``isnr`` (None without ``blurred``) and ``psnr_blurred``;
+        an infinite PSNR is written as +-1e300 (JSON has no infinity).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ref = np.zeros((16, 16)); ref[4:9, 4:9] = 1
+    >>> r = with_reference(ref, ref + 0.1, ref + 0.2)
+    >>> round(r["psnr"], 3), round(r["isnr"], 3)
+    (20.0, 6.021)
+    """
     ref = np.asarray(reference, dtype=np.float64)
     img = np.asarray(restored, dtype=np.float64)
     if ref.shape != img.shape:
         raise ValueError(f"restored shape {img.shape} differs from the reference's {ref.shape}")
-    out: dict[str, float | None] = {"psnr": psnr(ref, img), "ssim": ssim(ref, img)}
+    small = min(ref.shape[:2]) < _SSIM_WINDOW  # no SSIM for a frame smaller than its window
+    out: dict[str, float | None] = {
+        "psnr": psnr(ref, img),
+        "ssim": None if small else ssim(ref, img),
+    }
     out["isnr"] = None
     if blurred is not None:
         bl = np.asarray(blurred, dtype=np.float64)

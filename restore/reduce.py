@@ -63,7 +63,23 @@ def _k_gather(v, scale, b0, b1, nchunks):  # pragma: no cover - compiled
 def median_nonneg(d: np.ndarray) -> float:
     """``np.median(d)`` (exact, float64) of finite values, mostly non-negative (the noise
     detail ``|d|``), in two parallel passes and a selection within the histogram bin of the
-    middle rank instead of a partition of the whole array (NaN in, NaN out)."""
+    middle rank instead of a partition of the whole array (NaN in, NaN out).
+
+    Parameters
+    ----------
+    d : ndarray
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> v = np.abs(np.random.default_rng(0).standard_normal(1 << 17)).astype(np.float32)
+    >>> median_nonneg(v) == float(np.median(v.astype(np.float64)))
+    True
+    """
     v = np.ascontiguousarray(d).ravel()
     n = v.size
     if n == 0:
@@ -80,7 +96,7 @@ def median_nonneg(d: np.ndarray) -> float:
     below = int(cum[b0 - 1]) if b0 else 0
     sel = _k_gather(v, scale, b0, b1, chunks).astype(np.float64)
     sel.partition((k0 - below, k1 - below))
-    return 0.5 * (sel[k0 - below] + sel[k1 - below])
+    return float(0.5 * (sel[k0 - below] + sel[k1 - below]))
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
@@ -128,7 +144,23 @@ def _all_finite_bits(b):  # pragma: no cover - compiled
 
 
 def all_finite(a: np.ndarray) -> bool:
-    """``np.isfinite(a).all()`` for float32 without a temporary (one parallel pass)."""
+    """``np.isfinite(a).all()`` for float32 without a temporary (one parallel pass).
+
+    Parameters
+    ----------
+    a : ndarray
+
+    Returns
+    -------
+    bool
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> a = np.ones((3, 3), np.float32); ok = all_finite(a); a[1, 1] = np.inf
+    >>> ok, all_finite(a)
+    (True, False)
+    """
     if a.dtype != np.float32 or a.ndim != 2 or a.size == 0 or a.strides[1] != 4:
         return bool(np.isfinite(a).all())
     return bool(_all_finite_bits(a.view(np.uint32)))

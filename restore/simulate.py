@@ -37,7 +37,16 @@ __all__ = ["Simulated", "path_kernel", "simulate"]
 
 
 class Simulated(NamedTuple):
-    """Result of :func:`simulate` (all float64, same shape ``(h, w)``, scene units)."""
+    """Result of :func:`simulate` (all float64, same shape ``(h, w)``, scene units).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> sim = simulate(np.ones((64, 64)), mtf.Motion(1.0, mtf.Linear(4.0)), photons=None)
+    >>> bool(np.allclose(sim.blurred, sim.sharp)), sim.noise_sigma  # a flat scene: unchanged
+    (True, 0.0)
+    """
 
     blurred: np.ndarray  # the noisy blurred frame
     sharp: np.ndarray  # the same pixels without motion and noise (the reference)
@@ -53,10 +62,25 @@ def path_kernel(model, oversample: int, samples: int | None = None):
     out to 99 % of its energy) and its detector aperture (a square of side
     ``sqrt(fill_factor)`` pixels, on top of the pixel binning of :func:`simulate`).
 
+    Parameters
+    ----------
+    model : BlurModel
+    oversample : int
+        Fine samples per pixel and axis.
+    samples : int, optional
+        Time samples of the exposure.
+
     Returns
     -------
     kernel : (ky, kx) float64, sums to 1
     origin : (cy, cx) index of displacement 0 in ``kernel``
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> k, (cy, cx) = path_kernel(mtf.Motion(1.0, mtf.Linear(3.0)), 4)
+    >>> round(float(k.sum()), 12), k.sum(axis=1).round(12).tolist()  # along x: one row
+    (1.0, [0.0, 1.0, 0.0])
     """
     motion = check_model(model).motion
     te = float(motion.exposure)

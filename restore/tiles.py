@@ -70,7 +70,14 @@ MIN_HALO = 32
 # --------------------------------------------------------------------------- geometry
 @dataclass(frozen=True)
 class TileBox:
-    """One tile: the core it produces and the (larger) box it reads, ``[y0, y1) x [x0, x1)``."""
+    """One tile: the core it produces and the (larger) box it reads, ``[y0, y1) x [x0, x1)``.
+
+    Examples
+    --------
+    >>> b = TileBox(core=(10, 20, 0, 8), read=(6, 24, 0, 12))
+    >>> b.inner
+    (slice(4, 14, None), slice(0, 8, None))
+    """
 
     core: tuple[int, int, int, int]
     read: tuple[int, int, int, int]
@@ -85,7 +92,14 @@ class TileBox:
 
 @dataclass(frozen=True)
 class TilePlan:
-    """Tiles of a frame of ``shape = (H, W)``: ``tile = (th, tw)`` cores, ``halo = (hy, hx)``."""
+    """Tiles of a frame of ``shape = (H, W)``: ``tile = (th, tw)`` cores, ``halo = (hy, hx)``.
+
+    Examples
+    --------
+    >>> plan = TilePlan((100, 100), (64, 64), (8, 8))
+    >>> [len(band) for band in plan.bands()], plan.bands()[0][0].read
+    ([2, 2], (0, 72, 0, 72))
+    """
 
     shape: tuple[int, int]
     tile: tuple[int, int]
@@ -140,6 +154,28 @@ def wiener_reach(
     kink at Nyquist on the periodic grid, which gives the filter an
     alternating ``r^-2`` tail that cancels on real data.) Returns the radius
     and whether it was capped at ``max_reach``.
+
+    Parameters
+    ----------
+    model : BlurModel
+    reg, beta : float
+        The Wiener filter's regularisation weight and prior exponent.
+    prior : {"spectrum", "laplacian"}
+    tol : float
+        The share of the impulse response's energy left outside.
+    max_reach : int
+        The cap, pixels.
+
+    Returns
+    -------
+    (ry, rx), capped : ((int, int), bool)
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> (ry, rx), capped = wiener_reach(mtf.Motion(1.0, mtf.Linear(8.0)), 1e-3, 2.0)
+    >>> bool(rx > ry), capped  # the filter reaches farther along the drift
+    (True, False)
     """
     from scipy import fft as sfft
 
@@ -190,6 +226,30 @@ def halo_for(
     An explicit OTF array has no known extent: a quarter of its grid along each axis (an
     rfft2 half grid of ``n`` columns, the layout :func:`dynmtf.restore.otf_for` returns, spans
     ``2 (n - 1)`` columns; pass ``frame_shape`` to resolve it as the solvers do).
+
+    Parameters
+    ----------
+    model : BlurModel, Transfer or array
+    method : {"wiener", "rl"}
+    factor : float, optional
+        Multiple of the PSF's size (default :data:`HALO_FACTOR`).
+    options : mapping, optional
+        The method's options; Wiener's ``reg`` and ``beta`` give the filter's reach.
+    tol : float
+    max_halo : int
+    frame_shape : (int, int), optional
+        The frame of an explicit OTF array.
+
+    Returns
+    -------
+    (int, int)
+
+    Examples
+    --------
+    >>> from dynmtf import mtf
+    >>> hy, hx = halo_for(mtf.Motion(1.0, mtf.Linear(20.0)), "rl")
+    >>> bool(hx > hy)
+    True
     """
     if factor is None:
         factor = HALO_FACTOR.get(method, 3.0)
@@ -224,7 +284,24 @@ def halo_for(
 def plan_tiles(
     shape: tuple[int, ...], tile: int | tuple[int, int], halo: tuple[int, int]
 ) -> TilePlan:
-    """A :class:`TilePlan` for a frame ``shape`` ((H, W) or (H, W, C))."""
+    """A :class:`TilePlan` for a frame ``shape`` ((H, W) or (H, W, C)).
+
+    Parameters
+    ----------
+    shape : (int, int) or (int, int, int)
+    tile : int or (int, int)
+        The tile, pixels (>= 16).
+    halo : (int, int)
+
+    Returns
+    -------
+    TilePlan
+
+    Examples
+    --------
+    >>> plan_tiles((100, 250), 64, (8, 8)).ntiles
+    8
+    """
     h, w = int(shape[0]), int(shape[1])
     th, tw = (tile, tile) if np.isscalar(tile) else tile
     th, tw = int(th), int(tw)
@@ -238,7 +315,14 @@ def plan_tiles(
 
 # --------------------------------------------------------------------------- sources, sinks
 class ArraySource:
-    """An in-memory frame as a tile source."""
+    """An in-memory frame as a tile source.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> ArraySource(np.arange(12.0).reshape(3, 4)).read(1, 3, 0, 2).tolist()
+    [[4.0, 5.0], [8.0, 9.0]]
+    """
 
     def __init__(self, pixels: np.ndarray) -> None:
         self.pixels = np.asarray(pixels)
@@ -256,6 +340,16 @@ class FileSource:
 
     Picklable (a path and options): tiles can be read by dask workers that
     see the same filesystem.
+
+    Examples
+    --------
+    >>> import tempfile, numpy as np
+    >>> from pathlib import Path
+    >>> from dynmtf.io import write_frame
+    >>> p = Path(tempfile.mkdtemp()) / "f.tif"
+    >>> _ = write_frame(p, np.array([[1.0, -9999.0], [3.0, 4.0]]))
+    >>> FileSource(str(p), (2, 2), nodata=-9999.0).read(0, 1, 0, 2).tolist()
+    [[1.0, nan]]
     """
 
     path: str
@@ -294,7 +388,15 @@ class FileSource:
 
 
 class ArraySink:
-    """Collects bands into an in-memory float32 array (``.result``)."""
+    """Collects bands into an in-memory float32 array (``.result``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> s = ArraySink((2, 3)); s.write_rows(np.ones((1, 3)), 1); s.write_rows(np.zeros((1, 3)), 0)
+    >>> s.result.tolist()
+    [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]
+    """
 
     def __init__(self, shape: tuple[int, ...]) -> None:
         self.result = np.empty(shape, dtype=np.float32)
@@ -336,6 +438,15 @@ def fixed_options(
         ``stop="none"`` and the fitted iteration count).
     info : dict
         The fit's crop box and the restorer's info dict.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> src = ArraySource(np.random.default_rng(0).random((96, 96)).astype(np.float32))
+    >>> per, fit = fixed_options(src, mtf.Motion(1.0, mtf.Linear(5.0)), "wiener")
+    >>> sorted(k for k in per[0] if k in ("reg", "beta"))
+    ['beta', 'reg']
     """
     if deconvolve is None:
         from . import deconvolve
@@ -445,6 +556,16 @@ def restore_tiled(
         The restored frame when no ``sink`` was given.
     info : dict
         ``tile``, ``halo``, ``ntiles``, ``options`` (per channel) and the fit info.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> g = np.random.default_rng(0).random((96, 130)).astype(np.float32)
+    >>> out, info = restore_tiled(g, mtf.Motion(1.0, mtf.Linear(5.0)), tile=64,
+    ...                           scheduler="synchronous")
+    >>> out.shape
+    (96, 130)
     """
     import dask
 

@@ -162,6 +162,22 @@ def model_transfer(
     non-negative pixel kernel (:func:`dynmtf.mtf.kernel.pixel_kernel`, phase-averaged with
     ``unknown_phase``), so that ``H x >= 0`` for every ``x >= 0``.
 
+    Parameters
+    ----------
+    model : BlurModel
+    work : (int, int)
+        The working domain.
+    unknown_phase : bool
+    tol : float
+        Accuracy of the OTF samples.
+    kernel : {"band-limited", "pixel"}
+    frame_shape : (int, int), optional
+        Recorded on the result.
+
+    Returns
+    -------
+    Transfer
+
     Examples
     --------
     >>> from dynmtf import mtf
@@ -258,6 +274,16 @@ def array_transfer(otf, frame_shape: tuple[int, int]) -> Transfer:
     treatment (none: periodic). The array is copied (never the caller's) and made the DFT
     of a real kernel (:func:`hermitian`). A :class:`Transfer` from :func:`otf_for` carries
     its domain and needs none of this.
+
+    Parameters
+    ----------
+    otf : ndarray or (ndarray, ndarray)
+        The OTF on a full or half grid, or the pair ``(E[H], E|H|^2)``.
+    frame_shape : (int, int)
+
+    Returns
+    -------
+    Transfer
 
     Examples
     --------

@@ -100,6 +100,16 @@ def fit_prior(
     -------
     dict with ``A`` (prior scale, intensity^2), ``beta``, ``sigma`` (noise standard
     deviation in the frame's units) and ``reg = sigma^2 / A``.
+
+    Examples
+    --------
+    White noise of sigma 0.1 seen through no blur: the fit finds the noise.
+
+    >>> import numpy as np
+    >>> g = 0.1 * np.random.default_rng(0).standard_normal((128, 128))
+    >>> fit = fit_prior(np.fft.rfft2(g), np.ones((128, 65)), (128, 128))
+    >>> bool(abs(fit["sigma"] - 0.1) < 0.01)
+    True
     """
     npix = float(work[0] * work[1])
     idx = _sample_index(spectrum.shape, _N_FIT)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import doctest
 import importlib
+import inspect
 import pkgutil
 
 import pytest
@@ -47,6 +48,29 @@ def test_docstring_examples(name, capsys):
     result = runner.summarize(verbose=False)
     report = capsys.readouterr().out
     assert result.failed == 0, report
+
+
+def _public(name):
+    module = importlib.import_module(name)
+    for attr in getattr(module, "__all__", ()):
+        obj = getattr(module, attr, None)
+        if (inspect.isfunction(obj) or inspect.isclass(obj)) and obj.__module__ == name:
+            yield attr, obj
+
+
+@pytest.mark.parametrize("name", MODULES)
+def test_public_names_carry_numpydoc_sections(name):
+    """Every function and class a module exports has an Examples section, and every
+    function with parameters a Parameters section (the project's documentation rule)."""
+    lacking = []
+    for attr, obj in _public(name):
+        doc = inspect.getdoc(obj) or ""
+        if "Examples\n--------" not in doc:
+            lacking.append(f"{attr}: Examples")
+        if inspect.isfunction(obj) and inspect.signature(obj).parameters:
+            if "Parameters\n----------" not in doc:
+                lacking.append(f"{attr}: Parameters")
+    assert not lacking, lacking
 
 
 def test_top_level_names_load_lazily():

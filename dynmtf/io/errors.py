@@ -12,7 +12,17 @@ PathLike = str | os.PathLike[str]
 
 
 class FrameIOError(ValueError):
-    """Reading or writing a frame failed; the message names the file and the reason."""
+    """Reading or writing a frame failed; the message names the file and the reason.
+
+    Examples
+    --------
+    >>> from dynmtf.io import read_frame
+    >>> try:
+    ...     read_frame("no/such.tif")
+    ... except FrameIOError as e:
+    ...     print(e.path.name, "|", e.reason)
+    such.tif | no such file
+    """
 
     def __init__(self, path: PathLike | None, reason: str) -> None:
         self.path = None if path is None else Path(path)

@@ -29,6 +29,12 @@ class CFA:
         Black level per colour index, in raw units.
     white : float
         White (saturation) level in raw units.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> CFA(np.array([[0, 1], [3, 2]]), "RGBG", (64.0,) * 4, 1023.0).plane_names()
+    ['R@0,0', 'G@0,1', 'G@1,0', 'B@1,1']
     """
 
     pattern: np.ndarray
@@ -67,6 +73,13 @@ class Frame:
         Channel names.
     cfa : CFA or None
         For RAW frames read with ``raw_mode="cfa"``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> f = Frame(np.zeros((4, 5, 3), np.float32), np.dtype(np.uint8))
+    >>> f.shape, f.nchannels, f.provenance, f.nodata
+    ((4, 5, 3), 3, None, None)
     """
 
     pixels: np.ndarray
@@ -100,7 +113,12 @@ class Frame:
 
 @dataclass(frozen=True)
 class FrameInfo:
-    """What :func:`probe` tells about a file without reading its pixels."""
+    """What :func:`probe` tells about a file without reading its pixels.
+
+    Examples
+    --------
+    See :func:`dynmtf.io.probe`.
+    """
 
     path: Path
     shape: tuple[int, ...]
@@ -115,7 +133,12 @@ class FrameInfo:
 @dataclass(frozen=True)
 class Header:
     """What :func:`read_header` tells: the file's shape and type, its declared nodata value
-    and the provenance dynmtf recorded in it (both None when absent)."""
+    and the provenance dynmtf recorded in it (both None when absent).
+
+    Examples
+    --------
+    See :func:`dynmtf.io.read_header`.
+    """
 
     info: FrameInfo
     nodata: float | None
@@ -131,6 +154,10 @@ class WriteReport:
     ``nonfinite`` the NaN/inf samples written as 0 into an integer output
     (kept as they are in float outputs). ``notes`` lists what could not be
     carried (e.g. GeoTIFF tags into a PNG).
+
+    Examples
+    --------
+    See :func:`dynmtf.io.write_frame`.
     """
 
     path: Path

@@ -42,6 +42,12 @@ class GeoTag:
     """One TIFF tag copied verbatim: ``data`` is the raw value bytes in ``byteorder``.
 
     ``value`` is tifffile's decoded value (for display and tests).
+
+    Examples
+    --------
+    >>> t = GeoTag(GDAL_NODATA_TAG, 2, 6, b"-9999\\x00", "<", "-9999")
+    >>> _parse_nodata(t)
+    -9999.0
     """
 
     code: int

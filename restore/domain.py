@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 import os
 
-import numpy as np
 from scipy import fft as sfft
 
 from ..mtf.protocol import BlurModel, check_model
 from .fft import fast_len
+from .options import check_pad
 
 __all__ = [
     "BYTES_PER_WORK_PIXEL",
@@ -103,15 +103,7 @@ def pad_for(model, boundary: str, pad) -> tuple[int, int]:
     (4, 9)
     """
     if pad is not None:
-        if np.isscalar(pad):
-            pad = (pad, pad)
-        try:
-            py, px = (int(p) for p in pad)
-        except (TypeError, ValueError):
-            raise ValueError(f"pad must be an int or (rows, cols), got {pad!r}") from None
-        if py < 0 or px < 0:
-            raise ValueError(f"pad must be >= 0, got {pad!r}")
-        return py, px
+        return check_pad("otf", pad)
     if boundary == "periodic":
         return 0, 0
     # The working domain is periodic: an extension of E >= the PSF's span (with 0) per axis

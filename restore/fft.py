@@ -1,9 +1,10 @@
 """FFTs of the solvers: scipy.fft on all cores, split into 1-D passes that reuse buffers.
 
 The 2-D real transforms are done as a real transform of the rows and an in-place complex
-transform of the columns (measured faster than the 2-D calls at 4096^2, and with no
-temporary copy of the spectrum on the inverse); a blur along the rows only is applied with
-1-D transforms of the rows (:func:`row_otf`, :func:`conv_rows`).
+transform of the columns (the inverse without a temporary copy of the spectrum): faster
+than scipy's 2-D calls on large frames, as ``benchmarks/bench_kernels.py`` measures side by
+side. A blur along the rows only is applied with 1-D transforms of the rows
+(:func:`row_otf`, :func:`conv_rows`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ WORKERS = -1  # scipy.fft workers: all cores
 
 def rfft2(x: np.ndarray) -> np.ndarray:
     """``scipy.fft.rfft2(x)`` on all cores, as a real transform of the rows then an in-place
-    complex transform of the columns (measured faster than the 2-D call at 4096^2).
+    complex transform of the columns (see the module doc).
 
     Parameters
     ----------
@@ -48,8 +49,8 @@ def rfft2(x: np.ndarray) -> np.ndarray:
 
 def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     """``scipy.fft.irfft2(spec, s)`` that consumes ``spec`` (overwritten): the column transform
-    in place, then the real inverse transform of the rows (no temporary copy of the spectrum,
-    measured ~2x faster than the 2-D call at 4096^2).
+    in place, then the real inverse transform of the rows (no temporary copy of the
+    spectrum; see the module doc).
 
     Parameters
     ----------

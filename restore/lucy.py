@@ -403,24 +403,16 @@ def _k_plane(blurred, images, data, tv, mask, seen, a, b, lam):  # pragma: no co
     acc = np.zeros((m, 10))
     af, bf = np.float32(a), np.float32(b)
     for i in numba.prange(m):
-        # scalar accumulators (an array of ten was measured 14 % slower)
-        ga = gb = haa = hab = hbb = 0.0  # data term
-        ta = tb = taa = tab = tbb = 0.0  # TV term
+        # one scalar per sum: they stay in registers
+        ga = gb = haa = hab = hbb = 0.0  # the data term's gradient and Hessian
+        ta = tb = taa = tab = tbb = 0.0  # the TV term's
         for j in range(n):
             if mask[i, j]:
                 da, db, daa, dab, dbb = _data_terms(blurred, data, i, j, af, bf)
-                ga += da
-                gb += db
-                haa += daa
-                hab += dab
-                hbb += dbb
+                ga, gb, haa, hab, hbb = ga + da, gb + db, haa + daa, hab + dab, hbb + dbb
             if lam != 0 and seen[i, j]:
                 da, db, daa, dab, dbb = _tv_terms(images, tv, i, j, m, n, af, bf)
-                ta += da
-                tb += db
-                taa += daa
-                tab += dab
-                tbb += dbb
+                ta, tb, taa, tab, tbb = ta + da, tb + db, taa + daa, tab + dab, tbb + dbb
         acc[i, 0], acc[i, 1], acc[i, 2], acc[i, 3], acc[i, 4] = ga, gb, haa, hab, hbb
         acc[i, 5], acc[i, 6] = lam * ta, lam * tb
         acc[i, 7], acc[i, 8], acc[i, 9] = lam * taa, lam * tab, lam * tbb

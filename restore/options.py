@@ -73,7 +73,9 @@ def _flag(owner: str, name: str, value: Any) -> bool:
     return value
 
 
-def _pad(owner: str, value: Any):
+def check_pad(owner: str, value: Any) -> tuple[int, int] | None:
+    """``pad`` as ``(rows, cols)`` of non-negative integers (None stays None), or a
+    ValueError naming ``owner``, the option and the value."""
     if value is None:
         return None
     pair = (value, value) if isinstance(value, int | float) else value
@@ -138,7 +140,7 @@ class WienerOptions:
             _optional(lambda v: _number(o, "noise_sigma", v, lo=0.0), self.noise_sigma),
         )
         s(self, "boundary", _choice(o, "boundary", self.boundary, BOUNDARIES))
-        s(self, "pad", _pad(o, self.pad))
+        s(self, "pad", check_pad(o, self.pad))
         s(self, "unknown_phase", _flag(o, "unknown_phase", self.unknown_phase))
         s(
             self,
@@ -217,7 +219,7 @@ class RLOptions:
             _optional(lambda v: _number(o, "noise_sigma", v, lo=0.0), self.noise_sigma),
         )
         s(self, "boundary", _choice(o, "boundary", self.boundary, BOUNDARIES))
-        s(self, "pad", _pad(o, self.pad))
+        s(self, "pad", check_pad(o, self.pad))
         s(
             self,
             "saturation",

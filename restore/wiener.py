@@ -412,33 +412,23 @@ def _one_shot(spec, tr, sf, qf, reg):
     """``conj(Hm) (U - S) / (P + reg Q) + S`` in place on ``spec`` (S: the smooth
     component, none if ``sf`` is None; ``Q`` from its factors ``qf``, see
     :func:`dynmtf.restore.prior.prior_factors`), one fused parallel pass in float32."""
-    if sf is None:
-        zc = np.zeros(1, np.complex64)
-        zr = np.ones(1, np.float32)
-        smooth = (False, zc, zc, zc, zc, zr, zr)
-    else:
+    smooth = None
+    if sf is not None:
         aq, dr, dc, br, cq, cr = sf
-        smooth = (
-            True,
-            aq.astype(np.complex64),
-            dr.astype(np.complex64),
-            dc.astype(np.complex64),
-            br.astype(np.complex64),
-            cq.astype(np.float32),
-            cr.astype(np.float32),
-        )
-    known = tr.power is None
-    power = np.zeros((1, 1), np.float32) if known else tr.power
-    _k_filter(spec, (tr.mean, power, known), qf, smooth, np.float32(reg))
+        c64, f32 = np.complex64, np.float32
+        smooth = (aq.astype(c64), dr.astype(c64), dc.astype(c64), br.astype(c64))
+        smooth += (cq.astype(f32), cr.astype(f32))
+    _k_filter(spec, tr.mean, tr.power, qf, smooth, np.float32(reg))
     return spec
 
 
 @numba.njit(inline="always")
-def _power_ij(transfer, i, j):  # pragma: no cover - compiled
-    """``P = |H|^2`` for a known motion, ``E|H|^2`` for vibrations of unknown phase."""
-    h, power, known = transfer
-    hij = h[i, j]
-    return hij.real * hij.real + hij.imag * hij.imag if known else power[i, j]
+def _power_ij(h, power, i, j):  # pragma: no cover - compiled
+    """``P = |H|^2`` for a known motion (``power`` None), ``E|H|^2`` for vibrations of
+    unknown phase."""
+    if power is None:
+        return h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
+    return power[i, j]
 
 
 @numba.njit(inline="always")
@@ -461,11 +451,11 @@ def _prior_at(prior, i, j):  # pragma: no cover - compiled
 def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     """The smooth component's spectrum ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])``
     (Moisan's periodic-plus-smooth split, :func:`dynmtf.restore.boundary.smooth_factors`),
-    as ``(re, im)`` (real arithmetic: measured faster than complex64 products here)."""
-    use, aq, dr, dc, br, cq, cr = smooth
+    as ``(re, im)``; 0 without one (``smooth`` None)."""
     zero = np.float32(0.0)
-    if not use:
+    if smooth is None:
         return zero, zero
+    aq, dr, dc, br, cq, cr = smooth
     den = cq[i] + cr[j]
     if den == 0:
         return zero, zero
@@ -477,20 +467,17 @@ def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _k_filter(spec, transfer, prior, smooth, reg):  # pragma: no cover - compiled
-    """``spec <- conj(Hm) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place.
-
-    ``transfer = (Hm, E|H|^2, known)``, ``prior`` the factors of ``Q``, ``smooth`` those of
-    ``S`` (with a flag: no smooth component for the periodic boundary)."""
-    h = transfer[0]
+def _k_filter(spec, h, power, prior, smooth, reg):  # pragma: no cover - compiled
+    """``spec <- conj(H) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place: ``h``
+    the (mean) OTF, ``power`` its second moment or None, ``prior`` the factors of ``Q``,
+    ``smooth`` those of ``S`` or None (no smooth component)."""
     m, n = spec.shape
     for i in numba.prange(m):
         for j in range(n):
             sr, si = _smooth_at(smooth, i, j)
-            gain = np.float32(1.0) / (_power_ij(transfer, i, j) + reg * _prior_at(prior, i, j))
+            gain = np.float32(1.0) / (_power_ij(h, power, i, j) + reg * _prior_at(prior, i, j))
             hr, hi = h[i, j].real, h[i, j].imag
             vr, vi = spec[i, j].real - sr, spec[i, j].imag - si
-            # conj(H) (U - S) gain + S
             spec[i, j] = complex((hr * vr + hi * vi) * gain + sr, (hr * vi - hi * vr) * gain + si)
 
 

@@ -39,7 +39,7 @@ from scipy import ndimage
 
 from dynmtf import mtf
 from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
-from dynmtf.restore.fft import irfft2, rfft2, row_otf
+from dynmtf.restore.fft import irfft2, rfft2
 
 
 def _median_time(fn, repeats):
@@ -204,7 +204,7 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
     for acc in ("biggs-andrews", "subspace", "none"):
         richardson_lucy(g, otf, accelerate=acc, iterations=2, stop="none")
     _skimage_rl(gpos[:256, :256], psf, 1, pad)
-    names = {"biggs-andrews": True, "subspace": "subspace", "plain": False}
+    names = {"biggs-andrews": "biggs-andrews", "subspace": "subspace", "plain": "none"}
     curves = {name: _rl_curve_median(g, otf, ref, acc, rl_it, band) for name, acc in names.items()}
     cap = 32 if quick else 64
     sweeps = {
@@ -213,7 +213,7 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
     }
     t_pair, _ = _median_time(pair, 3)
     p_blur, pi_blur = _psnrs(ref, g, band)
-    row_path = " (rows only: 1-D transforms)" if row_otf(otf) is not None else ""
+    row_path = " (rows only: 1-D transforms)" if otf.row is not None else ""
     print(
         f"\n== {title}: blurred {p_blur:.2f} dB (interior {pi_blur:.2f}); "
         f"working grid {otf.shape}{row_path}; the pair now {t_pair:.3f} s"

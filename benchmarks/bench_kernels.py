@@ -1,0 +1,53 @@
+"""The design choices of the solvers' FFTs, side by side with scipy's own calls.
+
+``restore.fft.rfft2`` / ``irfft2`` split the 2-D transforms into a real transform of the
+rows and a complex transform of the columns in place; this prints their medians next to
+``scipy.fft.rfft2`` / ``irfft2`` (all cores both) and the ratio. Run:
+``python benchmarks/bench_kernels.py [--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+from scipy import fft as sfft
+
+from dynmtf.restore.fft import WORKERS, irfft2, rfft2
+
+
+def _median(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="2048^2 only, 3 repeats")
+    args = ap.parse_args(argv)
+    sizes, repeats = ((2048,), 3) if args.quick else ((2048, 4096), 7)
+    print(f"{'size':>6} {'transform':>10} {'dynmtf s':>10} {'scipy s':>10} {'ratio':>7}")
+    for n in sizes:
+        x = np.random.default_rng(0).random((n, n)).astype(np.float32)
+        spec = sfft.rfft2(x, workers=WORKERS)
+        ours = _median(lambda x=x: rfft2(x), repeats)
+        peer = _median(lambda x=x: sfft.rfft2(x, workers=WORKERS), repeats)
+        print(f"{n:>6} {'rfft2':>10} {ours:>10.4f} {peer:>10.4f} {peer / ours:>7.2f}")
+        s = (n, n)
+        ours = _median(lambda spec=spec, s=s: irfft2(spec.copy(), s), repeats)
+        peer = _median(
+            lambda spec=spec, s=s: sfft.irfft2(spec.copy(), s=s, workers=WORKERS), repeats
+        )
+        print(f"{n:>6} {'irfft2':>10} {ours:>10.4f} {peer:>10.4f} {peer / ours:>7.2f}")
+    print("ratio = scipy / dynmtf (> 1: the split is faster); both include one spectrum copy")
+
+
+if __name__ == "__main__":
+    main()

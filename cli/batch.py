@@ -448,7 +448,7 @@ class RestoreFailed(RuntimeError):
 
 def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
     keys = (
-        ("reg", "beta", "sigma", "noise_gain", "iterations", "converged")
+        ("prior", "reg", "beta", "sigma", "noise_gain", "iterations", "converged", "work_shape")
         if method == "wiener"
         else ("iterations", "converged", "tv", "sigma", "restarts")
     )
@@ -460,6 +460,8 @@ def _chosen(method: str, info: dict[str, Any]) -> dict[str, Any]:
         out[k] = (
             [float(x) if isinstance(x, float | np.floating) else x for x in v]
             if isinstance(v, list)
+            else list(v)
+            if isinstance(v, tuple)
             else v
         )
     return out

@@ -53,6 +53,20 @@ def _match(restored: Path, where: Path | None) -> Path | None:
     return None
 
 
+def _scene_of(scene_source, prov: dict, path: Path):
+    """The scene given on the command line, else the one the restoration recorded in the
+    file's provenance (its ``scene_table``), else the default."""
+    table = (prov.get("scene") or {}).get("scene_table")
+    if scene_source.is_default and isinstance(table, dict):
+        from ..mtf.scene import SceneError, scene_from_table
+
+        try:
+            return scene_from_table(table, source=f"{path} (provenance)")
+        except SceneError:
+            pass  # e.g. a trajectory file that is no longer there: the default scene
+    return scene_source.for_frame(prov.get("input") or str(path))
+
+
 @click.command()
 @click.argument("restored", nargs=-1, required=True)
 @scene_options
@@ -83,7 +97,8 @@ def evaluate(
     overwrite: bool,
 ) -> None:
     """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
-    the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model.
+    the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model (the
+    scene options, else the scene and prior recorded in each file's provenance).
 
     RESTORED may be files, folders and globs. ISNR needs the blurred input too.
 
@@ -126,11 +141,18 @@ def evaluate(
                     f"blurred {bpath} has shape {blur.shape}, the restored frame {img.pixels.shape}"
                 )
             row["blurred"] = str(bpath) if bpath else ""
-            scene = scene_source.for_frame(prov.get("input") or str(f))
+            scene = _scene_of(scene_source, prov, f)
             info = None
             params = prov.get("parameters") or {}
             if isinstance(params, dict) and params.get("reg"):
-                info = {"reg": params["reg"], "beta": params.get("beta")}
+                # the restoration's own prior and working grid (older reports: the defaults)
+                info = {
+                    "reg": params["reg"],
+                    "beta": params.get("beta"),
+                    "prior": params.get("prior", "spectrum"),
+                }
+                if params.get("work_shape"):
+                    info["work_shape"] = tuple(params["work_shape"])
             method = prov.get("method", "wiener")
             ref_q = no_reference(
                 blur if blur is not None else img.pixels, img.pixels, scene.model, method, info

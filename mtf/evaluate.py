@@ -13,9 +13,9 @@ import math
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import special
 
-from . import quadrature, series
+from . import quadrature
+from ._tol import check_tol
 from .otfinfo import OTFInfo
 
 if TYPE_CHECKING:  # the model calls this module; this module never imports the model
@@ -24,6 +24,14 @@ if TYPE_CHECKING:  # the model calls this module; this module never imports the 
 _METHODS = ("auto", "series", "quadrature")
 # relative cost of one series term vs one quadrature node (numpy complex exp)
 _QUAD_NODE_COST = 6.0
+#: With ``method="auto"``, inputs whose quadrature needs at most this many nodes in all
+#: (a few milliseconds of numpy: a few hundred frequencies of the paper's scene) are
+#: integrated by quadrature: the series' compiled kernels cost about a second to load the
+#: first time a process uses them (the first-call rows of ``benchmarks/bench_otf.py``), more
+#: than the whole evaluation of a small input. Larger inputs go by the cost model, where
+#: the loaded series wins. Both methods meet ``tol`` with a rigorous bound; ``info.method``
+#: says which one ran.
+_SMALL_NODES = 2e4
 
 
 def exposure_average(b: np.ndarray) -> np.ndarray:
@@ -70,7 +78,7 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
     """OTF of the deterministic motion (no jitter) on broadcast arrays fx, fy."""
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-    series._check_tol(tol)
+    check_tol(tol)
     shape = fx.shape
     fx = fx.ravel()
     fy = fy.ravel()
@@ -97,6 +105,8 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
             s_idx = rest[use_series]
             q_idx = rest[~use_series]
             if s_idx.size:
+                from . import series  # numba: loaded on the first call that needs it
+
                 vals, ords, bnd = series.otf_series(
                     fpar[s_idx], v, te, z[:, s_idx], nu, phi, tol=tol
                 )
@@ -139,10 +149,17 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
     series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
     nodes = math.pi * (np.abs(d) + np.sum(az * np.abs(c)[:, None], axis=0))
     nodes = nodes + 0.5 * math.log(1.0 / tol) + 4.0
+    if float(nodes.sum()) <= _SMALL_NODES:  # maybe cheaper than loading the series' kernels:
+        panels, per_panel, bound = quadrature.quadrature_plan(d, z, c, tol)  # real counts
+        planned = np.all(bound <= tol) and np.all(per_panel > 0)
+        if planned and float(np.sum(panels * per_panel.astype(float))) <= _SMALL_NODES:
+            return np.zeros(d.shape, dtype=bool)
     return series_cost <= _QUAD_NODE_COST * nodes
 
 
 def expected_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:
+    from scipy import special  # only here: importing it costs more than the OTF's series
+
     fpar, v, te, _static, active = _components(motion, fx, fy)
     out = drift_otf(fpar * (v * te))
     for vib, q in active:
@@ -165,5 +182,7 @@ def second_moment(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float)
         return (np.abs(drift_otf(d)) ** 2).reshape(shape)
     z = np.stack([2 * math.pi * q * vib.amplitude for vib, q in active])
     nu = np.array([vib.frequency for vib, _ in active])
+    from . import series
+
     out = series.second_moment_series(fpar, v, te, z, nu, tol=tol)
     return np.clip(out, 0.0, 1.0).reshape(shape)

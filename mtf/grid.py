@@ -60,8 +60,8 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     ``model`` is a :class:`dynmtf.mtf.Motion`, a :class:`dynmtf.mtf.Trajectory`, a
     :class:`dynmtf.mtf.System`
     (the motion's grid times the static parts' closed forms: an Airy pattern or a Gaussian
-    is not compact, so the interpolation below would not be exact for it) or anything with
-    ``otf(fx, fy, tol=...)`` (and ``extent()`` for the fast path).
+    is not compact, so the interpolation below would not be exact for it); any
+    :class:`~dynmtf.mtf.protocol.BlurModel`.
 
     Method: the motion's PSF lives in a small box (:meth:`dynmtf.mtf.Motion.extent`),
     so its OTF is band-limited in the sense of Shannon and is fixed by exact

@@ -21,7 +21,7 @@ class OTFInfo(NamedTuple):
     >>> from dynmtf.mtf import Linear, Motion, Vibration
     >>> h, info = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)]).otf(0.1, info=True)
     >>> str(info.method), bool(info.error_bound <= 1e-12)
-    ('series', True)
+    ('quadrature', True)
     """
 
     method: np.ndarray

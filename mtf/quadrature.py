@@ -89,18 +89,21 @@ def quadrature_plan(
         cost = P * n_best
         better = cost < best_cost
         if np.any(better):
-            nb_ = n_best[better].astype(np.int64)
-            best_cost[better] = cost[better]
-            best_p[better] = P
-            best_n[better] = nb_
-            jj = j[better]
-            rho = _RHO[jj]
-            best_b[better] = np.exp(
-                math.log(32.0 / 15.0)
-                - np.log(rho**2 - 1.0)
-                + logm[better, jj]
-                - 2 * (nb_ - 1) * np.log(rho)
-            )
+            # a huge n on a coarse panel is replaced by a finer panel's as P grows: its
+            # transient overflow (cast, exp) is harmless
+            with np.errstate(over="ignore", invalid="ignore"):
+                nb_ = n_best[better].astype(np.int64)
+                best_cost[better] = cost[better]
+                best_p[better] = P
+                best_n[better] = nb_
+                jj = j[better]
+                rho = _RHO[jj]
+                best_b[better] = np.exp(
+                    math.log(32.0 / 15.0)
+                    - np.log(rho**2 - 1.0)
+                    + logm[better, jj]
+                    - 2 * (nb_ - 1) * np.log(rho)
+                )
         # more panels cannot help once a single panel's n is at its minimum
         if np.all(n_best <= 8) and np.all(~better):
             break

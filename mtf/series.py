@@ -55,6 +55,8 @@ import math
 import numba as nb
 import numpy as np
 
+from ._tol import check_tol
+
 __all__ = [
     "bessel_bound",
     "miller_bessel",
@@ -259,9 +261,7 @@ def truncation_order(z: np.ndarray | float, tol: float = 1e-12) -> np.ndarray:
     return out
 
 
-def _check_tol(tol: float) -> None:
-    if not (isinstance(tol, (int, float)) and 1e-15 <= tol < 1):
-        raise ValueError(f"tol must be a number in [1e-15, 1), got {tol!r}")
+_check_tol = check_tol  # the series' entry points check their tol like every evaluation
 
 
 # -------------------------------------------------------- double-double

@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import exposure_average
 from .model import _broadcast
 
 __all__ = ["Trajectory"]
@@ -142,6 +141,8 @@ class Trajectory:
 
     def otf(self, fx, fy=None, *, tol: float = 1e-12, method: str = "auto") -> np.ndarray:
         """Complex OTF of the piecewise-linear path (exact integration; tol unused)."""
+        from .evaluate import exposure_average  # keeps numba out of `import`
+
         del tol, method
         fx, fy = _broadcast(fx, fy)
         shape = fx.shape

@@ -1,9 +1,9 @@
 """FFTs of the solvers: scipy.fft on all cores, split into 1-D passes that reuse buffers.
 
-The 2-D real transforms are done as a real transform of the rows and an in-place complex
-transform of the columns (the inverse without a temporary copy of the spectrum): faster
-than scipy's 2-D calls on large frames, as ``benchmarks/bench_kernels.py`` measures side by
-side. A blur along the rows only is applied with 1-D transforms of the rows
+The 2-D real transforms are done as a real transform of the rows and a complex transform
+of the columns in place, so that the inverse consumes the spectrum without a temporary copy
+(the peak memory of a big frame); ``benchmarks/bench_kernels.py`` times them against
+scipy's 2-D calls. A blur along the rows only is applied with 1-D transforms of the rows
 (:func:`row_otf`, :func:`conv_rows`).
 """
 

@@ -615,7 +615,8 @@ def _extrapolated(
     st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback, accelerate, alpha_max
 ):
     """RL from ``x`` (on the working domain), Biggs–Andrews extrapolated when ``accelerate``
-    (see :func:`richardson_lucy`). Returns ``(x, iterations, restarts)``."""
+    (see :func:`richardson_lucy`). Returns ``(x, iterations, restarts, stopped)``, ``stopped``
+    whether the stop rule was met."""
     xn = np.empty_like(x)  # the next iterate (buffers rotate, nothing is reallocated)
     gk = np.empty_like(x)  # the RL step x_{k+1} - y_k
     g_prev = None
@@ -626,6 +627,7 @@ def _extrapolated(
     g2_prev = 0.0
     restarts = 0
     k = 0
+    stopped = False
     for k in range(1, int(iterations) + 1):
         g2, gp, dx2, xn2, resid = st.step(y, x, g_prev, xn, gk)
         gnorm = math.sqrt(g2)
@@ -634,6 +636,7 @@ def _extrapolated(
         if callback is not None:
             callback(k, x[crop] - off32)
         if _stopped(stop, k, dx2, xn2, rtol, resid, nvalid, sigma):
+            stopped = True
             break
         if accelerate and extrapolated and gnorm > step_prev:
             # divergence: the RL correction grew after an extrapolated step; restart
@@ -654,13 +657,13 @@ def _extrapolated(
             g_prev, gk = gk, (g_bufs[1] if gk is g_bufs[0] else g_bufs[0])
             g2_prev = g2
         xn = x_prev  # free: y is x or ybuf, never x_prev
-    return x, k, restarts
+    return x, k, restarts, stopped
 
 
 def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback):
     """RL with a two-dimensional line search (see :func:`richardson_lucy`,
     ``accelerate="subspace"``). ``x`` (the start, on the working domain) is updated in place.
-    Returns ``(x, iterations, 0)`` (no restarts)."""
+    Returns ``(x, iterations, 0, stopped)`` (no restarts; ``stopped``: the stop rule met)."""
     u = st.conv(x)
     r = np.empty_like(x)
     resid = _k_ratio_of(u, st.g, st.mask, st.tiny, r)
@@ -671,6 +674,7 @@ def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callbac
     has_p = False
     since = 0
     k = 0
+    stopped = False
     for k in range(1, int(iterations) + 1):
         back = st.conv(r, conj=True)
         # the direction d = z - x to the RL (+TV) point z at x (z into r: consumed above)
@@ -696,8 +700,9 @@ def _subspace(st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callbac
         if callback is not None:
             callback(k, x[crop] - off32)
         if _stopped(stop, k, dx2, xn2, rtol, resid, nvalid, sigma):
+            stopped = True
             break
-    return x, k, 0
+    return x, k, 0, stopped
 
 
 def richardson_lucy(
@@ -725,8 +730,9 @@ def richardson_lucy(
     ----------
     image : array_like, (H, W) or (H, W, C), any integer or float dtype
         NaN/inf and saturated pixels are missing data.
-    model : mtf.Motion (anything with ``otf_grid``) or an explicit OTF array
-        (see :func:`dynmtf.restore.otf_for`).
+    model : BlurModel (:class:`dynmtf.mtf.Motion`, ``System``, ``Trajectory``), a
+        :class:`dynmtf.restore.Transfer` from :func:`dynmtf.restore.otf_for`, or an explicit
+        OTF array whose kernel is non-negative.
     iterations : int >= 1
         Iteration cap.
     accelerate : {"biggs-andrews", "subspace", "none"}
@@ -882,11 +888,11 @@ def richardson_lucy(
 
         st = _State(h, h_row, work, mask, g, norm, seen, tiny, top_val, lam, eps)
         if mode == "subspace":
-            x, k, restarts = _subspace(
+            x, k, restarts, stopped = _subspace(
                 st, x, crop, off32, iterations, stop, rtol, nvalid, sigma, callback
             )
         else:
-            x, k, restarts = _extrapolated(
+            x, k, restarts, stopped = _extrapolated(
                 st,
                 x,
                 crop,
@@ -907,7 +913,7 @@ def richardson_lucy(
         info["tv"].append(lam)
         info["sigma"].append(sigma)
         info["restarts"].append(restarts)
-        info["converged"].append(stop == "none" or k < iterations)
+        info["converged"].append(stop == "none" or stopped)
     result = finish(chans, frame, finite=finite)
     if not return_info:
         return result

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import numbers
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -78,7 +79,7 @@ def check_pad(owner: str, value: Any) -> tuple[int, int] | None:
     ValueError naming ``owner``, the option and the value."""
     if value is None:
         return None
-    pair = (value, value) if isinstance(value, int | float) else value
+    pair = (value, value) if isinstance(value, numbers.Real) else value
     try:
         py, px = pair
     except (TypeError, ValueError):

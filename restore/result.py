@@ -28,10 +28,10 @@ class Restoration:
     channels : tuple of mappings
         Per channel, what the solver fitted and measured. Wiener: ``reg``, ``beta``,
         ``sigma`` (the noise, fitted or given), ``iterations`` and ``converged`` of the
-        masked solver's conjugate gradients (absent for a one-shot filter), ``noise_gain``
-        (the filter's white-noise gain). Richardson–Lucy: ``iterations``, ``converged``
-        (the stop rule met before the cap; True for ``stop="none"``), ``tv``, ``sigma``,
-        ``restarts`` and ``levels``.
+        masked solver's conjugate gradients (0 and True for a channel restored by the
+        one-shot filter), ``noise_gain`` (the filter's white-noise gain).
+        Richardson–Lucy: ``iterations``, ``converged`` (the stop rule met within the cap;
+        True for ``stop="none"``), ``tv``, ``sigma``, ``restarts`` and ``levels``.
     prior : str or None
         Wiener's prior shape (:mod:`dynmtf.restore.prior`); None for Richardson–Lucy.
 

@@ -221,9 +221,9 @@ def wiener(
     image : array_like, (H, W) or (H, W, C), any integer or float dtype
         The blurred frame, in any intensity scale. NaN/inf and saturated pixels
         are missing data (see ``saturation``). Channels are restored separately.
-    model : mtf.Motion, mtf.System, mtf.Trajectory (anything with ``otf_grid``), or
-        an explicit OTF array (see :func:`dynmtf.restore.otf_for`; its shape fixes the
-        working domain), or a pair ``(E[H], E|H|^2)``.
+    model : BlurModel (:class:`dynmtf.mtf.Motion`, ``System``, ``Trajectory``), a
+        :class:`dynmtf.restore.Transfer` from :func:`dynmtf.restore.otf_for`, or an explicit
+        OTF array (its shape fixes the working domain) or pair ``(E[H], E|H|^2)``.
     reg : float > 0, optional
         Regularisation weight (see the module doc). Default: fitted per channel.
     prior : {"spectrum", "laplacian"}

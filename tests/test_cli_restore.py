@@ -405,3 +405,21 @@ def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatc
     assert (tmp_path / "b.png").stat().st_size > 1000
     assert drawn["restore: RL: speed vs error"] == ["ours", "peer"]  # the 0 s row left out
     assert drawn["restore: Wiener: speed vs error"] == []  # a labelled point, not a line
+
+
+def test_evaluate_reports_the_restorations_own_nyquist_figures(tmp_path):
+    """Without scene options, evaluate takes the scene and the prior the restoration
+    recorded: its MTF at Nyquist, before and after, equals the restore report's (it used
+    the default scene and the power-law prior)."""
+    src = tmp_path / "f.tif"
+    write_frame(src, blurred(96), dtype=np.uint16)
+    out = tmp_path / "o"
+    opts = ["--option", "prior=laplacian", "--option", "boundary=reflect", "--no-preview"]
+    res = run(["restore", src, *SCENE_ARGS, "-o", out, *opts])
+    assert res.exit_code == 0, res.output
+    rec = report(out)["files"][0]
+    res = run(["evaluate", out / "f_restored.tif", "-o", tmp_path / "q.json"])
+    assert res.exit_code == 0, res.output
+    row = json.loads((tmp_path / "q.json").read_text())["files"][0]
+    for k in ("mtf_nyquist_x_before", "mtf_nyquist_x_after", "mtf_nyquist_y_after"):
+        assert row[k] == pytest.approx(rec[k], rel=1e-12), k

@@ -367,3 +367,22 @@ def test_periodic_plus_smooth_component():
     assert np.allclose(lap[1:-1, 1:-1], lap_u, atol=1e-4)
     # the periodic component has no large wrap-around jump left
     assert np.abs(p[:, 0] - p[:, -1]).mean() < 0.3 * np.abs(u[:, 0] - u[:, -1]).mean()
+
+
+def test_rl_converged_says_whether_the_stop_rule_was_met():
+    """converged: the stop rule met within the cap, also on the last allowed iteration (a
+    huge noise sigma meets the discrepancy rule at once); False when the cap cut it short."""
+    g = images.mosaic((48, 48))
+    met = deconvolve(
+        g, DRIFT, "rl", iterations=1, stop="discrepancy", noise_sigma=1e6, return_info=True
+    )
+    assert met.channels[0]["iterations"] == 1 and met.converged
+    cut = deconvolve(g, DRIFT, "rl", iterations=2, stop="change", rtol=1e-12, return_info=True)
+    assert cut.channels[0]["iterations"] == 2 and not cut.converged
+    fixed = deconvolve(g, DRIFT, "rl", iterations=2, stop="none", return_info=True)
+    assert fixed.converged
+
+
+def test_numpy_integer_pad_is_accepted():
+    t = otf_for(PAPER, (40, 40), pad=np.int64(8))
+    assert t.shape[0] >= 56

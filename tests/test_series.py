@@ -183,8 +183,11 @@ def test_miller_bessel_against_scipy_and_mpmath():
 
 def test_auto_picks_series_for_many_cycles_and_quadrature_for_several_slow_vibrations():
     m = _motion(1.0, 12.0, 8.0, 50.0, 0.0)
-    _, info = m.otf(0.4, info=True)
-    assert info.method == "series"
+    f = np.full(4000, 0.4)  # enough work that loading the series' kernels pays
+    _, info = m.otf(f, info=True)
+    assert set(info.method) == {"series"}
+    _, info = m.otf(0.4, info=True)  # one frequency: quadrature, no kernels to load
+    assert info.method == "quadrature"
     slow3 = Motion(
         1.0,
         Linear(1.0),

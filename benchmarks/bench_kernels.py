@@ -9,23 +9,17 @@ rows and a complex transform of the columns in place; this prints their medians 
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 
 import numpy as np
 from scipy import fft as sfft
 
+from dynmtf.bench import median_time
 from dynmtf.restore.fft import WORKERS, irfft2, rfft2
 
 
-def _median(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def _timed(fn, repeats: int) -> float:
+    fn()  # warm: the first call pays for plans and page faults
+    return median_time(fn, repeats)[0]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -37,12 +31,12 @@ def main(argv: list[str] | None = None) -> None:
     for n in sizes:
         x = np.random.default_rng(0).random((n, n)).astype(np.float32)
         spec = sfft.rfft2(x, workers=WORKERS)
-        ours = _median(lambda x=x: rfft2(x), repeats)
-        peer = _median(lambda x=x: sfft.rfft2(x, workers=WORKERS), repeats)
+        ours = _timed(lambda x=x: rfft2(x), repeats)
+        peer = _timed(lambda x=x: sfft.rfft2(x, workers=WORKERS), repeats)
         print(f"{n:>6} {'rfft2':>10} {ours:>10.4f} {peer:>10.4f} {peer / ours:>7.2f}")
         s = (n, n)
-        ours = _median(lambda spec=spec, s=s: irfft2(spec.copy(), s), repeats)
-        peer = _median(
+        ours = _timed(lambda spec=spec, s=s: irfft2(spec.copy(), s), repeats)
+        peer = _timed(
             lambda spec=spec, s=s: sfft.irfft2(spec.copy(), s=s, workers=WORKERS), repeats
         )
         print(f"{n:>6} {'irfft2':>10} {ours:>10.4f} {peer:>10.4f} {peer / ours:>7.2f}")

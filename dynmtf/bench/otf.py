@@ -29,26 +29,16 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 from scipy import fft as sfft
 from scipy import special
 
+from dynmtf.bench import median_time
 from dynmtf.mtf import Linear, Motion, Vibration, quadrature
 
 SCENE = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])
 ANGLED = Motion(1.0, Linear(12.0, math.radians(30)), [Vibration(8.0, 1.0, 0.3, math.radians(120))])
-
-
-def _median_time(fn, repeats: int) -> tuple[float, object]:
-    times = []
-    out = None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def jv_series(f: np.ndarray, n_max: int = 60) -> np.ndarray:
@@ -113,7 +103,7 @@ def run(quick: bool = False) -> list[dict]:
 
     SCENE.otf(f[:10])  # compile / load the numba cache outside the timings
     for tol in (1e-4, 1e-8, 1e-12):
-        t, h = _median_time(lambda tol=tol: SCENE.otf(f, tol=tol), 3)
+        t, h = median_time(lambda tol=tol: SCENE.otf(f, tol=tol), 3)
         rows.append(
             {
                 "method": f"dynmtf series (tol {tol:g})",
@@ -125,7 +115,7 @@ def run(quick: bool = False) -> list[dict]:
         )
     t_series = rows[-1]["seconds"]
     for tol in (1e-8, 1e-12):
-        t, (h, _) = _median_time(
+        t, (h, _) = median_time(
             lambda tol=tol: quadrature.gauss_legendre_otf(
                 f * 12.0,
                 (2 * math.pi * 8.0 * f)[None, :],
@@ -146,7 +136,7 @@ def run(quick: bool = False) -> list[dict]:
         )
     t_gl = rows[-1]["seconds"]
     sub = f[: n // (100 if quick else 10)]
-    t, _ = _median_time(lambda: jv_series(sub), 1)
+    t, _ = median_time(lambda: jv_series(sub), 1)
     err = float(np.max(np.abs(jv_series(f[probe]) - ref)))
     scale = n // sub.size
     rows.append(
@@ -179,8 +169,8 @@ def run(quick: bool = False) -> list[dict]:
         spec *= wiener
         return sfft.irfft2(spec, s=x.shape, workers=-1)
 
-    t_grid, _ = _median_time(lambda: ANGLED.otf_grid((side, side), tol=1e-9), 5)
-    t_pass, _ = _median_time(wiener_pass, 5)
+    t_grid, _ = median_time(lambda: ANGLED.otf_grid((side, side), tol=1e-9), 5)
+    t_pass, _ = median_time(wiener_pass, 5)
     rows.append(
         {
             "method": f"otf_grid {side}^2 angled (tol 1e-9)",

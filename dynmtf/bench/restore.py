@@ -38,18 +38,9 @@ from scipy import fft as sfft
 from scipy import ndimage
 
 from dynmtf import mtf
+from dynmtf.bench import median_time
 from dynmtf.restore import images, otf_for, quality, richardson_lucy, simulate, wiener
 from dynmtf.restore.fft import irfft2, rfft2
-
-
-def _median_time(fn, repeats):
-    ts = []
-    out = None
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), out
 
 
 def _scene(n: int, name: str = "camera") -> np.ndarray:
@@ -184,7 +175,7 @@ def _skimage_sweep(g, ref, band, psf, pad, cap):
     for k in _SK_ITERS:
         if k > cap:
             break
-        tk, xs = _median_time(lambda k=k: _skimage_rl(g, psf, k, pad), 1)
+        tk, xs = median_time(lambda k=k: _skimage_rl(g, psf, k, pad), 1)
         rows.append((k, tk, *_psnrs(ref, xs, band)))
         if len(rows) >= 3 and all(
             max(r[c] for r in rows) > max(rows[-1][c], rows[-2][c]) for c in (2, 3)
@@ -211,7 +202,7 @@ def _rl_race(case, motion, title, rl_it, quick, pair):
         "as is": _skimage_sweep(gpos, ref, band, psf, 0, cap),
         f"reflect-padded {pad} px": _skimage_sweep(gpos, ref, band, psf, pad, cap),
     }
-    t_pair, _ = _median_time(pair, 3)
+    t_pair, _ = median_time(pair, 3)
     p_blur, pi_blur = _psnrs(ref, g, band)
     row_path = " (rows only: 1-D transforms)" if otf.row is not None else ""
     print(
@@ -394,7 +385,7 @@ def run(
     psf = model.psf()
     best = {}
     for bal in (1e-3, 1e-2, 3e-2, 1e-1, 3e-1, 1.0):
-        tb, xs = _median_time(lambda bal=bal: restoration.wiener(g, psf, bal, clip=False), 1)
+        tb, xs = median_time(lambda bal=bal: restoration.wiener(g, psf, bal, clip=False), 1)
         for which, pb in enumerate(_psnrs(ref, xs, band)):
             if pb > best.get(which, (-1.0,))[0]:
                 best[which] = (pb, bal, tb)

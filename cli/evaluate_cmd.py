@@ -53,18 +53,21 @@ def _match(restored: Path, where: Path | None) -> Path | None:
     return None
 
 
-def _scene_of(scene_source, prov: dict, path: Path):
-    """The scene given on the command line, else the one the restoration recorded in the
-    file's provenance (its ``scene_table``), else the default."""
+def _model_of(scene_source, prov: dict, path: Path):
+    """The model of the scene given on the command line, else of the one the restoration
+    recorded in the file's provenance (its ``scene_table``), else the default scene's.
+
+    None when the recorded scene cannot be rebuilt (e.g. its trajectory file is gone): the
+    model's figures are then left out rather than computed for another motion."""
     table = (prov.get("scene") or {}).get("scene_table")
     if scene_source.is_default and isinstance(table, dict):
         from ..mtf.scene import SceneError, scene_from_table
 
         try:
-            return scene_from_table(table, source=f"{path} (provenance)")
+            return scene_from_table(table, source=f"{path} (provenance)").model
         except SceneError:
-            pass  # e.g. a trajectory file that is no longer there: the default scene
-    return scene_source.for_frame(prov.get("input") or str(path))
+            return None
+    return scene_source.for_frame(prov.get("input") or str(path)).model
 
 
 @click.command()
@@ -141,7 +144,7 @@ def evaluate(
                     f"blurred {bpath} has shape {blur.shape}, the restored frame {img.pixels.shape}"
                 )
             row["blurred"] = str(bpath) if bpath else ""
-            scene = _scene_of(scene_source, prov, f)
+            model = _model_of(scene_source, prov, f)
             info = None
             params = prov.get("parameters") or {}
             if isinstance(params, dict) and params.get("reg"):
@@ -155,7 +158,7 @@ def evaluate(
                     info["work_shape"] = tuple(params["work_shape"])
             method = prov.get("method", "wiener")
             ref_q = no_reference(
-                blur if blur is not None else img.pixels, img.pixels, scene.model, method, info
+                blur if blur is not None else img.pixels, img.pixels, model, method, info
             )
             if blur is None:
                 for k in ("noise_input", "noise_ratio", "overshoot"):

@@ -101,7 +101,7 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
         out[zero] = drift_otf(d[zero])
         rest = np.nonzero(~zero)[0]
         if rest.size:
-            use_series = _choose(method, d[rest], z[:, rest], nu * te, tol)
+            use_series, plan = _choose(method, d[rest], z[:, rest], nu * te, tol)
             s_idx = rest[use_series]
             q_idx = rest[~use_series]
             if s_idx.size:
@@ -116,7 +116,7 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
                 meth[s_idx] = "series"
             if q_idx.size:
                 vals, bnd = quadrature.gauss_legendre_otf(
-                    d[q_idx], z[:, q_idx], nu * te, phi, tol=tol
+                    d[q_idx], z[:, q_idx], nu * te, phi, tol=tol, plan=plan
                 )
                 out[q_idx] = vals
                 bounds[q_idx] = bnd
@@ -129,8 +129,9 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
     )
 
 
-def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float) -> np.ndarray:
-    """True where the series is used.
+def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float):
+    """``(use_series, plan)``: True where the series is used, and the quadrature plan of all
+    the frequencies when it was made to decide that they all go to quadrature (else None).
 
     Cost models, in units of one series term (one numba loop iteration):
     the series costs ``prod_k (2 N_k + 1) + sum_k M_k`` with
@@ -141,9 +142,9 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
     series; several vibrations with a fraction of a cycle each favour quadrature.
     """
     if method == "series":
-        return np.ones(d.shape, dtype=bool)
+        return np.ones(d.shape, dtype=bool), None
     if method == "quadrature":
-        return np.zeros(d.shape, dtype=bool)
+        return np.zeros(d.shape, dtype=bool), None
     az = np.abs(z)
     n_est = az + 3.0 * np.cbrt(az) * (math.log10(1.0 / tol)) ** (2.0 / 3.0) + 4.0
     series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
@@ -153,8 +154,8 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
         panels, per_panel, bound = quadrature.quadrature_plan(d, z, c, tol)  # real counts
         planned = np.all(bound <= tol) and np.all(per_panel > 0)
         if planned and float(np.sum(panels * per_panel.astype(float))) <= _SMALL_NODES:
-            return np.zeros(d.shape, dtype=bool)
-    return series_cost <= _QUAD_NODE_COST * nodes
+            return np.zeros(d.shape, dtype=bool), (panels, per_panel, bound)
+    return series_cost <= _QUAD_NODE_COST * nodes, None
 
 
 def expected_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:

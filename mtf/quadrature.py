@@ -118,6 +118,7 @@ def gauss_legendre_otf(
     tol: float = 1e-12,
     *,
     max_block: int = 2**22,
+    plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Exposure-average OTF by composite Gauss–Legendre, vectorised with numpy.
 
@@ -126,6 +127,7 @@ def gauss_legendre_otf(
     d : (m,) drift phase in cycles, ``(f.u_lin) v te``.
     z : (K, m) ``2 pi (f.u_k) D_k``; c : (K,) ``nu_k te``; phi : (K,) phases.
     tol : requested absolute accuracy (bounded rigorously, rounding aside).
+    plan : optional, :func:`quadrature_plan` of these arguments, when the caller has it.
 
     Returns
     -------
@@ -146,7 +148,7 @@ def gauss_legendre_otf(
         z = np.zeros((0, d.size))
     c = np.asarray(c, float).reshape(-1)
     phi = np.asarray(phi, float).reshape(-1)
-    P, n, bound = quadrature_plan(d, z, c, tol)
+    P, n, bound = quadrature_plan(d, z, c, tol) if plan is None else plan
     out = np.empty(d.shape, dtype=complex)
     keys = P * 100000 + n
     for key in np.unique(keys):

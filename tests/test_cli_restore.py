@@ -423,3 +423,15 @@ def test_evaluate_reports_the_restorations_own_nyquist_figures(tmp_path):
     row = json.loads((tmp_path / "q.json").read_text())["files"][0]
     for k in ("mtf_nyquist_x_before", "mtf_nyquist_x_after", "mtf_nyquist_y_after"):
         assert row[k] == pytest.approx(rec[k], rel=1e-12), k
+
+
+def test_evaluate_leaves_out_model_figures_when_the_recorded_scene_is_gone(tmp_path):
+    """A recorded scene that cannot be rebuilt (its trajectory file deleted) gives no MTF
+    figures, rather than the default scene's figures for another motion."""
+    f = tmp_path / "r.tif"
+    prov = {"method": "wiener", "scene": {"scene_table": {"trajectory": "gone.csv"}}}
+    write_frame(f, blurred(64), dtype=np.uint16, provenance=prov)
+    res = run(["evaluate", f, "-o", tmp_path / "q.json"])
+    assert res.exit_code == 0, res.output
+    row = json.loads((tmp_path / "q.json").read_text())["files"][0]
+    assert row.get("mtf_nyquist_x_before") is None and row["noise_output"] > 0

@@ -18,6 +18,7 @@ left by a killed run are removed at the next run (:func:`remove_stale_temps`).
 from __future__ import annotations
 
 import csv
+import dataclasses
 import glob
 import json
 import math
@@ -184,6 +185,7 @@ class Job:
     tiled: bool = False  # decided by plan_jobs from the file's header
     identity: dict[str, Any] | None = None  # the input's identity (plan_jobs)
     nodata: float | None = None  # the input's declared nodata value (plan_jobs)
+    threads: int | None = None  # this job's share of the cores (run_batch; None: all)
     notes: list[str] = field(default_factory=list)  # found while planning (e.g. pages)
 
 
@@ -506,7 +508,10 @@ def run_job(
         rec.update(status="cancelled", error="run interrupted before this file", seconds=0.0)
         return rec
     try:
-        rec.update(_restore_one(job, scheduler, progress))
+        from ..restore.fft import thread_budget
+
+        with thread_budget(job.threads):
+            rec.update(_restore_one(job, scheduler, progress))
         rec["status"] = "ok"
     except KeyboardInterrupt:
         raise
@@ -849,6 +854,13 @@ def run_batch(
         if on_record is not None:
             on_record(rec)
 
+    on_this_machine = not hasattr(scheduler, "submit") or (
+        type(getattr(scheduler, "cluster", None)).__name__ == "LocalCluster"
+    )
+    if num_workers > 1 and on_this_machine:
+        # k jobs at once on this machine share its cores (FFT workers, numba threads)
+        share = max(1, (os.cpu_count() or 1) // num_workers)
+        planned = [(dataclasses.replace(j, threads=share), r) for j, r in planned]
     whole = []
     tiled = []
     for i, (job, rec) in enumerate(planned):

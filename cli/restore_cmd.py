@@ -399,6 +399,11 @@ def _run(
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
     console = Console(stderr=True)
+    if sys.stderr.isatty() and jobs_list:
+        from ._jit import FIRST_RUN, kernels_cached
+
+        if kernels_cached() is False:
+            console.print(f"[yellow]{FIRST_RUN}[/yellow]", highlight=False)
     for rec in errors:  # inputs that failed before any work (missing, colliding names)
         console.print(f"[red]failed[/red] {rec['input']}: {rec['error']}", highlight=False)
     progress = Progress(

@@ -67,7 +67,19 @@ __all__ = [
 ]
 
 _TWO_PI = 2.0 * math.pi
-_MILLER_TOL = 1e-20
+_MILLER_TOL = 1e-20  # miller_bessel's own start (J_M below this)
+#: The series start Miller's recurrence where Kapteyn's bound puts ``|J_M|`` below this
+#: fraction of ``tol``: the recurrence's error at an order n <= N is then about
+#: ``J_M^2 M |Y_n| <= 1e-6 tol M / N`` (``|Y_N| ~ 1 / (pi N |J_N|)``, ``|J_N| ~ tol``), far
+#: below ``tol``; a looser ``tol`` starts lower and costs less.
+_MILLER_OF_TOL = 1e-3
+
+
+@nb.njit(cache=True, inline="always")
+def _miller_tol(tol):
+    return max(tol * _MILLER_OF_TOL, _MILLER_TOL)
+
+
 _SPLIT = 134217729.0  # 2**27 + 1, Dekker's splitter
 
 
@@ -314,8 +326,9 @@ def _miller(x, M, out):
     jp = 0.0
     j = 1e-30
     out[M] = j
+    two_over_x = 2.0 / x
     for n in range(M, 0, -1):
-        jm = (2.0 * n / x) * j - jp
+        jm = (n * two_over_x) * j - jp
         jp = j
         j = jm
         out[n - 1] = j
@@ -394,10 +407,11 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
     for i in range(n_f):
         zabs_max = max(zabs_max, abs(zarr[i]))
     # one spare order: a lookup at the largest |z| may land one past a conservative table
+    mtol = _miller_tol(tol)
     nmax = _order(zabs_max, tol) + 1
-    mneed = max(_order(zabs_max, _MILLER_TOL) + 1, nmax)
+    mneed = max(_order(zabs_max, mtol) + 1, nmax)
     ztab = _zmax_table(nmax, tol)
-    mtab = _zmax_table(mneed, _MILLER_TOL)
+    mtab = _zmax_table(mneed, mtol)
     mmax = mneed + 3  # largest M below: max(lookup <= mneed + 1, N <= nmax) + 2
     c_hi, c_lo = _two_prod(nu, te)
     ur, ui = _unit_phasors(c_hi, c_lo, nmax)
@@ -499,6 +513,7 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
     sum prod J_nk^2 |E|^2 (out_im unused).
     """
     K, n_f = zarr.shape
+    mtol = _miller_tol(tol)
     c_hi = np.empty(K)
     c_lo = np.empty(K)
     for k in range(K):
@@ -514,11 +529,11 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
             N, bound = _orders_multi(xs, tol, squared)
             Mx = 0
             for k in range(K):
-                Mk = max(_order(xs[k], _MILLER_TOL), N[k]) + 2
+                Mk = max(_order(xs[k], mtol), N[k]) + 2
                 Mx = max(Mx, Mk)
             J = np.zeros((K, Mx + 1))
             for k in range(K):
-                Mk = max(_order(xs[k], _MILLER_TOL), N[k]) + 2
+                Mk = max(_order(xs[k], mtol), N[k]) + 2
                 _miller(xs[k], Mk, J[k])
             d_hi, d_lo = _dd_prod3(fpar[i], v, te)
             for k in range(K):

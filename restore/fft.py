@@ -9,16 +9,82 @@ scipy's 2-D calls. A blur along the rows only is applied with 1-D transforms of 
 
 from __future__ import annotations
 
+import contextlib
 import threading
 
 import numba
 import numpy as np
 from scipy import fft as sfft
 
-__all__ = ["WORKERS", "conv_rows", "fast_len", "irfft2", "rfft2", "row_otf", "scratch"]
+__all__ = [
+    "WORKERS",
+    "conv_rows",
+    "fast_len",
+    "irfft2",
+    "rfft2",
+    "row_otf",
+    "scratch",
+    "thread_budget",
+    "workers",
+]
 
 
-WORKERS = -1  # scipy.fft workers: all cores
+WORKERS = -1  # scipy.fft workers: all cores, unless a thread_budget says otherwise
+
+_BUDGET = threading.local()
+
+
+def workers() -> int:
+    """The ``scipy.fft`` workers of this thread's transforms: :data:`WORKERS` (all cores) or
+    the budget of the enclosing :func:`thread_budget`.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> with thread_budget(1):
+    ...     workers()
+    1
+    """
+    return getattr(_BUDGET, "workers", WORKERS)
+
+
+@contextlib.contextmanager
+def thread_budget(n: int | None):
+    """Within the block, this thread's FFTs use ``n`` workers and its numba kernels ``n``
+    threads (numba's thread count is per calling thread). ``None``: no change.
+
+    Parallel jobs share the cores this way: ``k`` jobs on ``c`` cores get ``c // k`` each,
+    never ``c`` each (the oversubscription that made two jobs slower than one).
+
+    Parameters
+    ----------
+    n : int or None
+
+    Examples
+    --------
+    >>> import numba
+    >>> with thread_budget(1):
+    ...     numba.get_num_threads(), workers()
+    (1, 1)
+    """
+    if n is None:
+        yield
+        return
+    n = max(1, int(n))
+    before = (getattr(_BUDGET, "workers", None), numba.get_num_threads())
+    _BUDGET.workers = n
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        if before[0] is None:
+            del _BUDGET.workers
+        else:
+            _BUDGET.workers = before[0]
+        numba.set_num_threads(before[1])
 
 
 def rfft2(x: np.ndarray) -> np.ndarray:
@@ -41,9 +107,9 @@ def rfft2(x: np.ndarray) -> np.ndarray:
     True
     """
     if x.ndim != 2 or min(x.shape) < 2:
-        return sfft.rfft2(x, workers=WORKERS)
+        return sfft.rfft2(x, workers=workers())
     return sfft.fft(
-        sfft.rfft(x, axis=1, workers=WORKERS), axis=0, workers=WORKERS, overwrite_x=True
+        sfft.rfft(x, axis=1, workers=workers()), axis=0, workers=workers(), overwrite_x=True
     )
 
 
@@ -71,9 +137,9 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     True
     """
     if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
-        return sfft.irfft2(spec, s=s, workers=WORKERS, overwrite_x=True)
-    t = sfft.ifft(spec, axis=0, workers=WORKERS, overwrite_x=True)
-    return sfft.irfft(t, n=s[1], axis=1, workers=WORKERS, overwrite_x=True)
+        return sfft.irfft2(spec, s=s, workers=workers(), overwrite_x=True)
+    t = sfft.ifft(spec, axis=0, workers=workers(), overwrite_x=True)
+    return sfft.irfft(t, n=s[1], axis=1, workers=workers(), overwrite_x=True)
 
 
 def fast_len(n: int) -> int:
@@ -172,9 +238,9 @@ def conv_rows(x: np.ndarray, h_row: np.ndarray, conj: bool = False) -> np.ndarra
     >>> np.round(conv_rows(x, shift), 6)[0].tolist()
     [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     """
-    spec = sfft.rfft(x, axis=1, workers=WORKERS)
+    spec = sfft.rfft(x, axis=1, workers=workers())
     _k_cmul_row(spec, h_row, conj)
-    return sfft.irfft(spec, n=x.shape[1], axis=1, workers=WORKERS, overwrite_x=True)
+    return sfft.irfft(spec, n=x.shape[1], axis=1, workers=workers(), overwrite_x=True)
 
 
 _SCRATCH = threading.local()

@@ -840,7 +840,7 @@ def richardson_lucy(
     finite = True
     for c in range(frame.data.shape[0]):
         all_valid = bool(frame.valid[c].all())
-        u, mask, (top, left) = extend(frame.data[c], frame.valid[c], work, boundary)
+        u, mask, (top, left) = extend(frame.data[c], frame.valid[c], work, boundary, skews=tr.skews)
         crop = (slice(top, top + shape[0]), slice(left, left + shape[1]))
         if boundary == "masked":
             rect = (top, top + shape[0], left, left + shape[1]) if all_valid else None

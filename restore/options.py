@@ -100,8 +100,9 @@ class WienerOptions:
 
     ``reg > 0``, ``beta > 0``, ``noise_sigma >= 0`` (None: fitted); ``prior`` in
     :data:`PRIORS`; ``boundary`` in :data:`BOUNDARIES`; ``pad >= 0`` pixels (None: the
-    PSF's half span + 4); ``cg_iterations`` in 1..100000 and ``0 < cg_rtol < 1`` (the
-    masked solver's conjugate gradients); ``saturation`` a number or None.
+    PSF's half span + 4); ``cg_iterations`` in 1..100000 and ``0 < cg_rtol < 1`` or None
+    (the masked solver's conjugate gradients; None: stop on the expected error);
+    ``saturation`` a number or None.
 
     Examples
     --------
@@ -123,7 +124,7 @@ class WienerOptions:
     unknown_phase: bool = False
     saturation: float | None = None
     cg_iterations: int = 1000
-    cg_rtol: float = 2e-5
+    cg_rtol: float | None = None
 
     def __post_init__(self) -> None:
         o = "wiener"
@@ -156,7 +157,10 @@ class WienerOptions:
         s(
             self,
             "cg_rtol",
-            _number(o, "cg_rtol", self.cg_rtol, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+            _optional(
+                lambda v: _number(o, "cg_rtol", v, lo=0.0, lo_open=True, hi=1.0, hi_open=True),
+                self.cg_rtol,
+            ),
         )
 
 

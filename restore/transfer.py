@@ -21,6 +21,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from ..mtf.protocol import BlurModel, check_model
+from .boundary import blur_covariance, blur_skews
 from .domain import work_shape_for
 from .fft import irfft2, rfft2, row_otf
 from .reduce import _otf_stats
@@ -99,6 +100,28 @@ class Transfer:
         if name not in self._cache:
             self._cache[name] = fn(self.mean)
         return self._cache[name]
+
+    @property
+    def blur_length(self) -> float | None:
+        """The blur's equivalent length, pixels: ``sqrt(12 lambda_max(S))`` of its covariance
+        ``S`` (:func:`dynmtf.restore.boundary.blur_covariance`), the length of a linear drift
+        with the same largest variance; None when the OTF gives no moments."""
+
+        def length(h):
+            cov = blur_covariance(h, self.shape)
+            if cov is None:
+                return None
+            sxx, syy, sxy = cov
+            lam = 0.5 * (sxx + syy) + math.sqrt(0.25 * (sxx - syy) ** 2 + sxy * sxy)
+            return math.sqrt(12.0 * max(lam, 0.0))
+
+        return self.derived("blur_length", length)
+
+    @property
+    def skews(self) -> tuple[float, float]:
+        """The skews of the mirror matched to this blur
+        (:func:`dynmtf.restore.boundary.blur_skews`)."""
+        return self.derived("skews", lambda h: blur_skews(h, self.shape))
 
     @property
     def row(self) -> np.ndarray | None:

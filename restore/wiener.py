@@ -49,7 +49,7 @@ from .boundary import extend, smooth_at, smooth_factors
 from .fft import irfft2, rfft2, scratch
 from .frame import as_frame, finish
 from .options import validate
-from .prior import PRIORS, prior_beta, prior_factors, prior_grid, prior_log_slope, prior_values
+from .prior import PRIORS, prior_beta, prior_grid, prior_log_slope, prior_values
 from .result import Restoration
 from .transfer import Transfer, get_transfer
 
@@ -211,7 +211,7 @@ def wiener(
     unknown_phase: bool = False,
     saturation: float | None = None,
     cg_iterations: int = 1000,
-    cg_rtol: float = 2e-5,
+    cg_rtol: float | None = None,
     return_info: bool = False,
 ):
     """Wiener deconvolution of a frame blurred by ``model``.
@@ -242,12 +242,17 @@ def wiener(
         Vibrations of unknown phase: use ``E[H]`` and ``E|H|^2`` (model must be a Motion).
     saturation : float, optional
         Pixels ``>=`` this are missing. Default: the integer dtype's maximum.
-    cg_iterations, cg_rtol : int, float
+    cg_iterations, cg_rtol : int, float or None
         With ``boundary="masked"`` or missing pixels: the cap on the preconditioned
-        conjugate gradients that solve the masked problem, and their tolerance (the
-        relative residual, and 15 ``cg_rtol`` on the last step's size relative to the
-        estimate; see :func:`_masked_pcg`). (Richardson–Lucy's ``iterations`` and ``rtol``
-        are its own iteration count and relative change.)
+        conjugate gradients that solve the masked problem, and their tolerance. Default
+        (None): on frames much larger than a blur of up to 32 px, stop when the last step
+        is below 0.2 of the restoration's own expected RMS error (the noise decides how
+        exact the boundary must be: 1-3 iterations on the round-trip motions at 2048^2,
+        within 0.16 dB of the converged solution); on longer blurs and smaller frames the
+        residual rule at ``2e-5``. A number: the relative residual, and
+        15 ``cg_rtol`` on the last step's size relative to the estimate (``1e-7``: the
+        converged solution). See :func:`_masked_pcg`. (Richardson–Lucy's ``iterations``
+        and ``rtol`` are its own iteration count and relative change.)
     return_info : bool
         Return a :class:`dynmtf.restore.result.Restoration` (the image, the options, and
         per channel ``reg``, ``beta``, ``sigma``, the CG ``iterations``, whether they
@@ -320,6 +325,7 @@ def wiener(
             boundary,
             need_mask=masked,
             out=None if masked else scratch(work),  # one-shot: u dies in this loop
+            skews=tr.skews,
         )
         spec = rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
@@ -344,12 +350,25 @@ def wiener(
             b = prior_beta(prior, beta)
             info["sigma"].append(noise_sigma)
         # Q(f) is evaluated inside the fused filter pass; the array only where it is reused
-        x_hat = _one_shot(spec, tr, sf, prior_factors(work, prior, b), r)  # in place on spec
+        q = prior_grid(work, prior, b)
+        x_hat = _one_shot(spec, tr, sf, q, r)  # in place on spec
         del spec
-        q = prior_grid(work, prior, b) if masked or return_info else None
         if masked:
+            rtol = o.cg_rtol
+            if rtol is None and not _error_rule_applies(tr.blur_length, shape):
+                rtol = _DEFAULT_RTOL  # a long blur or a small frame (see _error_rule_applies)
             x_hat, n_it, done = _masked_pcg(
-                x_hat, u, mask, tr, q, r, work, o.cg_iterations, o.cg_rtol
+                x_hat,
+                u,
+                mask,
+                tr,
+                q,
+                r,
+                work,
+                o.cg_iterations,
+                rtol,
+                sf=sf,
+                sigma=info["sigma"][-1],
             )
         else:
             n_it, done = 0, True  # the one-shot filter: nothing to converge
@@ -408,17 +427,11 @@ def _power_at(tr: Transfer):
     return power
 
 
-def _one_shot(spec, tr, sf, qf, reg):
+def _one_shot(spec, tr, sf, q, reg):
     """``conj(Hm) (U - S) / (P + reg Q) + S`` in place on ``spec`` (S: the smooth
-    component, none if ``sf`` is None; ``Q`` from its factors ``qf``, see
-    :func:`dynmtf.restore.prior.prior_factors`), one fused parallel pass in float32."""
-    smooth = None
-    if sf is not None:
-        aq, dr, dc, br, cq, cr = sf
-        c64, f32 = np.complex64, np.float32
-        smooth = (aq.astype(c64), dr.astype(c64), dc.astype(c64), br.astype(c64))
-        smooth += (cq.astype(f32), cr.astype(f32))
-    _k_filter(spec, tr.mean, tr.power, qf, smooth, np.float32(reg))
+    component, none if ``sf`` is None; ``Q`` the prior on the grid,
+    :func:`dynmtf.restore.prior.prior_grid`), one fused parallel pass in float32."""
+    _k_filter(spec, tr.mean, tr.power, q, _smooth32(sf), np.float32(reg))
     return spec
 
 
@@ -432,53 +445,29 @@ def _power_ij(h, power, i, j):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
-def _prior_at(prior, i, j):  # pragma: no cover - compiled
-    """``Q = scale (qy[i] + qx[j])^expo + const``, 0 at the origin (dynmtf.restore.prior)."""
-    qy, qx, expo, scale, const = prior
-    if i == 0 and j == 0:
-        return np.float32(0.0)
-    v = qy[i] + qx[j]
-    if expo == np.float32(1.0):
-        q = v
-    elif expo == np.float32(2.0):
-        q = v * v
-    else:
-        q = v**expo
-    return scale * q + const
-
-
-@numba.njit(inline="always")
 def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     """The smooth component's spectrum ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])``
     (Moisan's periodic-plus-smooth split, :func:`dynmtf.restore.boundary.smooth_factors`),
-    as ``(re, im)``; 0 without one (``smooth`` None)."""
-    zero = np.float32(0.0)
+    0 at the origin and without one (``smooth`` None). Branch-free on the data's path."""
     if smooth is None:
-        return zero, zero
+        return np.complex64(0.0)
     aq, dr, dc, br, cq, cr = smooth
     den = cq[i] + cr[j]
-    if den == 0:
-        return zero, zero
-    a, d, e, b = aq[i], dr[j], dc[i], br[j]
-    k = np.float32(1.0) / den
-    re = (d.real * a.real - d.imag * a.imag + e.real * b.real - e.imag * b.imag) * k
-    im = (d.real * a.imag + d.imag * a.real + e.real * b.imag + e.imag * b.real) * k
-    return re, im
+    k = np.float32(0.0) if den == 0 else np.float32(1.0) / den
+    return (dr[j] * aq[i] + dc[i] * br[j]) * k
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _k_filter(spec, h, power, prior, smooth, reg):  # pragma: no cover - compiled
+def _k_filter(spec, h, power, q, smooth, reg):  # pragma: no cover - compiled
     """``spec <- conj(H) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place: ``h``
-    the (mean) OTF, ``power`` its second moment or None, ``prior`` the factors of ``Q``,
-    ``smooth`` those of ``S`` or None (no smooth component)."""
+    the (mean) OTF, ``power`` its second moment or None, ``q`` the prior ``Q``,
+    ``smooth`` the factors of ``S`` or None (no smooth component)."""
     m, n = spec.shape
     for i in numba.prange(m):
         for j in range(n):
-            sr, si = _smooth_at(smooth, i, j)
-            gain = np.float32(1.0) / (_power_ij(h, power, i, j) + reg * _prior_at(prior, i, j))
-            hr, hi = h[i, j].real, h[i, j].imag
-            vr, vi = spec[i, j].real - sr, spec[i, j].imag - si
-            spec[i, j] = complex((hr * vr + hi * vi) * gain + sr, (hr * vi - hi * vr) * gain + si)
+            sm = _smooth_at(smooth, i, j)
+            gain = np.float32(1.0) / (_power_ij(h, power, i, j) + reg * q[i, j])
+            spec[i, j] = np.conj(h[i, j]) * (spec[i, j] - sm) * gain + sm
 
 
 def _half_weights(work: tuple[int, int]) -> np.ndarray:
@@ -557,7 +546,7 @@ def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
             t[i, j] = h[i, j] * pp
 
 
-def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
+def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma):
     """Solve the masked problem on the working domain by preconditioned conjugate gradients.
 
     Minimises ``||M (h * x - g)||^2 + reg ||Q^(1/2) x||^2`` over the whole working
@@ -566,25 +555,32 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
     irfft2 (of ``H p``), the mask, one rfft2 and ``conj(H)`` per iteration, with
     the vector updates fused in three parallel passes; the preconditioner is the
     unmasked Wiener filter ``1 / (P + reg Q)`` (diagonal in frequency), the start
-    ``x_hat`` its result. For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase
-    variance enters as the diagonal term ``P - |E[H]|^2``.
+    ``x_hat`` its result on ``u`` (smooth component ``S``, factors ``sf``, added back
+    unfiltered). For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase variance enters as
+    the diagonal term ``P - |E[H]|^2``.
 
-    Stops when ``<r, M^-1 r> <= rtol^2 <b, M^-1 b>`` (preconditioned residual) and the
-    last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`), or at the cap.
+    The start's residual costs one FFT pair, not two: ``b - A x0 = conj(H) F[M (u - h * x0)]
+    - D x0`` (``D`` the diagonal term) is one transform of the start's misfit on the valid
+    pixels; the masked data need no transform of their own.
+
+    Stopping rule. With ``rtol`` None (the default) and the noise ``sigma`` known: when
+    the last step's RMS over the working domain is at most :data:`_STEP_OF_ERROR` times
+    the restoration's own expected RMS error ``eps = sigma sqrt(mean 1 / (P + reg Q))``
+    (the Wiener filter's minimum mean-square error under the fitted prior); the boundary's
+    correction then changes the frame by far less than its noise. With ``rtol``: when
+    ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 = conj(H) U``, the unmasked right-hand
+    side) and the last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`).
+    Either stops at the cap ``iterations``.
+
     ``x_hat`` is updated in place. Returns the spectrum of the solution, the number of
-    iterations and whether the tolerance was met.
+    iterations and whether the rule was met.
     """
     h = tr.mean
-    hc = np.conj(h)
-    rq = np.float32(reg) * q
-    p_full = tr.power_grid
-    pinv = 1.0 / (p_full + rq)
-    if tr.power is None:
-        diag = rq
-    else:
-        diag = (tr.power - (h.real * h.real + h.imag * h.imag)) + rq
-    del p_full
+    pinv = np.empty(q.shape, np.float32)
+    diag = np.empty(q.shape, np.float32)
+    _k_preconditioner(h, tr.power, q, np.float32(reg), pinv, diag)
     wts = _half_weights(work)
+    npix = float(work[0]) * float(work[1])
 
     def operator(t, p):
         """``A p`` given ``t = H p`` (consumed)."""
@@ -595,28 +591,37 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
         pap = _k_apply(out, h, diag, p, wts)
         return out, pap
 
-    mu = np.where(mask, u, np.float32(0.0))
-    b = rfft2(mu)
-    del mu
-    b *= hc
-    del hc
-    rz0 = _dot_w(b, pinv, wts)
-    ax, _ = operator(h * x_hat, x_hat)
-    r = b
-    r -= ax  # r = b - A x0 (b is not needed any more)
-    del ax
-    rz = _dot_w(r, pinv, wts)
+    if rtol is None and sigma is not None and sigma > 0:
+        eps = sigma * math.sqrt(_dot_w(np.ones((1, 1), np.complex64), pinv, wts, True) / npix)
+        rule = ("error", _STEP_OF_ERROR * eps, 0.0)
+    else:
+        rtol = _DEFAULT_RTOL if rtol is None else rtol
+        rule = ("rtol", rtol, _k_rhs_norm(x_hat, h, pinv, _smooth32(sf), wts))
+    y = irfft2(h * x_hat, work)
+    _k_misfit(y, u, mask)
+    r = rfft2(y)
+    del y
+    _k_residual0(r, h, diag, x_hat)  # r0 = conj(H) F[M (u - h * x0)] - D x0
+    rz = _dot_w(r, pinv, wts, False)
     p = np.zeros_like(r)
     t = np.empty_like(r)  # H p: the irfft2 input, reused (overwritten by the transform)
     _k_direction(p, r, pinv, np.float32(0.0), h, t)  # p = pinv r, t = H p
     it = 0
-    step = math.inf  # the last step's size relative to the estimate
-    xtol = _STEP_RTOL * rtol
-    while it < iterations and (rz > (rtol**2) * rz0 or step > xtol):
+    step = math.inf  # the last step: RMS per pixel (rule "error") or relative to ||x||
+
+    def met():
+        if rule[0] == "error":
+            return step <= rule[1]
+        return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
+
+    while it < iterations and not (it > 0 and met()):
         ap, pap = operator(t, p)
         alpha = rz / max(pap, 1e-300)
         rz_new, pp, xx = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
-        step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
+        if rule[0] == "error":
+            step = abs(alpha) * math.sqrt(pp) / npix
+        else:
+            step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
             rz = rz_new if math.isfinite(rz_new) else rz
             it += 1
@@ -625,18 +630,118 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol):
         _k_direction(p, r, pinv, np.float32(rz_new / rz), h, t)
         rz = rz_new
         it += 1
-    return x_hat, it, rz <= (rtol**2) * rz0 and step <= xtol
+    return x_hat, it, met()
+
+
+#: The default stopping rule of the masked solver: the last step's RMS, over the working
+#: domain, at most this fraction of the restoration's expected RMS error. Measured on the
+#: round-trip motions (mosaic, 1000 and 4000 photons, from the matched mirror), the frame's
+#: PSNR is then within 0.16 dB of the converged solution: after 1-4 iterations at 1024^2,
+#: 1 at 2048^2 (``benchmarks/bench_boundary.py``). On 40-60 px oblique drifts it stops
+#: with the frame still ~2 dB from it (slow convergence of small steps): give ``cg_rtol``.
+_STEP_OF_ERROR = 0.2
+#: The residual rule's tolerance when the noise is unknown (``reg`` given without it) or the
+#: blur is long (below).
+_DEFAULT_RTOL = 2e-5
+#: The error rule is used for blurs up to this equivalent length (pixels,
+#: :attr:`dynmtf.restore.Transfer.blur_length`): on longer ones the CG's convergence is slow
+#: and its small last steps say nothing of what remains. Measured: equivalent lengths of
+#: 16-23 px (the round-trip motions) stop within 0.16 dB of the converged solution; 40 and
+#: 60 px drifts stopped 0.5-2 dB short at 2048^2, and -4.3 dB ISNR (worse than the blurred
+#: frame) for a 60 px drift on a 160 px frame. Those get the residual rule, at its cost.
+_ERROR_RULE_MAX_LENGTH = 32.0
+#: ... and for frames whose border band (a blur length wide) holds at most this fraction
+#: of the pixels: the rule was sized on 1024^2-4096^2 frames (bands of 4-9 %); on a 250 px
+#: frame (a 29 % band) it stopped 0.6 dB short. Small frames cost little to converge.
+_ERROR_RULE_MAX_BAND = 0.1
+
+
+def _error_rule_applies(length: float | None, shape: tuple[int, int]) -> bool:
+    """Whether the masked CG may stop on the expected error (else: the residual rule)."""
+    if length is None or length > _ERROR_RULE_MAX_LENGTH:
+        return False
+    inner = max(0.0, 1.0 - 2.0 * length / shape[0]) * max(0.0, 1.0 - 2.0 * length / shape[1])
+    return 1.0 - inner <= _ERROR_RULE_MAX_BAND
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
-    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
-    m, n = r.shape
+def _k_preconditioner(h, power, q, reg, pinv, diag):  # pragma: no cover - compiled
+    """``pinv <- 1 / (P + reg Q)`` and ``diag <- P - |H|^2 + reg Q`` (the operator's diagonal
+    term: ``reg Q`` for a known motion), one pass."""
+    m, n = q.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
+            rq = reg * q[i, j]
+            p = _power_ij(h, power, i, j)
+            pinv[i, j] = np.float32(1.0) / (p + rq)
+            diag[i, j] = (p - h2) + rq
+
+
+def _smooth32(sf):
+    if sf is None:
+        return None
+    aq, dr, dc, br, cq, cr = sf
+    c64, f32 = np.complex64, np.float32
+    return (*(a.astype(c64) for a in (aq, dr, dc, br)), cq.astype(f32), cr.astype(f32))
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_misfit(y, u, mask):  # pragma: no cover - compiled
+    """``y <- M (u - y)``: the data's misfit on the valid pixels."""
+    m, n = y.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            y[i, j] = u[i, j] - y[i, j] if mask[i, j] else 0.0
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
+    """``<b0, M^-1 b0>`` for ``b0 = conj(H) U = (P + rQ) (x0 - S) + conj(H) S``, recovered
+    from the one-shot start ``x0`` (its spectrum ``U`` was overwritten)."""
+    m, n = x.shape
     acc = np.zeros(m)
     for i in numba.prange(m):
         s = 0.0
         for j in range(n):
-            s += wts[j] * pinv[i, j] * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
+            sm = _smooth_at(smooth, i, j)
+            b = (x[i, j] - sm) / pinv[i, j] + np.conj(h[i, j]) * sm  # (P + reg Q)(x0 - S) + H*S
+            s += wts[j] * (b.real * b.real + b.imag * b.imag) * pinv[i, j]
+        acc[i] = s
+    return acc.sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
+    """``r <- conj(H) r - D x`` in place (the start's residual, see :func:`_masked_pcg`)."""
+    m, n = r.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            hr, hi = h[i, j].real, h[i, j].imag
+            vr, vi = r[i, j].real, r[i, j].imag
+            d = diag[i, j]
+            r[i, j] = complex(
+                hr * vr + hi * vi - d * x[i, j].real, hr * vi - hi * vr - d * x[i, j].imag
+            )
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _dot_w(r, pinv, wts, weights_only):  # pragma: no cover - compiled
+    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N); with
+    ``weights_only``, the full grid's sum of ``pinv`` (``r`` unused)."""
+    m, n = pinv.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            if weights_only:
+                s += wts[j] * pinv[i, j]
+            else:
+                s += (
+                    wts[j]
+                    * pinv[i, j]
+                    * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
+                )
         acc[i] = s
     return acc.sum()
 

@@ -22,6 +22,32 @@ def mirror_extend(frame: np.ndarray, work: tuple[int, int]) -> tuple[np.ndarray,
     return np.pad(frame.astype(np.float64), pads, mode="symmetric"), (top, left)
 
 
+def skew_mirror_extend(
+    frame: np.ndarray, work: tuple[int, int], cv: float, ch: float
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The frame centred on ``work``, extended by skew reflections written from their
+    definition: across a vertical edge ``x0`` (a half-integer, between pixels),
+    ``(x, y) -> (2 x0 - x, y + cv (x - x0))``; across a horizontal edge ``y0``,
+    ``(x, y) -> (x + ch (y - y0), 2 y0 - y)``; repeated until the point is in the frame,
+    then the nearest pixel (ties up), clamped. All pixels at once, in numpy."""
+    h, w = frame.shape
+    top, left = (work[0] - h) // 2, (work[1] - w) // 2
+    yy, xx = np.mgrid[0 : work[0], 0 : work[1]].astype(np.float64)
+    y, x = yy - top, xx - left
+    for _ in range(8):
+        out_x = (x < -0.5) | (x > w - 0.5)
+        x0 = np.where(x < -0.5, -0.5, w - 0.5)
+        y = np.where(out_x, y + cv * (x - x0), y)
+        x = np.where(out_x, 2 * x0 - x, x)
+        out_y = (y < -0.5) | (y > h - 0.5)
+        y0 = np.where(y < -0.5, -0.5, h - 0.5)
+        x = np.where(out_y, x + ch * (y - y0), x)
+        y = np.where(out_y, 2 * y0 - y, y)
+    yi = np.clip(np.floor(y + 0.5), 0, h - 1).astype(int)
+    xi = np.clip(np.floor(x + 0.5), 0, w - 1).astype(int)
+    return frame.astype(np.float64)[yi, xi], (top, left)
+
+
 def frame_mask(valid: np.ndarray, work: tuple[int, int], top: int, left: int) -> np.ndarray:
     m = np.zeros(work, bool)
     m[top : top + valid.shape[0], left : left + valid.shape[1]] = valid

@@ -435,3 +435,25 @@ def test_evaluate_leaves_out_model_figures_when_the_recorded_scene_is_gone(tmp_p
     assert res.exit_code == 0, res.output
     row = json.loads((tmp_path / "q.json").read_text())["files"][0]
     assert row.get("mtf_nyquist_x_before") is None and row["noise_output"] > 0
+
+
+def test_a_fresh_numba_cache_is_told_apart(tmp_path):
+    """The first run after an install compiles the kernels (tens of seconds): a TTY user is
+    told (cli._jit.FIRST_RUN). The check sees an empty cache as such, and the warm one of
+    this test session (the kernels have run) as cached."""
+    import os
+    import subprocess
+    import sys
+
+    code = "from dynmtf.cli._jit import kernels_cached; print(kernels_cached())"
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty-cache"))
+    fresh = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert fresh.stdout.strip() == "False", fresh.stderr
+    from dynmtf import mtf
+    from dynmtf.cli._jit import kernels_cached
+    from dynmtf.restore import wiener
+
+    m = mtf.Motion(1.0, mtf.Linear(6.0, 0.5), [mtf.Vibration(1.0, 2.0)])
+    wiener(np.random.default_rng(0).random((40, 40)), m, boundary="reflect")
+    m.otf(np.linspace(-0.5, 0.5, 3000), method="series")
+    assert kernels_cached() is True

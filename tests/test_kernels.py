@@ -54,6 +54,32 @@ def test_mirror_extension_and_mask_are_np_pad(shape):
     assert np.array_equal(mask, plain.frame_mask(valid, work, top, left))
 
 
+@pytest.mark.parametrize(("shape", "skews"), [((24, 28), (-1.4, 2.9)), ((9, 7), (0.7, -4.0))])
+def test_skew_mirror_extension_is_its_definition(shape, skews):
+    """The matched mirror (corners and pads wider than the frame included) against the
+    reflections written out in numpy."""
+    data = _frame(shape).astype(np.float32)
+    work = (shape[0] + 23, shape[1] + 30)
+    u, _, (top, left) = extend(data, np.ones(shape, bool), work, "reflect", skews=skews)
+    ref, (t0, l0) = plain.skew_mirror_extend(data, work, *skews)
+    assert (top, left) == (t0, l0)
+    assert np.array_equal(u, ref.astype(np.float32))
+
+
+@pytest.mark.parametrize("angle", [30.0, -60.0, 120.0])
+def test_blur_skews_map_a_drift_onto_itself(angle):
+    """For a drift along ``d = (cos a, sin a)`` (x right, y down the rows), the skew
+    reflections that map ``d`` to ``-d`` are ``c_v = -2 tan a`` across vertical edges and
+    ``c_h = -2 / tan a`` across horizontal ones (clipped to 4); measured from the OTF's
+    low frequencies within 2 %."""
+    a = math.radians(angle)
+    tr = otf_for(mtf.Motion(1.0, mtf.Linear(20.0, a)), (200, 200), boundary="reflect")
+    cv, ch = tr.skews
+    assert cv == pytest.approx(np.clip(-2 * math.tan(a), -4, 4), rel=0.02)
+    assert ch == pytest.approx(np.clip(-2 / math.tan(a), -4, 4), rel=0.02)
+    assert otf_for(ROW, (64, 64)).skews == (0.0, 0.0)  # a blur along the rows: the plain mirror
+
+
 # ------------------------------------------------------------------ Wiener
 @pytest.mark.parametrize("channels", [None, 2])
 def test_one_shot_wiener_is_the_formula(channels):
@@ -65,8 +91,9 @@ def test_one_shot_wiener_is_the_formula(channels):
     x = wiener(g, otf, reg=reg, beta=beta, boundary="reflect")
     q = plain.spectrum_prior(work, beta)
     chans = [g] if channels is None else [g[..., c] for c in range(channels)]
+    assert tr.skews != (0.0, 0.0)  # an oblique blur: the matched mirror is skewed
     for c, ch in enumerate(chans):
-        u, (top, left) = plain.mirror_extend(ch.astype(np.float32), work)
+        u, (top, left) = plain.skew_mirror_extend(ch.astype(np.float32), work, *tr.skews)
         ref = plain.wiener_one_shot(u, otf.astype(complex), reg, q)[
             top : top + shape[0], left : left + shape[1]
         ]
@@ -118,7 +145,9 @@ def _rl_reference(g, valid, model, boundary, lam, sigma, levels):
     shape = g.shape
     tr = otf_for(model, shape, method="rl", boundary=boundary)
     otf, work = tr.mean, tr.shape
-    u, _, (top, left) = extend(np.where(valid, g, 0).astype(np.float32), valid, work, boundary)
+    u, _, (top, left) = extend(
+        np.where(valid, g, 0).astype(np.float32), valid, work, boundary, skews=tr.skews
+    )
     u = u.astype(np.float64)
     if boundary == "masked":
         mask = plain.frame_mask(valid, work, top, left)

@@ -72,6 +72,28 @@ def test_extreme_cases_against_mpmath_series(case):
     assert info.error_bound <= TOL
 
 
+@pytest.mark.parametrize("tol", [1e-4, 1e-8])
+def test_looser_tolerances_are_met_with_a_lower_miller_start(tol):
+    """Miller's recurrence starts where Kapteyn's bound puts J_M below 1e-3 tol: a looser
+    tol costs fewer orders and still meets itself, on the hard, extreme and multi-vibration
+    cases (the same mpmath references as above)."""
+    for _, f, te, v, D, nu, phi in HARD_1D:
+        ref = otf_quad(f, 0.0, te, v, 0.0, [(D, nu, phi, 0.0)])
+        got, info = _motion(te, v, D, nu, phi).otf(f, tol=tol, method="series", info=True)
+        assert abs(got - ref) <= tol and info.error_bound <= tol
+    for _, f, te, v, D, nu, phi in EXTREME_1D[:3]:
+        ref = otf_series_mp(f, te, v, D, nu, phi)
+        assert abs(_motion(te, v, D, nu, phi).otf(f, tol=tol) - ref) <= tol
+    for _, (fx, fy), te, v, ang, vibs in ANGLED:
+        m = Motion(te, Linear(v, ang), [Vibration(*vb) for vb in vibs])
+        assert (
+            abs(m.otf(fx, fy, tol=tol, method="series") - otf_quad(fx, fy, te, v, ang, vibs)) <= tol
+        )
+    # the order needed falls with tol: the paper's scene at |z| = 25
+    z = 2 * math.pi * 0.5 * 8.0
+    assert series.truncation_order(z, tol) < series.truncation_order(z, 1e-12)
+
+
 def test_mpmath_series_reference_agrees_with_integral():
     # the second reference is itself checked against the definition
     for _, f, te, v, D, nu, phi in HARD_1D[:8]:

@@ -53,6 +53,22 @@ def jv_series(f: np.ndarray, n_max: int = 60) -> np.ndarray:
     return out
 
 
+def gauss_legendre_128(f: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """The paper's scene by a vectorised numpy Gauss–Legendre rule with a fixed 128 nodes on
+    the exposure, in chunks of frequencies: ``H = sum_k w_k exp(-i phi(s_k))``,
+    ``phi(s) = 2 pi d s + z cos(2 pi c s)`` (error ~7e-15 at |z| <= 25, one cycle)."""
+    v, D, nu, te = 12.0, 8.0, 1.0, 1.0
+    s, w = np.polynomial.legendre.leggauss(128)
+    s, w = 0.5 * (s + 1.0), 0.5 * w
+    cos_s = np.cos(2 * math.pi * nu * te * s)
+    out = np.empty(f.shape, dtype=complex)
+    for i in range(0, f.size, chunk):
+        fc = f[i : i + chunk, None]
+        phase = (2 * math.pi * v * te) * fc * s + (2 * math.pi * D) * fc * cos_s
+        out[i : i + chunk] = np.exp(-1j * phase) @ w
+    return out
+
+
 def _reference(f: np.ndarray) -> np.ndarray:
     """The paper's scene in mpmath at 30 digits: the Bessel series (the paper's eq. 17) with
     the orders up to ``|z| + 60``, each term exact (an independent reference, not our code)."""
@@ -101,7 +117,7 @@ def run(quick: bool = False) -> list[dict]:
     ref = _reference(f[probe])
     rows = []
 
-    SCENE.otf(f[:10])  # compile / load the numba cache outside the timings
+    SCENE.otf(f[:10], method="series")  # load the numba cache outside the timings
     for tol in (1e-4, 1e-8, 1e-12):
         t, h = median_time(lambda tol=tol: SCENE.otf(f, tol=tol), 3)
         rows.append(
@@ -135,6 +151,19 @@ def run(quick: bool = False) -> list[dict]:
             }
         )
     t_gl = rows[-1]["seconds"]
+    t, h = median_time(lambda: gauss_legendre_128(f), 1)
+    rows.append(
+        {
+            "method": "numpy Gauss-Legendre, 128 fixed nodes",
+            "n": n,
+            "seconds": t,
+            "max_error": float(np.max(np.abs(h[probe] - ref))),
+            "note": "chunks of 4096 frequencies",
+        }
+    )
+    t_gl128 = rows[-1]["seconds"]
+    _, info = SCENE.otf(f[: 10**4], info=True, method="series")
+    orders = float(np.mean(info.orders))
     sub = f[: n // (100 if quick else 10)]
     t, _ = median_time(lambda: jv_series(sub), 1)
     err = float(np.max(np.abs(jv_series(f[probe]) - ref)))
@@ -155,8 +184,18 @@ def run(quick: bool = False) -> list[dict]:
     for r in rows:
         print(f"{r['method']:<36}{r['seconds']:>10.3f}{r['max_error']:>12.1e}  {r['note']}")
     print(
-        f"speed-up at 1e-12: {t_gl / t_series:.1f}x vs numpy Gauss-Legendre (target >= 10x), "
+        f"speed-up at 1e-12: {t_gl128 / t_series:.1f}x vs numpy Gauss-Legendre with 128 fixed "
+        f"nodes (target >= 20x), {t_gl / t_series:.1f}x vs the adaptive one, "
         f"{t_jv / t_series:.0f}x vs scipy jv series (target >= 100x)"
+    )
+    # the floor: per frequency ~2.5 flops per Miller step (M ~ N + 8 steps, plus the
+    # normalisation's half), ~24 flops and one division per term, 2 N terms
+    flops = 2.5 * (orders + 8) * 1.5 + 2 * orders * 28
+    print(
+        f"series at 1e-12: {1e9 * t_series / n:.0f} ns per frequency on this machine's cores, "
+        f"mean order N = {orders:.1f}; ~{flops:.0f} flops per frequency, a floor of "
+        f"~{flops / 12.0:.0f} ns at 12 Gflop/s (2 cores, 2 scalar FMA per cycle at "
+        "3 GHz)"
     )
 
     side = 1024 if quick else 4096

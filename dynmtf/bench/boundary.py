@@ -1,0 +1,176 @@
+"""Speed against error of Wiener's boundary treatments, in FFT pairs of the frame.
+
+Usage::
+
+    python benchmarks/bench_boundary.py            # 2048^2 and 4096^2, the round-trip matrix
+    python benchmarks/bench_boundary.py --quick    # 1024^2, one scene, one noise level
+
+Each frame is simulated with :func:`dynmtf.restore.simulate` (time-integrated path,
+'valid' convolution, Poisson-Gaussian noise) from the round-trip motions (the paper's
+scene; a 20 px drift at 30 degrees with a 3 px vibration across; two vibrations) and a
+hard case (a 60 px drift at 35 degrees), then restored with the same Transfer and the same
+fitted prior by every approach:
+
+* ``periodic``: no boundary treatment (one pair);
+* ``reflect, plain mirror``: the one-shot filter on the mirrored frame (the former
+  ``"reflect"``);
+* ``reflect``: the one-shot filter on the mirror matched to the blur (today's
+  ``"reflect"``, :mod:`dynmtf.restore.boundary`);
+* ``masked, plain mirror, rtol 2e-5``: the former default (conjugate gradients from the
+  plain mirror to a relative residual of 2e-5);
+* ``masked`` (the default): conjugate gradients from the matched mirror, stopped when the
+  last step is below 0.2 of the restoration's expected error;
+* ``masked, converged``: ``cg_rtol=1e-7`` (the reference of the PSNR loss).
+
+Times are medians of repeats (wall clock, this machine), divided by the median of one
+float32 ``scipy.fft`` rfft2 + irfft2 pair of the frame on all cores (``pairs``). ``loss``
+is the PSNR against the converged masked solution (negative: worse). The approaches
+rejected while designing the default (filling the extension with the blurred estimate,
+EM-style, or with the blurred mirror of the estimate; fitting the prior on the extended
+frame) lost more than the plain mirror and are not repeated here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+from scipy import fft as sfft
+from scipy import ndimage
+
+from dynmtf import mtf
+from dynmtf.bench import median_time
+from dynmtf.restore import Transfer, images, otf_for, quality, simulate, wiener
+from dynmtf.restore.fft import irfft2, rfft2
+
+MOTIONS = {
+    "paper": mtf.Motion(1.0, mtf.Linear(12.0), [mtf.Vibration(8.0, 1.0)]),
+    "drift30": mtf.Motion(
+        1.0,
+        mtf.Linear(20.0, math.radians(30)),
+        [mtf.Vibration(3.0, 37.0, 0.4, math.radians(120))],
+    ),
+    "twovib": mtf.Motion(
+        1.0, None, [mtf.Vibration(6.0, 0.3, 1.0, 0.5), mtf.Vibration(2.0, 23.0, 0.2, 2.0)]
+    ),
+    "long35": mtf.Motion(1.0, mtf.Linear(60.0, math.radians(35))),
+}
+
+
+def _scene(name: str, n: int) -> np.ndarray:
+    if name == "mosaic":
+        return images.mosaic((n, n), scale=1.0)
+    base = images.get(name)
+    return np.clip(ndimage.zoom(base, n / base.shape[0], order=1), 0.0, 1.0)
+
+
+def _plain(tr: Transfer) -> Transfer:
+    """The same Transfer with the plain mirror (its matched mirror's skews set to 0)."""
+    twin = Transfer(tr.mean, tr.power, tr.shape, tr.frame_shape, tr.kernel)
+    twin._cache["skews"] = (0.0, 0.0)
+    return twin
+
+
+def _approaches(tr, plain_tr, fit):
+    kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+    return [
+        ("periodic", tr, {"boundary": "periodic"}),
+        ("reflect, plain mirror", plain_tr, {"boundary": "reflect"}),
+        ("reflect", tr, {"boundary": "reflect"}),
+        ("masked, plain mirror, rtol 2e-5", plain_tr, {"cg_rtol": 2e-5}),
+        ("masked (default)", tr, {}),
+        ("masked, converged", tr, {"cg_rtol": 1e-7, "cg_iterations": 300}),
+    ], kw
+
+
+def run(quick: bool = False) -> list[dict]:
+    """Rows {panel, method, n, seconds, pairs, psnr, loss_db, iterations}; prints a table."""
+    sizes = (1024,) if quick else (2048, 4096)
+    # (scene, photons per unit): the mosaic (detail at every scale) at both noise levels, the
+    # smooth cameraman at the lower noise (where the boundary must be the most exact)
+    cases = (
+        [("mosaic", 4000.0)]
+        if quick
+        else [("mosaic", 4000.0), ("mosaic", 1000.0), ("camera", 4000.0)]
+    )
+    repeats = 3
+    rows: list[dict] = []
+    print(f"{'case':<34}{'approach':<34}{'s':>8}{'pairs':>7}{'PSNR':>8}{'loss':>7}{'it':>5}")
+    for n in sizes:
+        x = np.random.default_rng(0).random((n, n), dtype=np.float32)
+        t_pair, _ = median_time(
+            lambda x=x: sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1), 7
+        )
+        t_split, _ = median_time(lambda x=x: irfft2(rfft2(x), x.shape), 7)
+        print(
+            f"{n}^2: one scipy.fft rfft2 + irfft2 pair {t_pair * 1e3:.1f} ms (the unit of "
+            f"'pairs'); restore's split 1-D transforms {t_split * 1e3:.1f} ms",
+            flush=True,
+        )
+        for scene_name, ph in cases:
+            if n > 2048 and (scene_name, ph) != ("mosaic", 4000.0):
+                continue  # each converged reference takes minutes at 4096^2
+            sc = _scene(scene_name, n)
+            for name, motion in MOTIONS.items():
+                if n > 2048 and name == "long35":
+                    continue
+                sim = simulate(sc, motion, oversample=1, photons=ph, read_noise=2.0, seed=1)
+                g, ref = sim.blurred, sim.sharp
+                tr = otf_for(motion, g.shape)
+                fitted = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
+                plan, kw = _approaches(tr, _plain(tr), fitted)
+                panel = f"{name} {scene_name} {n}^2 {ph:g} ph"
+                results = []
+                for label, t, opts in plan:
+                    reps = 1 if "converged" in label or "rtol" in label else repeats
+                    sec, r = median_time(
+                        lambda g=g, t=t, kw=kw, opts=opts: wiener(
+                            g, t, return_info=True, **kw, **opts
+                        ),
+                        reps,
+                    )
+                    results.append((label, sec, r))
+                p_ref = quality.psnr(ref, results[-1][2].image, data_range=1.0)
+                for label, sec, r in results:
+                    p = quality.psnr(ref, r.image, data_range=1.0)
+                    row = {
+                        "panel": panel,
+                        "method": label,
+                        "n": n,
+                        "seconds": sec,
+                        "pairs": sec / t_pair,
+                        "psnr": p,
+                        "loss_db": p - p_ref,
+                        "iterations": int(r.channels[0]["iterations"]),
+                    }
+                    rows.append(row)
+                    print(
+                        f"{panel:<34}{label:<34}{sec:>8.3f}{row['pairs']:>7.1f}{p:>8.2f}"
+                        f"{row['loss_db']:>+7.2f}{row['iterations']:>5d}",
+                        flush=True,
+                    )
+    _summary(rows)
+    return rows
+
+
+def _summary(rows: list[dict]) -> None:
+    default = [r for r in rows if r["method"] == "masked (default)"]
+    matrix = [r for r in default if not r["panel"].startswith("long")]
+    for n in sorted({r["n"] for r in matrix}):
+        sel = [r for r in matrix if r["n"] == n]
+        print(
+            f"default at {n}^2, round-trip matrix: at most {max(r['pairs'] for r in sel):.1f} "
+            f"pairs (median {float(np.median([r['pairs'] for r in sel])):.1f}), loss at worst "
+            f"{min(r['loss_db'] for r in sel):+.2f} dB (target <= 6 pairs, >= -0.2 dB)"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="1024^2, one scene, one noise level")
+    run(ap.parse_args(argv).quick)
+
+
+if __name__ == "__main__":
+    main()

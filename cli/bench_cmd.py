@@ -13,7 +13,7 @@ import click
 
 from ._files import atomic_write, save_figure
 
-SUITES = ("otf", "restore")
+SUITES = ("otf", "restore", "boundary")
 
 
 def load_suite(name: str):
@@ -121,7 +121,8 @@ def bench(quick: bool, suites, out_dir: Path, overwrite: bool) -> None:
 
     Runs the suites of dynmtf.bench: otf (dynmtf series vs Gauss-Legendre vs the
     scipy.special.jv series, against an mpmath reference: needs mpmath, the
-    'bench' extra) and restore (Wiener and accelerated RL vs scikit-image), and
+    'bench' extra), restore (Wiener and accelerated RL vs scikit-image) and
+    boundary (Wiener's boundary treatments in FFT pairs against their PSNR loss), and
     writes OUT_DIR/bench.json,
     OUT_DIR/bench.png and the benchmarks' own text in OUT_DIR/bench.txt.
 
@@ -129,6 +130,7 @@ def bench(quick: bool, suites, out_dir: Path, overwrite: bool) -> None:
     Examples:
       dynmtf bench --quick
       dynmtf bench --suite otf -o results/
+      dynmtf bench --suite boundary --quick
     """
     names = suites or SUITES
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -349,7 +349,6 @@ def wiener(
             r = reg
             b = prior_beta(prior, beta)
             info["sigma"].append(noise_sigma)
-        # Q(f) is evaluated inside the fused filter pass; the array only where it is reused
         q = prior_grid(work, prior, b)
         x_hat = _one_shot(spec, tr, sf, q, r)  # in place on spec
         del spec
@@ -592,7 +591,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
         return out, pap
 
     if rtol is None and sigma is not None and sigma > 0:
-        eps = sigma * math.sqrt(_dot_w(np.ones((1, 1), np.complex64), pinv, wts, True) / npix)
+        eps = sigma * math.sqrt(_k_weighted_sum(pinv, wts) / npix)
         rule = ("error", _STEP_OF_ERROR * eps, 0.0)
     else:
         rtol = _DEFAULT_RTOL if rtol is None else rtol
@@ -602,7 +601,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     r = rfft2(y)
     del y
     _k_residual0(r, h, diag, x_hat)  # r0 = conj(H) F[M (u - h * x0)] - D x0
-    rz = _dot_w(r, pinv, wts, False)
+    rz = _dot_w(r, pinv, wts)
     p = np.zeros_like(r)
     t = np.empty_like(r)  # H p: the irfft2 input, reused (overwritten by the transform)
     _k_direction(p, r, pinv, np.float32(0.0), h, t)  # p = pinv r, t = H p
@@ -637,8 +636,8 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
 #: domain, at most this fraction of the restoration's expected RMS error. Measured on the
 #: round-trip motions (mosaic, 1000 and 4000 photons, from the matched mirror), the frame's
 #: PSNR is then within 0.16 dB of the converged solution: after 1-4 iterations at 1024^2,
-#: 1 at 2048^2 (``benchmarks/bench_boundary.py``). On 40-60 px oblique drifts it stops
-#: with the frame still ~2 dB from it (slow convergence of small steps): give ``cg_rtol``.
+#: 1-3 at 2048^2 (``benchmarks/bench_boundary.py``). Long blurs and small frames get the
+#: residual rule instead (:func:`_error_rule_applies`).
 _STEP_OF_ERROR = 0.2
 #: The residual rule's tolerance when the noise is unknown (``reg`` given without it) or the
 #: blur is long (below).
@@ -726,22 +725,27 @@ def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
 
 
 @numba.njit(parallel=True, fastmath=True, cache=True)
-def _dot_w(r, pinv, wts, weights_only):  # pragma: no cover - compiled
-    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N); with
-    ``weights_only``, the full grid's sum of ``pinv`` (``r`` unused)."""
-    m, n = pinv.shape
+def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
+    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
+    m, n = r.shape
     acc = np.zeros(m)
     for i in numba.prange(m):
         s = 0.0
         for j in range(n):
-            if weights_only:
-                s += wts[j] * pinv[i, j]
-            else:
-                s += (
-                    wts[j]
-                    * pinv[i, j]
-                    * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
-                )
+            s += wts[j] * pinv[i, j] * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
+        acc[i] = s
+    return acc.sum()
+
+
+@numba.njit(parallel=True, fastmath=True, cache=True)
+def _k_weighted_sum(a, wts):  # pragma: no cover - compiled
+    """The sum of a real array over the full grid, from its rfft2 half grid."""
+    m, n = a.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            s += wts[j] * a[i, j]
         acc[i] = s
     return acc.sum()
 

@@ -1,10 +1,12 @@
 """The benchmark suites behind ``dynmtf bench``: speed against error, side by side with peers.
 
 :mod:`dynmtf.bench.otf` (the OTF series against a vectorised Gauss–Legendre and the
-``scipy.special.jv`` series, against an mpmath reference) and :mod:`dynmtf.bench.restore`
-(Wiener and Richardson–Lucy against scikit-image). Each has ``run(quick) -> rows`` and a
-``main(argv)``; ``benchmarks/bench_*.py`` in the repository run them as scripts. Figures
-are ratios and medians of repeated runs, since the machines they run on are shared.
+``scipy.special.jv`` series, against an mpmath reference), :mod:`dynmtf.bench.restore`
+(Wiener and Richardson–Lucy against scikit-image) and :mod:`dynmtf.bench.boundary`
+(Wiener's boundary treatments: FFT pairs against the PSNR loss). Each has
+``run(quick) -> rows`` and a ``main(argv)``; ``benchmarks/bench_*.py`` in the repository
+run them as scripts. Figures are ratios and medians of repeated runs, since the machines
+they run on are shared.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 
 __all__ = ["SUITES", "median_time"]
 
-SUITES = ("otf", "restore")
+SUITES = ("otf", "restore", "boundary")
 
 
 def median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:

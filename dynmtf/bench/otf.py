@@ -189,7 +189,7 @@ def run(quick: bool = False) -> list[dict]:
         f"{t_jv / t_series:.0f}x vs scipy jv series (target >= 100x)"
     )
     # the floor: per frequency ~2.5 flops per Miller step (M ~ N + 8 steps, plus the
-    # normalisation's half), ~24 flops and one division per term, 2 N terms
+    # normalisation's half), ~28 per term (24 flops and a division counted as 4), 2 N terms
     flops = 2.5 * (orders + 8) * 1.5 + 2 * orders * 28
     print(
         f"series at 1e-12: {1e9 * t_series / n:.0f} ns per frequency on this machine's cores, "

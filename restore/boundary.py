@@ -217,8 +217,9 @@ def _k_mirror(src, top, left, out):  # pragma: no cover - compiled
 
 #: Reflections a pixel of the extension may need (corners, pads wider than the frame).
 _MAX_REFLECTIONS = 8
-#: Largest skew used: a drift within ~14 degrees of an edge needs a steeper one across it,
-#: which would fetch the extension from far along the edge (and out of the frame, clamped).
+#: Largest skew used (``|c| = 2 |tan|`` of the drift's angle to the edge's normal): a drift
+#: within ~27 degrees of an edge's direction needs a steeper one across that edge, which
+#: would fetch the extension from far along it (and out of the frame, clamped).
 _MAX_SKEW = 4.0
 
 

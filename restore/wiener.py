@@ -248,8 +248,9 @@ def wiener(
         (None): on frames much larger than a blur of up to 32 px, stop when the last step
         is below 0.2 of the restoration's own expected RMS error (the noise decides how
         exact the boundary must be: 1-3 iterations on the round-trip motions at 2048^2,
-        within 0.16 dB of the converged solution); on longer blurs and smaller frames the
-        residual rule at ``2e-5``. A number: the relative residual, and
+        within 0.16 dB of the converged solution); on longer blurs, smaller frames and
+        frames with missing pixels the residual rule at ``2e-5``. A number: the relative
+        residual, and
         15 ``cg_rtol`` on the last step's size relative to the estimate (``1e-7``: the
         converged solution). See :func:`_masked_pcg`. (Richardson–Lucy's ``iterations``
         and ``rtol`` are its own iteration count and relative change.)
@@ -354,8 +355,10 @@ def wiener(
         del spec
         if masked:
             rtol = o.cg_rtol
-            if rtol is None and not _error_rule_applies(tr.blur_length, shape):
-                rtol = _DEFAULT_RTOL  # a long blur or a small frame (see _error_rule_applies)
+            if rtol is None and (missing or not _error_rule_applies(tr.blur_length, shape)):
+                # a long blur, a small frame or missing pixels (holes inside the frame are
+                # unknowns the error rule was not sized on): the residual rule
+                rtol = _DEFAULT_RTOL
             x_hat, n_it, done = _masked_pcg(
                 x_hat,
                 u,

@@ -24,7 +24,7 @@ import math
 import numpy as np
 from scipy import fft as sfft
 
-__all__ = ["PRIORS", "prior_beta", "prior_factors", "prior_grid", "prior_log_slope", "prior_values"]
+__all__ = ["PRIORS", "prior_beta", "prior_grid", "prior_log_slope", "prior_values"]
 
 #: The prior shapes the Wiener filter knows.
 PRIORS = ("spectrum", "laplacian")
@@ -176,37 +176,3 @@ def prior_grid(
         q += dtype(f0**b)
     q[0, 0] = 0.0
     return q
-
-
-def prior_factors(work: tuple[int, int], prior: str = "spectrum", beta=None):
-    """The separable form ``Q = scale (qy[row] + qx[col])^expo + const`` of :func:`prior_grid`
-    (float32 ``qy``, ``qx``, ``expo``, ``scale``, ``const``), for a fused pass that never
-    stores the grid. ``Q[0, 0]`` is the caller's to zero.
-
-    Parameters
-    ----------
-    work : (int, int)
-    prior : {"spectrum", "laplacian"}
-    beta : float, optional
-
-    Returns
-    -------
-    qy, qx : ndarray of float32
-    expo, scale, const : numpy.float32
-
-    Examples
-    --------
-    >>> qy, qx, expo, scale, const = prior_factors((8, 8), "spectrum", 2.0)
-    >>> qy.shape, qx.shape, float(expo)
-    ((8,), (5,), 1.0)
-    """
-    b = prior_beta(prior, beta)
-    f0 = _floor(work)
-    fy = sfft.fftfreq(work[0])
-    fx = sfft.rfftfreq(work[1])
-    if prior == "laplacian":
-        qy = (4 * np.sin(np.pi * fy) ** 2).astype(np.float32)
-        qx = (4 * np.sin(np.pi * fx) ** 2).astype(np.float32)
-        return qy, qx, np.float32(2.0), np.float32(1.0 / 64.0), np.float32(f0**4)
-    fy, fx = fy.astype(np.float32), fx.astype(np.float32)
-    return fy * fy, fx * fx, np.float32(0.5 * b), np.float32(1.0), np.float32(f0**b)

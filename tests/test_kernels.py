@@ -16,7 +16,18 @@ import pytest
 from dynmtf import mtf
 from dynmtf.mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
 from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
-from dynmtf.restore import fft, frame, otf_for, reduce, richardson_lucy, transfer, wiener
+from dynmtf.restore import (
+    fft,
+    frame,
+    images,
+    otf_for,
+    quality,
+    reduce,
+    richardson_lucy,
+    simulate,
+    transfer,
+    wiener,
+)
 from dynmtf.restore import lucy as L
 from dynmtf.restore.boundary import extend
 from tests import plain
@@ -138,6 +149,73 @@ def test_masked_wiener_unknown_phase_is_the_dense_solution():
         power=power.astype(float),
     )[top : top + g.shape[0], left : left + g.shape[1]]
     assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured 1.2e-6
+
+
+def test_cg_reductions_are_their_formulas():
+    """The masked solver's reductions against numpy: the full grid's sum of a real array from
+    its rfft2 half grid, and the unmasked right-hand side's norm recovered from the start."""
+    import importlib
+
+    w = importlib.import_module("dynmtf.restore.wiener")
+    rng = np.random.default_rng(8)
+    work = (12, 10)
+    a = rng.random(work)
+    idx = (-np.arange(12)) % 12, (-np.arange(10)) % 10
+    full = a + a[np.ix_(*idx)]  # A(f) = A(-f), as 1 / (P + reg Q) is
+    wts = w._half_weights(work)
+    half = np.ascontiguousarray(full[:, :6], dtype=np.float32)
+    assert w._k_weighted_sum(half, wts) == pytest.approx(full.sum(), rel=1e-6)
+    h = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    pinv = (1.0 / (np.abs(h) ** 2 + 0.3)).astype(np.float32)
+    x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
+    want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
+    assert w._k_rhs_norm(x, h, pinv, None, wts) == pytest.approx(want, rel=1e-5)
+
+
+def _error_rule_frame(length=5.0, n=520):
+    """A frame of about n/2 pixels (the simulation bins a 2x canvas) blurred by a drift."""
+    model = mtf.Motion(1.0, mtf.Linear(length, math.radians(30)))
+    sim = simulate(images.mosaic((n, n), scale=1.0), model, oversample=2, photons=4000, seed=2)
+    return sim, otf_for(model, sim.blurred.shape)
+
+
+def test_the_error_rule_stops_early_within_a_fifth_of_a_db():
+    """The default stop (the last step below 0.2 of the expected error) on a frame 50x its
+    blur: within 0.2 dB of the converged masked solution (itself the dense least-squares
+    solution, tests above), in fewer iterations than the residual rule at 2e-5."""
+    sim, tr = _error_rule_frame()
+    g, ref = sim.blurred, sim.sharp
+    fast = wiener(g, tr, return_info=True)
+    exact = wiener(g, tr, cg_rtol=1e-7, cg_iterations=5000, return_info=True)
+    slow = wiener(g, tr, cg_rtol=2e-5, return_info=True)
+    p_fast = quality.psnr(ref, fast.image, data_range=1.0)
+    p_exact = quality.psnr(ref, exact.image, data_range=1.0)
+    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.05 dB: 4 it. against 163
+    assert fast.converged and fast.channels[0]["iterations"] < slow.channels[0]["iterations"]
+
+
+@pytest.mark.parametrize("case", ["long blur", "small frame", "missing pixels"])
+def test_the_error_rule_is_not_used_where_it_was_not_sized(case):
+    """Blurs over 32 px, frames whose border band holds > 10 % of the pixels, and frames with
+    missing pixels run the residual rule at 2e-5: the same iterates as asking for it."""
+    if case == "long blur":
+        import importlib
+
+        applies = importlib.import_module("dynmtf.restore.wiener")._error_rule_applies
+        assert applies(31.0, (4000, 4000)) and not applies(33.0, (4000, 4000))  # length alone
+        sim, tr = _error_rule_frame(length=40.0, n=600)
+    elif case == "small frame":
+        sim, tr = _error_rule_frame(n=180)
+    else:
+        sim, tr = _error_rule_frame()
+    g = sim.blurred.copy()
+    if case == "missing pixels":
+        g[40:44, 50:53] = np.nan
+    default = wiener(g, tr, return_info=True)
+    residual = wiener(g, tr, cg_rtol=2e-5, return_info=True)
+    assert default.channels[0]["iterations"] == residual.channels[0]["iterations"]
+    np.testing.assert_array_equal(default.image, residual.image)
 
 
 # ------------------------------------------------------------------ Richardson–Lucy

@@ -104,6 +104,7 @@ def main(argv=None) -> None:
             work,
         )
         rep = json.loads((work / "o" / "report.json").read_text())["files"][0] if rc == 0 else {}
+        out["timing"] = rep.get("timing")
         out.update(
             tiled_seconds=dt,
             tiled_peak_rss_mib=rss,
@@ -119,6 +120,14 @@ def main(argv=None) -> None:
             f"({rep.get('ntiles')} tiles), --jobs {args.jobs}: {dt:.1f} s, "
             f"peak RSS {rss:.0f} MiB (rc {rc})"
         )
+        t = rep.get("timing") or {}
+        if t:
+            print(
+                f"  time split: read {t['read']:.1f} s and write {t['write']:.1f} s (background "
+                f"threads), restore {t['restore']:.1f} s over the tiles ({t['threads']} "
+                f"thread(s) each), of which transforms {t['transforms']:.1f} s; "
+                f"the tiled part {t['wall']:.1f} s of {dt:.1f} s"
+            )
         (work / "o" / "big_restored.tif").unlink(missing_ok=True)
         big.unlink()
 

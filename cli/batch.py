@@ -662,7 +662,12 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             else {}
         )
         shape = src.shape
-        extra = {"tile": tile, "halo": list(halo), "ntiles": tinfo["ntiles"]}
+        extra = {
+            "tile": tile,
+            "halo": list(halo),
+            "ntiles": tinfo["ntiles"],
+            "timing": tinfo["timing"],
+        }
     boundary = opts.get("boundary", "masked")
     over = quality.get("overshoot")
     if boundary != "masked" and over is not None and over > RINGING_OVERSHOOT:

@@ -510,6 +510,8 @@ def _run(
     for r in records:
         if r["status"] == "ok":
             click.echo(f"restored {r['input']} -> {r['output']} ({r['seconds']:.2f} s)")
+            if r.get("timing"):
+                click.echo(f"  {_time_split(r['timing'], r.get('ntiles'))}")
             if r.get("preview"):
                 click.echo(f"  before/after: {r['preview']}")
     ignored = f", {n['ignored']} ignored (outputs of dynmtf)" if n["ignored"] else ""
@@ -519,6 +521,17 @@ def _run(
     )
     if n["failed"]:
         sys.exit(1)
+
+
+def _time_split(t: dict, ntiles: int | None) -> str:
+    """A tiled run's time split in one line (the stages overlap: read and write run in
+    their own threads while the tiles are restored)."""
+    return (
+        f"{ntiles} tiles in {t['wall']:.1f} s: read {t['read']:.1f} s and write "
+        f"{t['write']:.1f} s in background threads; restore {t['restore']:.1f} s summed over "
+        f"the tiles ({t['threads']} thread(s) each), of which transforms "
+        f"{t['transforms']:.1f} s; the OTF once, {t['otf']:.2f} s"
+    )
 
 
 def _in_worker_thread(work):

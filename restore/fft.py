@@ -10,7 +10,9 @@ scipy's 2-D calls. A blur along the rows only is applied with 1-D transforms of 
 from __future__ import annotations
 
 import contextlib
+import os
 import threading
+import time
 
 import numba
 import numpy as np
@@ -19,7 +21,9 @@ from scipy import fft as sfft
 __all__ = [
     "WORKERS",
     "conv_rows",
+    "cores",
     "fast_len",
+    "fft_seconds",
     "irfft2",
     "rfft2",
     "row_otf",
@@ -32,6 +36,35 @@ __all__ = [
 WORKERS = -1  # scipy.fft workers: all cores, unless a thread_budget says otherwise
 
 _BUDGET = threading.local()
+_CLOCK = threading.local()
+
+
+def fft_seconds() -> float:
+    """Seconds this thread has spent in the solvers' transforms (:func:`rfft2`,
+    :func:`irfft2`, :func:`conv_rows`) since it started: the "transforms" part of a
+    tiled run's time split (read it before and after a piece of work).
+
+    Returns
+    -------
+    float
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> t = fft_seconds(); _ = rfft2(np.ones((64, 64), np.float32))
+    >>> fft_seconds() > t
+    True
+    """
+    return getattr(_CLOCK, "seconds", 0.0)
+
+
+@contextlib.contextmanager
+def _clocked():
+    t0 = time.perf_counter()
+    try:
+        yield
+    finally:
+        _CLOCK.seconds = fft_seconds() + (time.perf_counter() - t0)
 
 
 def workers() -> int:
@@ -49,6 +82,23 @@ def workers() -> int:
     1
     """
     return getattr(_BUDGET, "workers", WORKERS)
+
+
+def cores() -> int:
+    """The cores this thread may use: its :func:`thread_budget`, else all of the machine's.
+
+    Returns
+    -------
+    int
+
+    Examples
+    --------
+    >>> with thread_budget(1):
+    ...     cores()
+    1
+    """
+    n = getattr(_BUDGET, "workers", None)
+    return int(n) if n is not None else max(1, os.cpu_count() or 1)
 
 
 @contextlib.contextmanager
@@ -106,11 +156,12 @@ def rfft2(x: np.ndarray) -> np.ndarray:
     >>> bool(np.allclose(rfft2(x), np.fft.rfft2(x), atol=1e-5))
     True
     """
-    if x.ndim != 2 or min(x.shape) < 2:
-        return sfft.rfft2(x, workers=workers())
-    return sfft.fft(
-        sfft.rfft(x, axis=1, workers=workers()), axis=0, workers=workers(), overwrite_x=True
-    )
+    with _clocked():
+        if x.ndim != 2 or min(x.shape) < 2:
+            return sfft.rfft2(x, workers=workers())
+        return sfft.fft(
+            sfft.rfft(x, axis=1, workers=workers()), axis=0, workers=workers(), overwrite_x=True
+        )
 
 
 def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
@@ -136,10 +187,11 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
     >>> bool(np.allclose(irfft2(np.fft.rfft2(x), (8, 6)), x))
     True
     """
-    if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
-        return sfft.irfft2(spec, s=s, workers=workers(), overwrite_x=True)
-    t = sfft.ifft(spec, axis=0, workers=workers(), overwrite_x=True)
-    return sfft.irfft(t, n=s[1], axis=1, workers=workers(), overwrite_x=True)
+    with _clocked():
+        if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
+            return sfft.irfft2(spec, s=s, workers=workers(), overwrite_x=True)
+        t = sfft.ifft(spec, axis=0, workers=workers(), overwrite_x=True)
+        return sfft.irfft(t, n=s[1], axis=1, workers=workers(), overwrite_x=True)
 
 
 def fast_len(n: int) -> int:
@@ -238,9 +290,10 @@ def conv_rows(x: np.ndarray, h_row: np.ndarray, conj: bool = False) -> np.ndarra
     >>> np.round(conv_rows(x, shift), 6)[0].tolist()
     [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     """
-    spec = sfft.rfft(x, axis=1, workers=workers())
-    _k_cmul_row(spec, h_row, conj)
-    return sfft.irfft(spec, n=x.shape[1], axis=1, workers=workers(), overwrite_x=True)
+    with _clocked():
+        spec = sfft.rfft(x, axis=1, workers=workers())
+        _k_cmul_row(spec, h_row, conj)
+        return sfft.irfft(spec, n=x.shape[1], axis=1, workers=workers(), overwrite_x=True)
 
 
 _SCRATCH = threading.local()

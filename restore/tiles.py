@@ -36,7 +36,8 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable, Iterable, Mapping
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,27 +98,37 @@ class TilePlan:
     Examples
     --------
     >>> plan = TilePlan((100, 100), (64, 64), (8, 8))
-    >>> [len(band) for band in plan.bands()], plan.bands()[0][0].read
-    ([2, 2], (0, 72, 0, 72))
+    >>> [len(band) for band in plan.bands()], plan.bands()[0][0].read, plan.read_shape
+    ([2, 2], (0, 80, 0, 80), (80, 80))
     """
 
     shape: tuple[int, int]
     tile: tuple[int, int]
     halo: tuple[int, int]
 
+    @property
+    def read_shape(self) -> tuple[int, int]:
+        """The shape of every tile's read box: the core plus the halo on each side, at most
+        the frame. A tile at the frame's edge reads the same box shifted inwards (more real
+        context where there is no halo), so that every tile shares one transfer function."""
+        (h, w), (th, tw), (hy, hx) = self.shape, self.tile, self.halo
+        return min(h, th + 2 * hy), min(w, tw + 2 * hx)
+
     def bands(self) -> list[list[TileBox]]:
         """Tiles grouped by band of rows, top to bottom, each band left to right."""
         h, w = self.shape
         th, tw = self.tile
         hy, hx = self.halo
+        rh, rw = self.read_shape
         out = []
         for y0 in range(0, h, th):
             y1 = min(y0 + th, h)
+            ry0 = min(max(0, y0 - hy), h - rh)
             band = []
             for x0 in range(0, w, tw):
                 x1 = min(x0 + tw, w)
-                read = (max(0, y0 - hy), min(h, y1 + hy), max(0, x0 - hx), min(w, x1 + hx))
-                band.append(TileBox((y0, y1, x0, x1), read))
+                rx0 = min(max(0, x0 - hx), w - rw)
+                band.append(TileBox((y0, y1, x0, x1), (ry0, ry0 + rh, rx0, rx0 + rw)))
             out.append(band)
         return out
 
@@ -333,6 +344,13 @@ class ArraySource:
     def read(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
         return np.ascontiguousarray(self.pixels[y0:y1, x0:x1], dtype=np.float32)
 
+    def read_native(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """The region as stored (a view: no copy); :meth:`prepare` makes it :meth:`read`'s."""
+        return self.pixels[y0:y1, x0:x1]
+
+    def prepare(self, data: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(data, dtype=np.float32)
+
 
 @dataclass(frozen=True)
 class FileSource:
@@ -376,9 +394,20 @@ class FileSource:
         return cls(str(Path(path)), tuple(info.shape), kind, raw_mode, nodata, valid)
 
     def read(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        return self.prepare(self.read_native(y0, y1, x0, x1))
+
+    def read_native(self, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+        """The region in the file's sample type (a band of a 16-bit frame held at half the
+        memory of float32); :meth:`prepare` turns it into what :meth:`read` returns."""
         from ..io import read_region
 
-        data = read_region(self.path, y0, y1, x0, x1, kind=self.kind, raw_mode=self.raw_mode)
+        return read_region(
+            self.path, y0, y1, x0, x1, kind=self.kind, raw_mode=self.raw_mode, native=True
+        )
+
+    def prepare(self, data: np.ndarray) -> np.ndarray:
+        """float32, with ``nodata`` and the pixels outside ``valid`` as NaN."""
+        data = np.array(data, dtype=np.float32)  # a copy: ``data`` may be a shared band
         if self.nodata is not None:
             data[data == np.float32(self.nodata)] = np.nan
         if self.valid is not None:
@@ -492,24 +521,122 @@ def _plain(obj):
 
 # --------------------------------------------------------------------------- the work
 def restore_tile(
-    source, box: TileBox, model, method: str, per_channel: list[dict[str, Any]]
-) -> np.ndarray:
-    """Restore one tile (read box) and return its core, float32."""
-    from . import deconvolve
+    data: np.ndarray,
+    box: TileBox,
+    model,
+    method: str,
+    per_channel: list[dict[str, Any]],
+    *,
+    threads: int | None = None,
+) -> tuple[np.ndarray, float, float]:
+    """Restore one tile from the pixels of its read box.
 
-    data = source.read(*box.read)
+    Parameters
+    ----------
+    data : ndarray, the read box's pixels, (h, w) or (h, w, C)
+    box : TileBox
+    model : BlurModel, Transfer or array
+        As for :func:`dynmtf.restore.deconvolve` (a :class:`Transfer` made once for the
+        read box's shape saves the OTF on every tile).
+    method : {"wiener", "rl"}
+    per_channel : list of dict
+        Complete options per channel (:func:`fixed_options`).
+    threads : int, optional
+        The tile's :func:`dynmtf.restore.fft.thread_budget`.
+
+    Returns
+    -------
+    core : ndarray of float32
+    seconds, fft_seconds : float
+        The tile's time, and the part of it in the transforms.
+    """
+    from . import deconvolve
+    from .fft import fft_seconds, thread_budget
+
+    t0, f0 = time.perf_counter(), fft_seconds()
     ys, xs = box.inner
-    if data.ndim == 2 or all(p == per_channel[0] for p in per_channel[1:]):
-        out = deconvolve(data, model, method=method, **per_channel[0])
-        return np.ascontiguousarray(out[ys, xs])
-    core = np.empty((ys.stop - ys.start, xs.stop - xs.start, data.shape[2]), np.float32)
-    for c in range(data.shape[2]):
-        core[..., c] = deconvolve(data[..., c], model, method=method, **per_channel[c])[ys, xs]
-    return core
+    with thread_budget(threads):
+        if data.ndim == 2 or all(p == per_channel[0] for p in per_channel[1:]):
+            out = deconvolve(data, model, method=method, **per_channel[0])
+            core = np.ascontiguousarray(out[ys, xs])
+        else:
+            core = np.empty((ys.stop - ys.start, xs.stop - xs.start, data.shape[2]), np.float32)
+            for c in range(data.shape[2]):
+                out = deconvolve(data[..., c], model, method=method, **per_channel[c])
+                core[..., c] = out[ys, xs]
+    return core, time.perf_counter() - t0, fft_seconds() - f0
+
+
+def _read_and_restore(source, box: TileBox, model, method, per_channel):
+    """A distributed worker's task: read the tile itself (it sees the same filesystem)."""
+    t0 = time.perf_counter()
+    data = source.read(*box.read)
+    core, sec, fsec = restore_tile(data, box, model, method, per_channel)
+    return core, sec, fsec, time.perf_counter() - t0 - sec
 
 
 def _is_client(scheduler) -> bool:
     return hasattr(scheduler, "submit") and hasattr(scheduler, "gather")
+
+
+def _shared_transfer(model, method: str, shape: tuple[int, int], opts: Mapping[str, Any]):
+    """The transfer function every tile uses, made once for the read box's ``shape``; an
+    explicit :class:`Transfer` or array is used as given."""
+    if isinstance(model, Transfer | np.ndarray | tuple | list):
+        return model
+    from .transfer import otf_for
+
+    return otf_for(
+        model,
+        shape,
+        method=method,
+        boundary=opts.get("boundary", "masked"),
+        unknown_phase=bool(opts.get("unknown_phase", False)),
+        pad=opts.get("pad"),
+    )
+
+
+class _Pipeline:
+    """Reads the next band and writes the last one in background threads while the tiles
+    of the current band are restored (OpenImageIO releases the GIL while it decodes and
+    encodes), and keeps each stage's seconds."""
+
+    def __init__(self, source, sink, width: int) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self.source, self.sink, self.width = source, sink, width
+        self._reader = ThreadPoolExecutor(1, thread_name_prefix="dynmtf-read")
+        self._writer = ThreadPoolExecutor(1, thread_name_prefix="dynmtf-write")
+        self._written = None
+        self.seconds = {"read": 0.0, "write": 0.0}
+
+    def _timed(self, stage: str, fn, *args):
+        t0 = time.perf_counter()
+        try:
+            return fn(*args)
+        finally:
+            self.seconds[stage] += time.perf_counter() - t0
+
+    def read(self, band: list[TileBox]):
+        """A future of the band's rows, full width (one decode for all its tiles)."""
+        ry0, ry1 = band[0].read[:2]
+        read = getattr(self.source, "read_native", self.source.read)
+        return self._reader.submit(self._timed, "read", read, ry0, ry1, 0, self.width)
+
+    def write(self, rows: np.ndarray, y0: int) -> None:
+        """Queue a band for the sink once the previous one is written (at most one band
+        waits: the memory stays about two bands)."""
+        self.flush()
+        self._written = self._writer.submit(self._timed, "write", self.sink.write_rows, rows, y0)
+
+    def flush(self) -> None:
+        if self._written is not None:
+            done, self._written = self._written, None
+            done.result()  # a failed write raises here, in the caller's thread
+
+    def close(self) -> None:
+        self._reader.shutdown(wait=True, cancel_futures=True)
+        self._writer.shutdown(wait=True)
 
 
 def restore_tiled(
@@ -526,8 +653,16 @@ def restore_tiled(
     num_workers: int | None = None,
     progress: Callable[[int], None] | None = None,
     lookahead: int = 2,
+    threads: int | None = None,
 ) -> tuple[np.ndarray | None, dict[str, Any]]:
     """Restore a frame tile by tile, band by band, on dask.
+
+    With a local scheduler each band of rows is read once (full width, in a background
+    thread, one band ahead) and sliced into its tiles; the restored band is written in
+    another thread while the next one is restored. The transfer function is made once, for
+    the read box's shape, which every tile shares (:attr:`TilePlan.read_shape`). Tiles run
+    with ``cores // workers`` threads each (:func:`dynmtf.restore.fft.thread_budget`), the
+    cores being the calling thread's budget: workers never oversubscribe the machine.
 
     Parameters
     ----------
@@ -544,18 +679,24 @@ def restore_tiled(
         Default: an :class:`ArraySink`, whose array is returned.
     scheduler : "threads", "processes", "synchronous" or a ``distributed.Client``
     num_workers : int, optional
-        Workers of a local scheduler.
+        Workers of a local scheduler (default: one per core of the budget).
     progress : callable, optional
         Called with the number of tiles just finished.
     lookahead : int
         With a distributed client: bands submitted ahead of the one being written.
+    threads : int, optional
+        FFT workers and numba threads of each tile with a local scheduler (default
+        ``cores // workers``; more oversubscribes the cores).
 
     Returns
     -------
     result : ndarray float32 or None
         The restored frame when no ``sink`` was given.
     info : dict
-        ``tile``, ``halo``, ``ntiles``, ``options`` (per channel) and the fit info.
+        ``tile``, ``halo``, ``ntiles``, ``options`` (per channel), the fit info and
+        ``timing``: seconds of ``wall`` time, of ``read`` and ``write`` (in their own
+        threads, overlapping the rest), ``otf`` (once), ``restore`` (summed over the
+        tiles, on ``threads`` threads each) and its part in the ``transforms``.
 
     Examples
     --------
@@ -564,11 +705,14 @@ def restore_tiled(
     >>> g = np.random.default_rng(0).random((96, 130)).astype(np.float32)
     >>> out, info = restore_tiled(g, mtf.Motion(1.0, mtf.Linear(5.0)), tile=64,
     ...                           scheduler="synchronous")
-    >>> out.shape
-    (96, 130)
+    >>> out.shape, sorted(info["timing"])[:3]
+    ((96, 130), ['otf', 'read', 'restore'])
     """
     import dask
 
+    from .fft import cores
+
+    t_start = time.perf_counter()
     if isinstance(source, np.ndarray):
         source = ArraySource(source)
     info: dict[str, Any] = {}
@@ -584,22 +728,29 @@ def restore_tiled(
         sink = ArraySink(source.shape)
     bands = plan.bands()
     w = plan.shape[1]
+    shape = source.shape
+    t0 = time.perf_counter()
+    transfer = _shared_transfer(model, method, plan.read_shape, per_channel[0])
+    timing = {"otf": time.perf_counter() - t0, "read": 0.0, "write": 0.0, "restore": 0.0}
+    timing["transforms"] = 0.0
 
-    def assemble(band: list[TileBox], cores: Iterable[np.ndarray]) -> np.ndarray:
+    def assemble(band: list[TileBox], results) -> np.ndarray:
         y0, y1 = band[0].core[:2]
-        rows = np.empty((y1 - y0, w, *source.shape[2:]), dtype=np.float32)
-        for b, core in zip(band, cores, strict=True):
+        rows = np.empty((y1 - y0, w, *shape[2:]), dtype=np.float32)
+        for b, (core, sec, fsec, *_) in zip(band, results, strict=True):
             rows[:, b.core[2] : b.core[3]] = core
+            timing["restore"] += sec
+            timing["transforms"] += fsec
         return rows
 
     if _is_client(scheduler):
         client = scheduler
         src = client.scatter(source, broadcast=True) if isinstance(source, ArraySource) else source
-        mdl = client.scatter(model, broadcast=True) if not isinstance(model, np.ndarray) else model
+        shared = client.scatter(transfer, broadcast=True)
 
         def submit(band):
             return [
-                client.submit(restore_tile, src, b, mdl, method, per_channel, pure=False)
+                client.submit(_read_and_restore, src, b, shared, method, per_channel, pure=False)
                 for b in band
             ]
 
@@ -610,29 +761,58 @@ def restore_tiled(
             if nxt < len(bands):
                 queue.append(submit(bands[nxt]))
                 nxt += 1
-            cores = client.gather(futures)
-            sink.write_rows(assemble(band, cores), band[0].core[0])
+            results = client.gather(futures)
+            timing["read"] += sum(r[3] for r in results)
+            t0 = time.perf_counter()
+            sink.write_rows(assemble(band, results), band[0].core[0])
+            timing["write"] += time.perf_counter() - t0
             if progress is not None:
                 progress(len(band))
+        threads = None
     else:
-        kw = {"scheduler": scheduler}
-        if num_workers is not None and scheduler in ("threads", "processes"):
-            kw["num_workers"] = int(num_workers)
-        for band in bands:
-            tasks = [
-                dask.delayed(restore_tile, pure=False)(source, b, model, method, per_channel)
-                for b in band
-            ]
-            cores = dask.compute(*tasks, **kw)
-            sink.write_rows(assemble(band, cores), band[0].core[0])
-            if progress is not None:
-                progress(len(band))
+        kw: dict[str, Any] = {"scheduler": scheduler}
+        total = cores()
+        nw = 1 if scheduler == "synchronous" else int(num_workers or total)
+        if scheduler in ("threads", "processes"):
+            kw["num_workers"] = nw
+        threads = max(1, total // nw) if threads is None else max(1, int(threads))
+        pipe = _Pipeline(source, sink, w)
+        prepare = getattr(source, "prepare", None)
+        prepare = dask.delayed(prepare, pure=False) if prepare is not None else (lambda d: d)
+        try:
+            pending = pipe.read(bands[0])
+            for i, band in enumerate(bands):
+                rows_in = pending.result()
+                if i + 1 < len(bands):
+                    pending = pipe.read(bands[i + 1])
+                ry0 = band[0].read[0]
+                tasks = []
+                for b in band:
+                    data = rows_in[b.read[0] - ry0 : b.read[1] - ry0, b.read[2] : b.read[3]]
+                    tasks.append(
+                        dask.delayed(restore_tile, pure=False)(
+                            prepare(data), b, transfer, method, per_channel, threads=threads
+                        )
+                    )
+                results = dask.compute(*tasks, **kw)
+                del rows_in, tasks
+                pipe.write(assemble(band, results), band[0].core[0])
+                if progress is not None:
+                    progress(len(band))
+            pipe.flush()
+        finally:
+            pipe.close()
+        timing["read"] += pipe.seconds["read"]
+        timing["write"] += pipe.seconds["write"]
+    timing["wall"] = time.perf_counter() - t_start
+    timing["threads"] = threads
     info.update(
         {
             "tile": list(plan.tile),
             "halo": list(plan.halo),
             "ntiles": plan.ntiles,
             "options": [_plain(p) for p in per_channel],
+            "timing": {k: (round(v, 3) if isinstance(v, float) else v) for k, v in timing.items()},
         }
     )
     return (sink.result if own_sink else None), info

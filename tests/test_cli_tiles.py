@@ -40,6 +40,44 @@ def test_tiled_equals_whole_frame_in_the_interior():
     assert np.abs(small - whole)[BORDER:-BORDER, BORDER:-BORDER].max() / rng > 1e-3
 
 
+def test_tiles_share_one_read_box_and_equal_the_whole_frame():
+    """Every tile reads a box of one shape (shifted inwards at the frame's edge) and all
+    share one transfer function; tiles with neighbours all round equal the frame too."""
+    img = blurred(384).astype(np.float32)  # the moon crop: 255 x 250
+    m = motion()
+    opts = {"cg_rtol": 1e-7}
+    per, _fit = tiles.fixed_options(tiles.ArraySource(img), m, "wiener", opts)
+    halo = tiles.halo_for(m, "wiener", options=per[0])
+    plan = tiles.plan_tiles(img.shape, 32, halo)
+    boxes = [b for band in plan.bands() for b in band]
+    assert {(b.read[1] - b.read[0], b.read[3] - b.read[2]) for b in boxes} == {plan.read_shape}
+    inside = [b for b in boxes if b.read[0] > 0 and b.read[2] > 0 and b.read[1] < img.shape[0]]
+    assert inside and all(b.read[3] < img.shape[1] for b in inside[:1])
+    whole = restore.deconvolve(img, m, method="wiener", **opts)
+    tiled, info = tiles.restore_tiled(img, m, "wiener", per_channel=per, tile=32, halo=halo)
+    rng = float(whole.max() - whole.min())
+    diff = np.abs(tiled - whole)[BORDER:-BORDER, BORDER:-BORDER] / rng
+    assert diff.max() < 1e-4, diff.max()  # measured 2.6e-5
+    t = info["timing"]
+    assert t["restore"] > t["transforms"] > 0 and t["wall"] > 0 and t["threads"] >= 1
+
+
+def test_a_failed_write_stops_the_run_with_its_error():
+    class Broken:
+        def __init__(self):
+            self.bands = 0
+
+        def write_rows(self, rows, y0):
+            self.bands += 1
+            raise OSError("disk full")
+
+    img = blurred(128).astype(np.float32)
+    sink = Broken()
+    with pytest.raises(OSError, match="disk full"):
+        tiles.restore_tiled(img, motion(), "wiener", tile=32, halo=(32, 32), sink=sink)
+    assert sink.bands == 1  # the next band's write never started
+
+
 def test_halo_axes_and_system_extent():
     """Two former bugs: the halo of an explicit OTF took both axes from its rows, and a
     System's optics were read from a field that does not exist (optics.sigma)."""

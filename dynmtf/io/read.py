@@ -264,6 +264,7 @@ def read_region(
     *,
     kind: Literal["auto", "oiio", "raw"] = "auto",
     raw_mode: Literal["rgb", "cfa"] = "rgb",
+    native: bool = False,
 ) -> np.ndarray:
     """Read rows ``y0:y1`` and columns ``x0:x1`` without loading the whole file.
 
@@ -275,7 +276,9 @@ def read_region(
     Returns
     -------
     ndarray of float32, (y1-y0, x1-x0) or (y1-y0, x1-x0, C)
-        Equal to ``read_frame(path).pixels[y0:y1, x0:x1]``.
+        Equal to ``read_frame(path).pixels[y0:y1, x0:x1]``; with ``native=True`` in the
+        file's own sample type (half the memory of float32 for 16-bit data; RAW files
+        are always float32).
 
     Parameters
     ----------
@@ -283,6 +286,8 @@ def read_region(
     y0, y1, x0, x1 : int
         The rows ``y0:y1`` and columns ``x0:x1``, inside the image and not empty.
     kind, raw_mode : as for :func:`read_frame`.
+    native : bool
+        Keep the file's sample type.
 
     Examples
     --------
@@ -342,7 +347,8 @@ def read_region(
             data = np.asarray(data).reshape(y1 - y0, spec.width, nch)[:, x0:x1]
     finally:
         inp.close()
-    return np.ascontiguousarray(_squeeze(data), dtype=np.float32)
+    data = _squeeze(data)
+    return np.ascontiguousarray(data, dtype=None if native else np.float32)
 
 
 def _check_box(path: Path, h: int, w: int, y0: int, y1: int, x0: int, x1: int) -> None:

@@ -64,11 +64,13 @@ def _convert(pixels: np.ndarray, dt: np.dtype) -> tuple[np.ndarray, int, int]:
         out = np.where(finite, np.clip(src, -hmax, hmax), src).astype(np.float16)
         return np.ascontiguousarray(out), clipped, 0
     info = np.iinfo(dt)
-    vals = np.where(finite, src, 0.0)
-    vals = np.rint(vals.astype(np.float64, copy=False))
+    # float32 holds every integer of 16 bits and fewer exactly; wider types need float64
+    work = np.float32 if dt.itemsize <= 2 and src.dtype.itemsize <= 4 else np.float64
+    vals = np.where(finite, src, 0).astype(work, copy=False)
+    np.rint(vals, out=vals)
     clipped = int(np.count_nonzero(vals < info.min) + np.count_nonzero(vals > info.max))
-    out = np.clip(vals, info.min, info.max).astype(dt)
-    return np.ascontiguousarray(out), clipped, nonfinite
+    np.clip(vals, info.min, info.max, out=vals)
+    return np.ascontiguousarray(vals.astype(dt)), clipped, nonfinite
 
 
 def _protect(path: Path, like: Frame | None, protect: Iterable[PathLike]) -> None:
@@ -452,17 +454,20 @@ class StreamingWriter:
                 f"band of {n} rows at y0={self.rows_written} goes past "
                 f"the frame height {self.shape[0]}",
             )
-        data, clipped, nonfinite = _convert(rows, self.dtype)
-        if data.ndim == 2:
-            data = data[..., None]
-        y = self.rows_written
-        ok = self._out.write_scanlines(y, y + n, 0, data)
-        err = self._out.geterror()
-        if not ok or err:
-            raise FrameIOError(self.path, f"writing rows {y}:{y + n} failed: {err or 'error'}")
-        self.rows_written += n
-        self.clipped += clipped
-        self.nonfinite += nonfinite
+        # converted and written in chunks of ~8 MiB: a band's temporaries stay small
+        step = max(1, (8 << 20) // max(1, rows[0].size * 4))
+        for i in range(0, n, step):
+            data, clipped, nonfinite = _convert(rows[i : i + step], self.dtype)
+            if data.ndim == 2:
+                data = data[..., None]
+            y, m = self.rows_written, data.shape[0]
+            ok = self._out.write_scanlines(y, y + m, 0, data)
+            err = self._out.geterror()
+            if not ok or err:
+                raise FrameIOError(self.path, f"writing rows {y}:{y + m} failed: {err or 'error'}")
+            self.rows_written += m
+            self.clipped += clipped
+            self.nonfinite += nonfinite
 
     def close(self) -> WriteReport:
         """Finish: all rows must be written; commit the file and return the report."""

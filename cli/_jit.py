@@ -1,5 +1,6 @@
 """Whether numba's cache already holds the compiled kernels (to tell a user why a first run
-is slow: compiling them once per install takes tens of seconds)."""
+is slow: compiling them once per install takes tens of seconds). The probes are the serial
+versions (:mod:`dynmtf.restore.jit`), the ones a first run on a small frame compiles."""
 
 from __future__ import annotations
 
@@ -13,7 +14,10 @@ _PROBES = (
     ("dynmtf.mtf.series", "_series1"),
 )
 
-FIRST_RUN = "compiling numerical kernels, first run only (cached for later runs; ~30-60 s)"
+FIRST_RUN = (
+    "compiling numerical kernels, first run only (cached for later runs): ~15 s for "
+    "small frames; the parallel kernels of frames over 512 x 512 take ~40 s more, once"
+)
 
 
 def kernels_cached() -> bool | None:
@@ -32,6 +36,7 @@ def kernels_cached() -> bool | None:
     try:
         for module, name in _PROBES:
             fn = getattr(importlib.import_module(module), name)
+            fn = getattr(fn, "serial", fn)  # a restore.jit.Kernel: a first run's version
             if not os.path.exists(fn._cache._cache_file._index_path):
                 return False
     except (AttributeError, ImportError):

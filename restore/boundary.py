@@ -48,7 +48,8 @@ import math
 
 import numba
 import numpy as np
-from scipy import ndimage
+
+from .jit import kernel
 
 __all__ = [
     "BOUNDARIES",
@@ -85,6 +86,8 @@ def fill_missing(data: np.ndarray, valid: np.ndarray) -> np.ndarray:
     """
     if valid.all():
         return data.astype(np.float32, copy=False)
+    from scipy import ndimage
+
     out = np.where(valid, data, 0.0).astype(np.float32)
     w = valid.astype(np.float32)
     todo = ~valid
@@ -179,7 +182,7 @@ def extend(
     return u, mask, (top, left)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_place_mask(valid, top, left, out):  # pragma: no cover - compiled
     """``out <- False`` with ``valid`` at ``(top, left)``, every element written once."""
     h, w = valid.shape
@@ -192,7 +195,7 @@ def _k_place_mask(valid, top, left, out):  # pragma: no cover - compiled
             out[i, j] = valid[k, q] if inside and 0 <= q < w else False
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_mirror(src, top, left, out):  # pragma: no cover - compiled
     """``out`` <- ``src`` at ``(top, left)``, mirrored (``np.pad`` mode "symmetric") around it;
     every pad no wider than the frame."""
@@ -223,7 +226,7 @@ _MAX_REFLECTIONS = 8
 _MAX_SKEW = 4.0
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_mirror_skew(src, top, left, cv, ch, out):  # pragma: no cover - compiled
     """``out`` <- ``src`` at ``(top, left)``, extended by the skew reflections of the module
     doc (the plain mirror for ``cv = ch = 0``), the nearest source pixel, clamped."""

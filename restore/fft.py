@@ -18,6 +18,8 @@ import numba
 import numpy as np
 from scipy import fft as sfft
 
+from .jit import kernel
+
 __all__ = [
     "WORKERS",
     "conv_rows",
@@ -213,7 +215,7 @@ def fast_len(n: int) -> int:
     return int(sfft.next_fast_len(int(n), real=True))
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _rows_equal_bits(b):  # pragma: no cover - compiled
     m, n = b.shape
     differ = np.zeros(m, np.bool_)
@@ -258,7 +260,7 @@ def row_otf(h: np.ndarray) -> np.ndarray | None:
     return row
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_cmul_row(y, h, conj):  # pragma: no cover - compiled
     """``y *= h[None, :]`` (or ``conj(h)``) in place."""
     m, n = y.shape

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from .jit import kernel
 from .reduce import all_finite
 
 __all__ = ["MaskedFrame", "as_frame", "finish"]
@@ -99,7 +100,7 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
     return MaskedFrame(data, valid, channels_last, arr.dtype)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_valid(v, b, sat, out):  # pragma: no cover - compiled
     """``out <- isfinite(v) & !(v >= sat)`` (finiteness from the exponent bits, so ``sat``
     may be inf); returns the number of invalid pixels. One parallel pass over a float32

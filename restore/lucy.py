@@ -64,6 +64,7 @@ from scipy import fft as sfft
 from .boundary import extend
 from .fft import conv_rows, irfft2, rfft2
 from .frame import as_frame, finish
+from .jit import kernel
 from .options import validate
 from .reduce import median_nonneg
 from .result import Restoration
@@ -130,7 +131,7 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
     return median_nonneg(d) / 2.0 / 0.6745 if d.size else 0.0
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_haar(f, d):  # pragma: no cover - compiled
     """``d <- |a - b - c + e|`` over the 2 x 2 blocks of ``f`` (the unscaled diagonal detail)."""
     m, n = d.shape
@@ -144,7 +145,7 @@ def _k_haar(f, d):  # pragma: no cover - compiled
             )
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_cmul(y, h, conj):  # pragma: no cover - compiled
     """``y *= h`` (or ``conj(h)``) in place."""
     m, n = y.shape
@@ -154,7 +155,7 @@ def _k_cmul(y, h, conj):  # pragma: no cover - compiled
             y[i, j] *= np.conj(hh) if conj else hh
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_rect(h, a, b):  # pragma: no cover - compiled
     """``conj(h) * a[:, None] * b[None, :]``: the spectrum of ``h^T`` applied to a
     separable (rectangle) mask whose 1-D transforms are ``a`` and ``b``."""
@@ -166,7 +167,7 @@ def _k_rect(h, a, b):  # pragma: no cover - compiled
     return out
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_rows_of(row, r0, r1, out):  # pragma: no cover - compiled
     """``out <- 0`` with ``row`` in every row of ``[r0, r1)``, one parallel pass."""
     m, n = out.shape
@@ -176,7 +177,7 @@ def _k_rows_of(row, r0, r1, out):  # pragma: no cover - compiled
             out[i, j] = row[j] if inside else np.float32(0.0)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_ratio_of(u, g, mask, tiny, r):  # pragma: no cover - compiled
     """``r <- M g / max(u, tiny)``; returns ``sum M (g - max(u, tiny))^2`` (``r`` may be ``u``)."""
     m, n = u.shape
@@ -257,7 +258,7 @@ def _row_update(y, i, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, 
     out[3] = s3
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_update(y, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, gk):  # pragma: no cover
     """The RL(+TV) update at ``y`` and its bookkeeping, one pass.
 
@@ -271,7 +272,7 @@ def _k_update(y, back, norm, seen, top, lam, eps2, x, gprev, has_prev, xn, gk): 
     return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum(), acc[:, 3].sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_extrap(x, x_prev, alpha, tiny, out):  # pragma: no cover - compiled
     """``out <- max(x + alpha (x - x_prev), tiny)``."""
     m, n = x.shape
@@ -280,7 +281,7 @@ def _k_extrap(x, x_prev, alpha, tiny, out):  # pragma: no cover - compiled
             out[i, j] = max(x[i, j] + alpha * (x[i, j] - x_prev[i, j]), tiny)
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_setup(u, mask, off, tiny, norm, g, x, seen):  # pragma: no cover - compiled
     """``g <- M (u + off)``, ``x <- max(u + off, tiny)``, ``seen <- norm > 1e-2`` and
     ``norm <- 1`` where not seen, one pass."""
@@ -297,7 +298,7 @@ def _k_setup(u, mask, off, tiny, norm, g, x, seen):  # pragma: no cover - compil
                 norm[i, j] = np.float32(1.0)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_unshift(v, off):  # pragma: no cover - compiled
     """``v -= off`` in place (a 2-D view); returns whether every result is finite."""
     m, n = v.shape
@@ -312,7 +313,7 @@ def _k_unshift(v, off):  # pragma: no cover - compiled
     return not bad.any()
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_range(v):  # pragma: no cover - compiled
     """``(min, max, sum)`` of a 2-D float32 array (the sum in float64), one parallel pass."""
     m, n = v.shape
@@ -334,7 +335,7 @@ def _k_range(v):  # pragma: no cover - compiled
     return lo.min(), hi.max(), sm.sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_power_sum(h, wts):  # pragma: no cover - compiled
     """``sum_ij wts[j] |h_ij|^2`` (float64)."""
     m, n = h.shape
@@ -388,7 +389,7 @@ def _tv_terms(images, tv, i, j, m, n, a, b):  # pragma: no cover - compiled
     )
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_plane(blurred, images, data, tv, mask, seen, a, b, lam):  # pragma: no cover - compiled
     """Gradient and Hessian in ``(a, b)`` of the two terms of the objective
     ``phi(a, b) = sum M (v - g log v) + lam sum wt |grad y|_eps`` at ``v = u + a hd + b hp``,
@@ -422,7 +423,7 @@ def _k_plane(blurred, images, data, tv, mask, seen, a, b, lam):  # pragma: no co
     return out
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_move(x, u, d, hd, p, hp, a, b, tiny, top, g, mask, r):  # pragma: no cover
     """Step to ``x + a d + b p`` clipped to ``[tiny, top]`` (``u += a hd + b hp``, the
     clipping left out of ``u``); ``p, hp`` become the step taken; ``r <- M g / max(u, tiny)``

@@ -25,7 +25,6 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy import ndimage
 
 from .prior import prior_values
 
@@ -323,6 +322,8 @@ def edge_ringing(ref, img, *, width: int = 6, threshold: float = 0.25) -> float:
     ref, img = _pair(ref, img)
     if ref.ndim == 3:
         ref, img = ref.mean(axis=2), img.mean(axis=2)
+    from scipy import ndimage
+
     g = np.hypot(ndimage.sobel(ref, 0), ndimage.sobel(ref, 1))
     if g.max() == 0:
         return 0.0

@@ -12,6 +12,8 @@ import math
 import numba
 import numpy as np
 
+from .jit import kernel
+
 __all__ = ["all_finite", "median_nonneg"]
 
 
@@ -25,7 +27,7 @@ def _bin(x, scale):  # pragma: no cover - compiled
     return min(max(int(x * scale), 0), _NBINS - 1)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_hist(v, scale, nchunks):  # pragma: no cover - compiled
     """Counts per bin (:func:`_bin`) of a 1-D ``v``, summed over chunks done in parallel."""
     n = v.size
@@ -37,7 +39,7 @@ def _k_hist(v, scale, nchunks):  # pragma: no cover - compiled
     return hist.sum(axis=0)
 
 
-@numba.njit(parallel=True, cache=True)
+@kernel()
 def _k_gather(v, scale, b0, b1, nchunks):  # pragma: no cover - compiled
     """The values of ``v`` whose bin (see :func:`_k_hist`) is in ``[b0, b1]`` (in any order)."""
     n = v.size
@@ -99,7 +101,7 @@ def median_nonneg(d: np.ndarray) -> float:
     return float(0.5 * (sel[k0 - below] + sel[k1 - below]))
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _otf_stats_bits(v, b):  # pragma: no cover - compiled
     """``(max |h|^2, all finite)`` of a complex64 ``h`` seen as float32 ``v`` and uint32 ``b``
     (``(m, 2n)``): finiteness from the exponent bits (fastmath-proof), one parallel pass."""
@@ -130,7 +132,7 @@ def _otf_stats(h):
     return float(top), bool(finite)
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _all_finite_bits(b):  # pragma: no cover - compiled
     m, n = b.shape
     bad = np.zeros(m, np.uint32)

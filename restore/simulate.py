@@ -28,7 +28,6 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy import signal
 
 from ..mtf.protocol import check_model
 from ..mtf.system import DiffractionOptics, GaussianOptics
@@ -91,6 +90,8 @@ def path_kernel(model, oversample: int, samples: int | None = None):
     t = (np.arange(samples) + 0.5) / samples * te
     px, py = motion.position(t)
     k, (cy, cx) = _splat(np.asarray(px, float) * oversample, np.asarray(py, float) * oversample)
+    from scipy import signal  # imported here: it takes ~1.5 s, and only simulations need it
+
     for part, (oy, ox) in _static_kernels(model, oversample):
         k = signal.fftconvolve(k, part)
         cy, cx = cy + oy, cx + ox
@@ -242,6 +243,8 @@ def simulate(
             f"scene {f.shape} is smaller than the blur's path kernel {k.shape} "
             f"at oversample={oversample}"
         )
+    from scipy import signal
+
     blurred = signal.fftconvolve(f, k, mode="valid")
     # valid index i holds the blurred value at fine position i + (ky - 1 - cy)
     oy, ox = ky - 1 - cy, kx - 1 - cx

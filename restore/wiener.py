@@ -48,6 +48,7 @@ from scipy import optimize
 from .boundary import extend, smooth_at, smooth_factors
 from .fft import irfft2, rfft2, scratch
 from .frame import as_frame, finish
+from .jit import kernel
 from .options import validate
 from .prior import PRIORS, prior_beta, prior_grid, prior_log_slope, prior_values
 from .result import Restoration
@@ -459,7 +460,7 @@ def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     return (dr[j] * aq[i] + dc[i] * br[j]) * k
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_filter(spec, h, power, q, smooth, reg):  # pragma: no cover - compiled
     """``spec <- conj(H) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place: ``h``
     the (mean) OTF, ``power`` its second moment or None, ``q`` the prior ``Q``,
@@ -481,7 +482,7 @@ def _half_weights(work: tuple[int, int]) -> np.ndarray:
     return wts
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_mask(y, mask):  # pragma: no cover - compiled
     """``y *= mask`` (real, in place)."""
     m, n = y.shape
@@ -491,7 +492,7 @@ def _k_mask(y, mask):  # pragma: no cover - compiled
                 y[i, j] = 0.0
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
     """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``."""
     m, n = y.shape
@@ -512,7 +513,7 @@ def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
     """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``, ``<p, p>`` and
     ``<x, x>`` (the last two for the size of the step relative to the estimate)."""
@@ -537,7 +538,7 @@ def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
     return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
     """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product)."""
     m, n = p.shape
@@ -666,7 +667,7 @@ def _error_rule_applies(length: float | None, shape: tuple[int, int]) -> bool:
     return 1.0 - inner <= _ERROR_RULE_MAX_BAND
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_preconditioner(h, power, q, reg, pinv, diag):  # pragma: no cover - compiled
     """``pinv <- 1 / (P + reg Q)`` and ``diag <- P - |H|^2 + reg Q`` (the operator's diagonal
     term: ``reg Q`` for a known motion), one pass."""
@@ -688,7 +689,7 @@ def _smooth32(sf):
     return (*(a.astype(c64) for a in (aq, dr, dc, br)), cq.astype(f32), cr.astype(f32))
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_misfit(y, u, mask):  # pragma: no cover - compiled
     """``y <- M (u - y)``: the data's misfit on the valid pixels."""
     m, n = y.shape
@@ -697,7 +698,7 @@ def _k_misfit(y, u, mask):  # pragma: no cover - compiled
             y[i, j] = u[i, j] - y[i, j] if mask[i, j] else 0.0
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
     """``<b0, M^-1 b0>`` for ``b0 = conj(H) U = (P + rQ) (x0 - S) + conj(H) S``, recovered
     from the one-shot start ``x0`` (its spectrum ``U`` was overwritten)."""
@@ -713,7 +714,7 @@ def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
     """``r <- conj(H) r - D x`` in place (the start's residual, see :func:`_masked_pcg`)."""
     m, n = r.shape
@@ -727,7 +728,7 @@ def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
             )
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
     """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
     m, n = r.shape
@@ -740,7 +741,7 @@ def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@numba.njit(parallel=True, fastmath=True, cache=True)
+@kernel(fastmath=True)
 def _k_weighted_sum(a, wts):  # pragma: no cover - compiled
     """The sum of a real array over the full grid, from its rfft2 half grid."""
     m, n = a.shape

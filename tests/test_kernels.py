@@ -20,6 +20,7 @@ from dynmtf.restore import (
     fft,
     frame,
     images,
+    jit,
     otf_for,
     quality,
     reduce,
@@ -34,6 +35,25 @@ from tests import plain
 
 SMALL = mtf.Motion(1.0, mtf.Linear(5.0, 0.6), [mtf.Vibration(1.2, 3.0, 0.3, 2.2)])
 ROW = mtf.Motion(1.0, mtf.Linear(6.0), [mtf.Vibration(1.5, 2.0)])
+
+
+@pytest.fixture(params=["serial", "parallel"])
+def both_versions(request, monkeypatch):
+    """The restoration's kernels run in both compiled versions (``dynmtf.restore.jit``:
+    serial below ``PARALLEL_FROM`` elements, parallel above), each against its formula."""
+    monkeypatch.setattr(jit, "PARALLEL_FROM", 0 if request.param == "parallel" else 2**62)
+    return request.param
+
+
+def test_kernel_versions_are_picked_by_the_largest_array(monkeypatch):
+    from dynmtf.restore.wiener import _k_mask
+
+    small, big = np.zeros((4, 4), np.complex64), np.zeros((600, 600), np.complex64)
+    assert _k_mask.pick((small, np.ones((4, 4), bool))) is _k_mask.serial
+    assert _k_mask.pick((big, np.ones((4, 4), bool))) is _k_mask.parallel
+    monkeypatch.setattr(jit, "PARALLEL_FROM", 0)
+    assert _k_mask.pick((small,)) is _k_mask.parallel
+    assert _k_mask.serial.py_func.__qualname__ == "_k_mask_serial"  # its own cache files
 
 
 def _frame(shape=(24, 28), seed=0, channels=None):
@@ -52,6 +72,7 @@ def _holes(shape):
 
 
 # ------------------------------------------------------------------ domains
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize("shape", [(24, 28), (17, 9), (5, 40)])
 def test_mirror_extension_and_mask_are_np_pad(shape):
     data = _frame(shape).astype(np.float32)
@@ -65,6 +86,7 @@ def test_mirror_extension_and_mask_are_np_pad(shape):
     assert np.array_equal(mask, plain.frame_mask(valid, work, top, left))
 
 
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize(("shape", "skews"), [((24, 28), (-1.4, 2.9)), ((9, 7), (0.7, -4.0))])
 def test_skew_mirror_extension_is_its_definition(shape, skews):
     """The matched mirror (corners and pads wider than the frame included) against the
@@ -92,6 +114,7 @@ def test_blur_skews_map_a_drift_onto_itself(angle):
 
 
 # ------------------------------------------------------------------ Wiener
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize("channels", [None, 2])
 def test_one_shot_wiener_is_the_formula(channels):
     g = _frame(channels=channels)
@@ -112,6 +135,7 @@ def test_one_shot_wiener_is_the_formula(channels):
         assert np.max(np.abs(got - ref)) < 1e-6 * np.ptp(ref)  # measured 1.6e-7 (float32)
 
 
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize("holes", [False, True])
 def test_masked_wiener_is_the_dense_least_squares_solution(holes):
     g = _frame((20, 22), seed=3)
@@ -131,6 +155,7 @@ def test_masked_wiener_is_the_dense_least_squares_solution(holes):
     assert err < 1e-3 * np.ptp(ref), err  # measured 2.4e-4: float32 CG, ill-conditioned
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_masked_wiener_unknown_phase_is_the_dense_solution():
     g = _frame((18, 20), seed=4)
     model = mtf.Motion(1.0, mtf.Linear(3.0, 0.4), [mtf.Vibration(1.5, 0.7, 0.0, 1.9)])
@@ -151,6 +176,7 @@ def test_masked_wiener_unknown_phase_is_the_dense_solution():
     assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured 1.2e-6
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_cg_reductions_are_their_formulas():
     """The masked solver's reductions against numpy: the full grid's sum of a real array from
     its rfft2 half grid, and the unmasked right-hand side's norm recovered from the start."""
@@ -253,6 +279,7 @@ def _rl_reference(g, valid, model, boundary, lam, sigma, levels):
     return otf, x1[top : top + shape[0], left : left + shape[1]] - off
 
 
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize("boundary", ["masked", "reflect", "periodic"])
 @pytest.mark.parametrize("lam", [0.0, 0.05])
 @pytest.mark.parametrize("model", [SMALL, ROW], ids=["oblique", "rows"])
@@ -276,6 +303,7 @@ def test_one_rl_and_rl_tv_step_is_the_formula(boundary, lam, model):
     assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured <= 2.6e-6
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_rl_channels_are_the_formula_each():
     g = _frame((22, 24), seed=6, channels=2)
     valid = np.ones(g.shape[:2], bool)
@@ -295,6 +323,7 @@ def test_rl_channels_are_the_formula_each():
         assert np.max(np.abs(x[..., c] - ref)) < 1e-5 * np.ptp(ref)
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_rl_normaliser_is_the_adjoint_of_the_mask():
     shape = (21, 25)
     for model in (SMALL, ROW):
@@ -310,6 +339,7 @@ def test_rl_normaliser_is_the_adjoint_of_the_mask():
             assert np.max(np.abs(got - ref)) < 1e-6
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_plane_step_derivatives_are_the_objectives():
     """``_k_plane``'s gradient and Hessian in (a, b) against central differences of the
     Poisson + weighted-TV objective written out in numpy."""
@@ -363,6 +393,7 @@ def test_plane_step_derivatives_are_the_objectives():
         assert got == pytest.approx(ref, rel=2e-3, abs=2e-3)
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_small_rl_kernels_against_numpy():
     rng = np.random.default_rng(8)
     a = rng.uniform(-1, 2, (13, 17)).astype(np.float32)
@@ -386,6 +417,7 @@ def test_small_rl_kernels_against_numpy():
     assert np.allclose(z, y * np.conj(h), atol=1e-6)
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_noise_estimate_kernel_is_the_formula():
     rng = np.random.default_rng(9)
     f = rng.normal(0.5, 0.02, (65, 70))
@@ -395,6 +427,7 @@ def test_noise_estimate_kernel_is_the_formula():
 
 
 # ------------------------------------------------------------------ frames, reductions, FFTs
+@pytest.mark.usefixtures("both_versions")
 def test_validity_finiteness_and_row_kernels_against_numpy():
     rng = np.random.default_rng(10)
     a = rng.uniform(0, 300, (15, 19, 2))

@@ -526,11 +526,12 @@ def _run(
 def _time_split(t: dict, ntiles: int | None) -> str:
     """A tiled run's time split in one line (the stages overlap: read and write run in
     their own threads while the tiles are restored)."""
+    each = f" ({t['threads']} thread(s) each)" if t.get("threads") else ""
     return (
         f"{ntiles} tiles in {t['wall']:.1f} s: read {t['read']:.1f} s and write "
         f"{t['write']:.1f} s in background threads; restore {t['restore']:.1f} s summed over "
-        f"the tiles ({t['threads']} thread(s) each), of which transforms "
-        f"{t['transforms']:.1f} s; the OTF once, {t['otf']:.2f} s"
+        f"the tiles{each}, of which transforms {t['transforms']:.1f} s; the OTF once, "
+        f"{t['otf']:.2f} s"
     )
 
 

@@ -42,10 +42,20 @@ class Kernel:
     """A numba kernel with a serial and a parallel version, picked by the size of the call's
     largest array (see the module doc).
 
+    Parameters
+    ----------
+    fn : callable
+        The kernel's Python source (loops over ``numba.prange``).
+    cache : bool
+        Cache both versions on disk (numba's ``cache``; a function without a source file,
+        such as one typed into a prompt, cannot be cached).
+    **options
+        Passed to ``numba.njit`` for both versions (e.g. ``fastmath=True``).
+
     Examples
     --------
     >>> import numpy as np
-    >>> @kernel()
+    >>> @kernel(cache=False)
     ... def total(x):
     ...     s = 0.0
     ...     for i in numba.prange(x.size):
@@ -55,10 +65,10 @@ class Kernel:
     (10.0, True)
     """
 
-    def __init__(self, fn: Callable, **options) -> None:
+    def __init__(self, fn: Callable, cache: bool = True, **options) -> None:
         functools.update_wrapper(self, fn)
-        self.parallel = numba.njit(parallel=True, cache=True, **options)(fn)
-        self.serial = numba.njit(cache=True, **options)(_renamed(fn, "_serial"))
+        self.parallel = numba.njit(parallel=True, cache=cache, **options)(fn)
+        self.serial = numba.njit(cache=cache, **options)(_renamed(fn, "_serial"))
 
     def pick(self, args: tuple) -> Callable:
         """The version that a call with ``args`` runs."""
@@ -71,12 +81,12 @@ class Kernel:
 
 def kernel(**options) -> Callable[[Callable], Kernel]:
     """Decorator: a :class:`Kernel` (``options`` as for ``numba.njit``, e.g.
-    ``fastmath=True``; ``parallel`` and ``cache`` are set by the kernel).
+    ``fastmath=True``; ``parallel`` is set by the kernel, ``cache`` defaults to True).
 
     Parameters
     ----------
     **options
-        Passed to ``numba.njit`` for both versions.
+        Passed to :class:`Kernel`.
 
     Returns
     -------
@@ -86,7 +96,7 @@ def kernel(**options) -> Callable[[Callable], Kernel]:
     Examples
     --------
     >>> import numpy as np
-    >>> @kernel(fastmath=True)
+    >>> @kernel(fastmath=True, cache=False)
     ... def scale(x, a):
     ...     for i in numba.prange(x.size):
     ...         x[i] *= a

@@ -1,13 +1,16 @@
 """Tiled restoration of frames larger than memory, on dask.
 
 A frame is cut into *core* tiles (``tile`` pixels square by default); each is
-restored from its core plus a *halo* of real neighbouring pixels (clipped at
-the frame edge, where the restorer's own boundary treatment applies, as for
-the whole frame: dask's ``boundary="none"``), and only the core is kept. Tiles
-are grouped into *bands* of rows: the tiles of a band run in parallel on a
-dask scheduler, the band is assembled and handed to a sink (e.g.
-:class:`dynmtf.io.StreamingWriter`), so peak memory is about one band plus
-the tiles in flight, whatever the frame size.
+restored from its core plus a *halo* of real neighbouring pixels, and only the core is
+kept. At the frame's edge the read box is shifted inwards rather than cut (the
+restorer's own boundary treatment applies there, as for the whole frame: dask's
+``boundary="none"``), so every tile reads a box of one shape and all share one
+transfer function. Tiles are grouped into *bands* of rows: a band is decoded once (in
+a background thread, one band ahead), its tiles run in parallel on a dask scheduler,
+and the band is assembled and handed to a sink (e.g. :class:`dynmtf.io.StreamingWriter`)
+in another thread while the next band is restored, so peak memory is about three bands
+plus the tiles in flight, whatever the frame size (1.08 GB for a 16384² uint16 frame in
+2048 tiles).
 
 Equivalence with the whole-frame result
 ---------------------------------------
@@ -348,7 +351,9 @@ class ArraySource:
         """The region as stored (a view: no copy); :meth:`prepare` makes it :meth:`read`'s."""
         return self.pixels[y0:y1, x0:x1]
 
-    def prepare(self, data: np.ndarray) -> np.ndarray:
+    @staticmethod
+    def prepare(data: np.ndarray) -> np.ndarray:
+        # static: a task that pickles it (the processes scheduler) does not carry the frame
         return np.ascontiguousarray(data, dtype=np.float32)
 
 

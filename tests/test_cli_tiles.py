@@ -151,6 +151,7 @@ def test_cli_tiled_streaming_equals_whole(tmp_path):
     assert d.max() <= 1.0 + 1e-4 * 65535  # 1e-4 of the range, plus rounding to 1 DN
     rec = json.loads((tmp_path / "t" / "report.json").read_text())["files"][0]
     assert rec["tiled"] is True and rec["ntiles"] == 16 and rec["status"] == "ok"
+    assert rec["timing"]["wall"] > 0 and "16 tiles in" in r2.output  # the time split
 
 
 @pytest.fixture(scope="module")

@@ -186,6 +186,7 @@ class Job:
     identity: dict[str, Any] | None = None  # the input's identity (plan_jobs)
     nodata: float | None = None  # the input's declared nodata value (plan_jobs)
     threads: int | None = None  # this job's share of the cores (run_batch; None: all)
+    simplify: bool = True  # restore with what the frame can see (restore.visible); --exact
     notes: list[str] = field(default_factory=list)  # found while planning (e.g. pages)
 
 
@@ -226,6 +227,7 @@ def _provenance(job: Job) -> dict[str, Any]:
         "options": dict(job.options),
         "dtype": job.dtype,
         "raw_mode": job.raw_mode,
+        "simplify": job.simplify,
     }
 
 
@@ -528,6 +530,17 @@ def run_job(
     return rec
 
 
+def _visible(pixels: np.ndarray, job: Job, opts: dict[str, Any]):
+    """``(model, report)``: the model the frame's noise can tell apart
+    (:func:`dynmtf.restore.visible.visible_for_options`), or the job's as given with
+    ``--exact`` (report None)."""
+    if not job.simplify:
+        return job.model, None
+    from ..restore.visible import visible_for_options
+
+    return visible_for_options(pixels, job.model, opts)
+
+
 def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     from .. import restore
     from ..io import StreamingWriter, header_frame, read_frame, write_frame
@@ -548,12 +561,13 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             frame.pixels, nodata=frame.nodata, outliers=not np.issubdtype(frame.dtype, np.integer)
         )
         notes += found
-        result = restore.deconvolve(pixels, job.model, method=job.method, return_info=True, **opts)
+        model, model_report = _visible(pixels, job, opts)
+        result = restore.deconvolve(pixels, model, method=job.method, return_info=True, **opts)
         out, info = result.image, result.info
         bad = degenerate_output(pixels, out)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
-        quality = no_reference(pixels, out, job.model, job.method, info)
+        quality = no_reference(pixels, out, model, job.method, info)
         if job.preview:
             _preview(Path(job.preview), pixels, out, job.overwrite)
         if frame.nodata is not None:  # the output declares the same nodata: keep it true
@@ -598,11 +612,16 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             src = tiles.FileSource.open(
                 job.input, raw_mode=job.raw_mode, nodata=job.nodata, valid=limits
             )
-        per, fit = tiles.fixed_options(src, job.model, job.method, opts)
+        if job.simplify:  # decided once, on the central crop the parameters are fitted on
+            y0, x0 = (h - fh) // 2, (w - fw) // 2
+            model, model_report = _visible(src.read(y0, y0 + fh, x0, x0 + fw), job, opts)
+        else:
+            model, model_report = job.model, None
+        per, fit = tiles.fixed_options(src, model, job.method, opts)
         tile = job.tile or DEFAULT_TILE
         halo = job.halo
         if halo is None:
-            hs = [tiles.halo_for(job.model, job.method, options=p) for p in per]
+            hs = [tiles.halo_for(model, job.method, options=p) for p in per]
             halo = (max(h[0] for h in hs), max(h[1] for h in hs))
         chosen = {
             "fitted_on": fit["fit_box"],
@@ -628,7 +647,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
                 f"{n_missing} pixels of the central {y1 - y0} x {x1 - x0} crop are nodata or "
                 "non-physical outliers, treated as missing (the same rule on every tile)"
             )
-        rcrop = restore.deconvolve(crop, job.model, method=job.method, **per[0])
+        rcrop = restore.deconvolve(crop, model, method=job.method, **per[0])
         bad = degenerate_output(crop, rcrop)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad} (on the central crop); nothing was written")
@@ -646,7 +665,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         ) as w:
             _, tinfo = tiles.restore_tiled(
                 src,
-                job.model,
+                model,
                 job.method,
                 per_channel=per,
                 tile=tile,
@@ -657,7 +676,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             )
         rep = w.report
         quality = (
-            no_reference(crop, rcrop, job.model, job.method, fit["fit_info"])
+            no_reference(crop, rcrop, model, job.method, fit["fit_info"])
             if rcrop is not None
             else {}
         )
@@ -668,6 +687,11 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             "ntiles": tinfo["ntiles"],
             "timing": tinfo["timing"],
         }
+    if model_report is not None and model_report["simplified"]:
+        notes.append(
+            f"model simplified: {'; '.join(model_report['dropped'])} "
+            f"({model_report['why']}; --exact keeps it)"
+        )
     boundary = opts.get("boundary", "masked")
     over = quality.get("overshoot")
     if boundary != "masked" and over is not None and over > RINGING_OVERSHOOT:
@@ -683,6 +707,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         "nonfinite": rep.nonfinite,
         "notes": [*rep.notes, *notes],
         "parameters": chosen,
+        "model": model_report,
         "preview": job.preview if (job.preview and not job.tiled) else None,
         **quality,
         **extra,
@@ -937,6 +962,7 @@ CSV_FIELDS = (
     "dtype",
     "clipped",
     "parameters",
+    "model",
     "noise_input",
     "noise_output",
     "noise_ratio",
@@ -1027,7 +1053,7 @@ def write_reports(
             error=r.get("error", ""),
             seconds=r.get("seconds", 0.0),
         )
-        for k in ("parameters", "shape", "notes"):
+        for k in ("parameters", "model", "shape", "notes"):
             if not isinstance(row[k], str):
                 row[k] = json.dumps(row[k], default=str)
         w.writerow(row)

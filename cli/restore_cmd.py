@@ -140,6 +140,12 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
 )
 @click.option("--overwrite", is_flag=True, help="Redo and replace existing outputs.")
 @click.option(
+    "--exact",
+    is_flag=True,
+    help="Restore with the model as given. Default: drop what the frame's noise cannot "
+    "resolve (at most 0.05 dB; the report says what was dropped and why).",
+)
+@click.option(
     "--max-pixels",
     type=click.IntRange(1, None),
     default=MAX_PIXELS,
@@ -165,6 +171,7 @@ def restore(
     preview: bool,
     raw_mode: str,
     overwrite: bool,
+    exact: bool,
     max_pixels: int,
 ) -> None:
     """Restore motion-blurred frames: files, folders and glob patterns.
@@ -272,6 +279,7 @@ def restore(
                 overwrite=overwrite,
                 raw_mode=raw_mode,
                 max_pixels=max_pixels,
+                simplify=not exact,
             ),
             fmt=fmt,
             preview=preview,
@@ -512,6 +520,12 @@ def _run(
             click.echo(f"restored {r['input']} -> {r['output']} ({r['seconds']:.2f} s)")
             if r.get("timing"):
                 click.echo(f"  {_time_split(r['timing'], r.get('ntiles'))}")
+            m = r.get("model") or {}
+            if m.get("simplified"):
+                click.echo(
+                    f"  model: kept {', '.join(m['kept']) or 'nothing'}; "
+                    f"{'; '.join(m['dropped'])} ({m['loss_db']:.2g} dB; --exact keeps it)"
+                )
             if r.get("preview"):
                 click.echo(f"  before/after: {r['preview']}")
     ignored = f", {n['ignored']} ignored (outputs of dynmtf)" if n["ignored"] else ""

@@ -422,14 +422,14 @@ class Motion:
         return psf(self, shape, kind=kind)
 
     # -------------------------------------------------------------- simplify
-    def simplify(self, tol: float = 1e-3, fmax: float = 0.5) -> Simplified:
+    def simplify(self, tol: float = 1e-3, fmax: float = 0.5, *, measure: bool = True) -> Simplified:
         """The simplest motion whose OTF stays within ``tol`` of this one on ``|f| <= fmax``.
 
         See :func:`dynmtf.mtf.simplify.simplify`.
         """
         from .simplify import simplify
 
-        return simplify(self, tol=tol, fmax=fmax)
+        return simplify(self, tol=tol, fmax=fmax, measure=measure)
 
     def with_vibrations(self, vibrations: Iterable[Vibration]) -> Motion:
         return Motion(self.exposure, self.linear, tuple(vibrations), self.jitter)

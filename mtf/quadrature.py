@@ -32,7 +32,7 @@ _RHO = np.exp(np.linspace(np.log(1.02), np.log(60.0), 48))
 _PANELS = 2 ** np.arange(0, 21)
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=1024)  # a scene's frequencies can ask for 100+ node counts: keep them all
 def _gl(n: int) -> tuple[np.ndarray, np.ndarray]:
     x, w = np.polynomial.legendre.leggauss(n)
     return x, w

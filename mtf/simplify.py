@@ -48,7 +48,9 @@ def _probe_frequencies(motion: Motion, fmax: float) -> tuple[np.ndarray, np.ndar
     return fx, fy
 
 
-def simplify(motion: Motion, tol: float = 1e-3, fmax: float = 0.5) -> Simplified:
+def simplify(
+    motion: Motion, tol: float = 1e-3, fmax: float = 0.5, *, measure: bool = True
+) -> Simplified:
     """Return the simplest motion whose OTF is within ``tol`` of ``motion``'s on ``|f| <= fmax``.
 
     Parameters
@@ -56,6 +58,9 @@ def simplify(motion: Motion, tol: float = 1e-3, fmax: float = 0.5) -> Simplified
     motion : Motion
     tol : float, absolute OTF tolerance (> 0).
     fmax : float, cycles/pixel (> 0), the band that matters (0.5 = Nyquist).
+    measure : bool
+        Measure the error made (two OTFs on a dense polar grid); False leaves ``error``
+        NaN, for a caller that judges the result by its own criterion.
 
     Returns
     -------
@@ -137,6 +142,8 @@ def simplify(motion: Motion, tol: float = 1e-3, fmax: float = 0.5) -> Simplified
     if linear is None and motion.linear is not None and motion.linear.velocity != 0.0:
         changes.append("drift cancelled out")
     simple = Motion(te, linear, tuple(kept), jitter)
+    if not measure:
+        return Simplified(simple, math.nan, spent, tuple(changes))
     fx, fy = _probe_frequencies(motion, fmax)
     err = float(np.max(np.abs(simple.otf(fx, fy, tol=1e-12) - motion.otf(fx, fy, tol=1e-12))))
     return Simplified(simple, err, spent, tuple(changes))

@@ -39,7 +39,7 @@ __all__ = [
 _METHODS = {"wiener": wiener, "rl": richardson_lucy}
 
 
-def deconvolve(image, model, method: str = "wiener", *, options=None, **kwargs):
+def deconvolve(image, model, method: str = "wiener", *, options=None, simplify=False, **kwargs):
     """Restore a frame blurred by ``model``.
 
     Parameters
@@ -55,6 +55,11 @@ def deconvolve(image, model, method: str = "wiener", *, options=None, **kwargs):
     options : WienerOptions or RLOptions, optional
         The method's options as an object (:mod:`dynmtf.restore.options`); keyword
         arguments override its fields.
+    simplify : bool
+        Restore with the simplest model that the frame's noise cannot tell from ``model``
+        (:func:`dynmtf.restore.visible.visible_model`: at most 0.05 dB of the
+        restoration's expected error); the :class:`Restoration` says what was dropped
+        (``.model``). The command line does this unless given ``--exact``.
     **kwargs
         The method's options by name (validated: an unknown name gets the valid ones and
         the closest match), ``return_info`` (return a :class:`Restoration`) and, for
@@ -98,4 +103,14 @@ def deconvolve(image, model, method: str = "wiener", *, options=None, **kwargs):
         kwargs = {**dataclasses.asdict(options), **kwargs}
     api_only = {"return_info", "callback"} if method == "rl" else {"return_info"}
     validate(method, {k: v for k, v in kwargs.items() if k not in api_only})
-    return _METHODS[method](image, model, **kwargs)
+    if not isinstance(simplify, bool):
+        raise ValueError(f"simplify must be True or False, got {simplify!r}")
+    if not simplify:
+        return _METHODS[method](image, model, **kwargs)
+    from .visible import visible_for_options
+
+    model, report = visible_for_options(image, model, kwargs)
+    out = _METHODS[method](image, model, **kwargs)
+    if isinstance(out, Restoration):
+        out = dataclasses.replace(out, model=report)
+    return out

@@ -34,6 +34,9 @@ class Restoration:
         True for ``stop="none"``), ``tv``, ``sigma``, ``restarts`` and ``levels``.
     prior : str or None
         Wiener's prior shape (:mod:`dynmtf.restore.prior`); None for Richardson–Lucy.
+    model : mapping or None
+        With ``simplify=True``: what :func:`dynmtf.restore.visible.visible_model` kept and
+        dropped of the model, and why; None otherwise.
 
     Examples
     --------
@@ -51,6 +54,7 @@ class Restoration:
     work_shape: tuple[int, int]
     channels: tuple[Mapping[str, Any], ...]
     prior: str | None = None
+    model: Mapping[str, Any] | None = None
 
     @property
     def converged(self) -> bool:

@@ -415,35 +415,6 @@ def _short(text: str, lines: int = 6, chars: int = 800) -> str:
 
 
 # --------------------------------------------------------------------------- one file
-def _preview(path: Path, before: np.ndarray, after: np.ndarray, overwrite: bool) -> None:
-    """Side-by-side PNG (before | after), same stretch, at most 1024 px high."""
-    from ..io import write_frame
-
-    def prep(a: np.ndarray) -> np.ndarray:
-        a = np.asarray(a, dtype=np.float32)
-        if a.ndim == 3:
-            a = a[..., :3] if a.shape[2] >= 3 else a[..., 0]
-        return a
-
-    b, a = prep(before), prep(after)
-    step = max(1, math.ceil(max(b.shape[:2]) / 1024))
-    b, a = b[::step, ::step], a[::step, ::step]
-    lo, hi = np.percentile(b[np.isfinite(b)], [0.5, 99.5])
-    hi = hi if hi > lo else lo + 1.0
-
-    def stretch(x):
-        return np.clip((np.nan_to_num(x) - lo) / (hi - lo) * 255.0, 0, 255)
-
-    gap = np.full((b.shape[0], 4, *b.shape[2:]), 255.0, np.float32)
-    write_frame(
-        path,
-        np.concatenate([stretch(b), gap, stretch(a)], axis=1),
-        dtype=np.uint8,
-        overwrite=overwrite,
-        provenance={"tool": "dynmtf restore", "preview": True},
-    )
-
-
 class RestoreFailed(RuntimeError):
     """A restoration that ran but gave no usable result (the message says why)."""
 
@@ -569,7 +540,22 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
         quality = no_reference(pixels, out, model, job.method, info)
         if job.preview:
-            _preview(Path(job.preview), pixels, out, job.overwrite)
+            from ..restore.visible import describe
+            from .preview import before_after
+
+            motion = getattr(model, "motion", model)
+            before_after(
+                Path(job.preview),
+                pixels,
+                out,
+                name=Path(job.input).name,
+                model=model if hasattr(model, "otf") else None,
+                method=job.method,
+                params=_chosen(job.method, info) | {"prior": info.get("prior", "spectrum")},
+                figures=quality,
+                model_lines=describe(motion) if hasattr(motion, "vibrations") else [],
+                overwrite=job.overwrite,
+            )
         if frame.nodata is not None:  # the output declares the same nodata: keep it true
             out[frame.pixels == np.float32(frame.nodata)] = np.float32(frame.nodata)
         chosen = _chosen(job.method, info)

@@ -1,0 +1,61 @@
+"""The before/after figure: labelled frames, the detail box, the MTF cuts along the drift
+and each vibration."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from dynmtf import mtf, restore
+from dynmtf.cli.preview import before_after, detail_box
+from dynmtf.io import read_frame
+from dynmtf.restore.quality import no_reference
+from tests.cli_helpers import blurred
+
+
+def test_the_figure_names_its_panels_and_cuts_along_each_direction(tmp_path):
+    # the issue's scene: a 15 px drift at 35 degrees and a 2 px vibration at 125 degrees
+    m = mtf.Motion(
+        1.0, mtf.Linear(15.0, math.radians(35)), [mtf.Vibration(2.0, 5.0, 0.0, math.radians(125))]
+    )
+    g = blurred(160).astype(np.float32)
+    r = restore.deconvolve(g, m, return_info=True)
+    info = r.info
+    params = {k: info[k] for k in ("reg", "beta", "work_shape")} | {"prior": "spectrum"}
+    figures = no_reference(g, r.image, m, "wiener", info)
+    p = tmp_path / "g_before_after.png"
+    texts = before_after(
+        p,
+        g,
+        r.image,
+        name="g.tif",
+        model=m,
+        method="wiener",
+        params=params,
+        figures=figures,
+        model_lines=["drift 15 px/s at 35 deg", "vibration 2 px at 5 Hz, 125 deg"],
+    )
+    h, w = g.shape
+    for want in (
+        "g.tif: restored by dynmtf (wiener)",
+        f"input (blurred), {w} × {h} px",
+        f"restored (wiener), {w} × {h} px",
+        "model |H|, drift (35°)",
+        "model |H|, vibration 0 (125°)",
+        "restored |H W|, vibration 0",
+        "spatial frequency (cycles/pixel)",
+    ):
+        assert want in texts, (want, texts)
+    panel = next(t for t in texts if t.startswith("model restored with:"))
+    assert "vibration 2 px at 5 Hz, 125 deg" in panel and "noise gain" in panel
+    png = read_frame(p)
+    assert png.shape == (860, 1300, 3) and png.provenance.get("preview") is True
+
+
+def test_the_detail_box_sits_on_the_edges():
+    f = np.zeros((256, 300), np.float32)
+    f[180:, 220:] = 1.0
+    y0, x0, n = detail_box(f, 64)
+    assert n == 64 and y0 <= 180 <= y0 + n and x0 <= 220 <= x0 + n
+    assert detail_box(np.ones((40, 30)), 128)[2] == 30  # a small frame: the whole width

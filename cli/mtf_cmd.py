@@ -49,14 +49,49 @@ def _curves(model, f: np.ndarray, direction: float, random_phase: bool) -> dict[
     return out
 
 
-def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) -> None:
+def _centroid_along(model, direction: float) -> float:
+    """The PSF's centroid along ``direction``, pixels: ``H(f u) ~ exp(-2 pi i f c)`` at
+    small ``f`` (the linear part of the PTF, a shift rather than a blur)."""
+    eps = 1e-4
+    h = complex(np.asarray(model.otf(eps * math.cos(direction), eps * math.sin(direction))))
+    return -math.atan2(h.imag, h.real) / (2.0 * math.pi * eps)
+
+
+def _cut(model, f: np.ndarray, direction: float, random_phase: bool):
+    """``(mtf, ptf without its linear part)`` along one direction: the phase in (-pi, pi],
+    so a symmetric blur's contrast reversals read as steps between 0 and pi."""
+    from ..mtf import Motion
+
+    fx, fy = f * math.cos(direction), f * math.sin(direction)
+    motion = getattr(model, "motion", model)
+    h = (
+        model.expected_otf(fx, fy)
+        if random_phase and isinstance(model, Motion) and isinstance(motion, Motion)
+        else model.otf(fx, fy)
+    )
+    h = np.asarray(h) * np.exp(2j * math.pi * f * _centroid_along(model, direction))
+    ptf = np.angle(h)
+    ptf[ptf <= -math.pi + 1e-6] = math.pi  # -pi and pi are one reversal: draw it at pi
+    return np.abs(h), ptf
+
+
+def _plot(
+    path: Path,
+    f: np.ndarray,
+    curves: dict[str, np.ndarray],
+    title: str,
+    cuts: list[tuple[str, np.ndarray, np.ndarray]],
+) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax, axp) = plt.subplots(1, 2, figsize=(11, 4))
-    ax.plot(f, curves["mtf"], "k", lw=2, label="exact (dynmtf)")
+    fig, (ax, axp) = plt.subplots(1, 2, figsize=(12, 4.6))
+    first = cuts[0][0]
+    ax.plot(f, curves["mtf"], "k", lw=2, label=f"exact (dynmtf), {first}")
+    for k, (name, m, _) in enumerate(cuts[1:]):
+        ax.plot(f, m, color=f"C{k + 5}", lw=2, label=f"exact, {name}")
     styles = {
         "former_method": "--",
         "product_of_separate": ":",
@@ -66,13 +101,19 @@ def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) 
     }
     for name, style in styles.items():
         if name in curves:
-            ax.plot(f, curves[name], linestyle=style, label=name.replace("_", " "))
+            ax.plot(f, curves[name], linestyle=style, label=f"{name.replace('_', ' ')}, {first}")
     ax.set(xlabel="spatial frequency (cycles/pixel)", ylabel="MTF", ylim=(0, 1.05), title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    axp.plot(f, curves["ptf_rad"], "k")
-    axp.set(xlabel="spatial frequency (cycles/pixel)", ylabel="PTF (rad)", title="phase")
+    for k, (name, _, ptf) in enumerate(cuts):
+        axp.plot(f, ptf, color="k" if k == 0 else f"C{k + 4}", label=name)
+    axp.set(
+        xlabel="spatial frequency (cycles/pixel)",
+        ylabel="PTF (rad)",
+        title="phase without its linear part (the centroid's shift)",
+    )
     axp.grid(alpha=0.3)
+    axp.legend(fontsize=8)
 
     save_figure(fig, path)
 
@@ -103,7 +144,7 @@ def _plot(path: Path, f: np.ndarray, curves: dict[str, np.ndarray], title: str) 
     "--direction",
     type=float,
     default=None,
-    help="Direction of the frequency cut, degrees (default: the drift's).",
+    help="Direction of the frequency cut, degrees (default: the drift's, then each vibration's).",
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
 def mtf(
@@ -131,15 +172,26 @@ def mtf(
         raise click.BadParameter(f"must be a positive number, got {fmax!r}", param_hint="--fmax")
     scene = scene_source.for_frame(None)
     model = scene.model
-    if direction is None:
-        from ..mtf import Motion
+    from .preview import cut_directions
 
-        lin = model.motion.linear if isinstance(model.motion, Motion) else None
-        theta = lin.angle if lin is not None else 0.0
+    if direction is None:  # the drift's direction first, then each vibration's
+        dirs = cut_directions(model)
     else:
-        theta = math.radians(direction)
+        dirs = [(math.radians(direction), "the cut")]
+    theta = dirs[0][0]
     f = np.linspace(0.0, fmax, points)
     curves = _curves(model, f, theta, scene.random_phase)
+    cuts = []
+    for ang, name in dirs:
+        m, ptf = _cut(model, f, ang, scene.random_phase)
+        label = f"{name} ({math.degrees(ang):.0f}°)"
+        cuts.append((label, m, ptf))
+        deg = f"{math.degrees(ang):.0f}deg"
+        if ang == theta:
+            curves["ptf_detrended_rad"] = ptf
+        else:
+            curves[f"mtf_{deg}"] = m
+            curves[f"ptf_detrended_rad_{deg}"] = ptf
 
     out_dir.mkdir(parents=True, exist_ok=True)
     table = out_dir / f"mtf.{fmt}"
@@ -168,15 +220,19 @@ def mtf(
             tmp.write_text(json.dumps(doc, indent=1, default=str))
 
     atomic_write(table, write)
-    _plot(png, f, curves, title=f"MTF, te = {model.exposure:g} s")
+    _plot(png, f, curves, title=f"MTF, te = {model.exposure:g} s", cuts=cuts)
 
     nyq = float(np.interp(0.5, f, curves["mtf"])) if fmax >= 0.5 else float("nan")
     below = np.nonzero(curves["mtf"] < 0.5)[0]
     mtf50 = f"{f[below[0]]:.4f}" if below.size else f"> {fmax:g}"
     click.echo(f"scene: {'paper (default)' if scene_source.is_default else scene.source}")
     click.echo(f"MTF at Nyquist: {nyq:.4f}   MTF50: {mtf50} cycles/px")
+    for label, m, _ in cuts[1:]:
+        click.echo(f"  along {label}: MTF at Nyquist {float(np.interp(0.5, f, m)):.4f}")
     for name in curves:
-        if name not in ("mtf", "ptf_rad"):
+        if name not in ("mtf", "ptf_rad", "ptf_detrended_rad") and not name.startswith(
+            ("mtf_", "ptf_detrended")
+        ):
             err = float(np.max(np.abs(curves[name] - curves["mtf"])))
             click.echo(f"  {name:<24} max |difference| from exact: {err:.3g}")
     click.echo(f"wrote {table}")

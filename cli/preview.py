@@ -66,8 +66,27 @@ def detail_box(frame: np.ndarray, size: int = DETAIL) -> tuple[int, int, int]:
     return arg[0], arg[1], n
 
 
-def _directions(model) -> list[tuple[float, str]]:
-    """The angles (radians) whose MTF cuts matter: the drift's and each vibration's."""
+def cut_directions(model) -> list[tuple[float, str]]:
+    """The directions (radians, names) whose MTF cuts matter: the drift's and each
+    vibration's, merged within 1 degree (a blur is invisible in a cut across it).
+
+    Parameters
+    ----------
+    model : BlurModel
+
+    Returns
+    -------
+    list of (float, str)
+
+    Examples
+    --------
+    >>> import math
+    >>> from dynmtf import mtf
+    >>> m = mtf.Motion(1.0, mtf.Linear(15.0, math.radians(35)),
+    ...                [mtf.Vibration(2.0, 5.0, 0.0, math.radians(125))])
+    >>> [(round(math.degrees(a)), n) for a, n in cut_directions(m)]
+    [(35, 'drift'), (125, 'vibration 0')]
+    """
     motion = getattr(model, "motion", model)
     out: list[tuple[float, str]] = []
     lin = getattr(motion, "linear", None)
@@ -96,7 +115,7 @@ def _mtf_panel(ax, model, method: str, params: dict[str, Any], work: tuple[int, 
     beta = params.get("beta")
     beta = float(beta[0]) if isinstance(beta, list) and beta else None
     colours = ("C0", "C1", "C2", "C3", "C4")
-    for k, (ang, name) in enumerate(_directions(model)[:5]):
+    for k, (ang, name) in enumerate(cut_directions(model)[:5]):
         fx, fy = f * math.cos(ang), f * math.sin(ang)
         h = np.asarray(model.otf(fx, fy))
         col = colours[k]

@@ -59,3 +59,41 @@ def test_the_detail_box_sits_on_the_edges():
     y0, x0, n = detail_box(f, 64)
     assert n == 64 and y0 <= 180 <= y0 + n and x0 <= 220 <= x0 + n
     assert detail_box(np.ones((40, 30)), 128)[2] == 30  # a small frame: the whole width
+
+
+def test_dynmtf_mtf_cuts_along_each_vibration_and_detrends_the_phase(tmp_path):
+    """A vibration across the drift is invisible in the drift's cut; the command also cuts
+    along it, and the phase loses its linear part (a drift's OTF is then real: 0 or pi)."""
+    import csv
+
+    from click.testing import CliRunner
+
+    from dynmtf.cli.main import main
+
+    args = ["mtf", "--exposure", "1", "--velocity", "15", "--drift-angle", "35"]
+    args += ["--vibration", "2,5,0,125", "-o", str(tmp_path / "m")]
+    r = CliRunner().invoke(main, args)
+    assert r.exit_code == 0, r.output
+    assert "along vibration 0 (125°)" in r.output
+    rows = list(csv.DictReader((tmp_path / "m" / "mtf.csv").open()))
+    f = np.array([float(x["f_cyc_px"]) for x in rows])
+    along = np.array([float(x["mtf"]) for x in rows])
+    across = np.array([float(x["mtf_125deg"]) for x in rows])
+    want = np.abs(
+        mtf.Motion(
+            1.0,
+            mtf.Linear(15.0, math.radians(35)),
+            [mtf.Vibration(2.0, 5.0, 0.0, math.radians(125))],
+        ).otf(f * math.cos(math.radians(125)), f * math.sin(math.radians(125)))
+    )
+    assert np.abs(across - want).max() < 1e-12 and np.abs(across - along).max() > 0.3
+    # a pure drift: with the centroid's shift removed its OTF is a real sinc
+    r = CliRunner().invoke(
+        main, ["mtf", "--exposure", "1", "--velocity", "9", "-o", str(tmp_path / "d")]
+    )
+    assert r.exit_code == 0, r.output
+    rows = list(csv.DictReader((tmp_path / "d" / "mtf.csv").open()))
+    ptf = np.array([float(x["ptf_detrended_rad"]) for x in rows])
+    amp = np.array([float(x["mtf"]) for x in rows])
+    ok = amp > 1e-3  # away from the zeros, where the phase is undefined
+    assert np.all(np.minimum(np.abs(ptf[ok]), np.abs(ptf[ok] - math.pi)) < 1e-6)

@@ -16,6 +16,7 @@ from click.testing import CliRunner
 from dynmtf import restore
 from dynmtf.cli.main import main
 from dynmtf.io import probe, read_frame, write_frame
+from dynmtf.restore import quality
 from tests.cli_helpers import SCENE_ARGS, blurred, spawn
 from tests.test_io import GEO_EXTRATAGS, _mosaic, _write_dng
 
@@ -296,6 +297,33 @@ def test_demo_without_arguments(tmp_path):
     err_before = np.mean((blur - sharp) ** 2)
     err_after = np.mean((f.pixels - sharp) ** 2)
     assert err_after < 0.5 * err_before  # the restoration really restores
+
+
+def test_the_landsat_demo_restores_and_keeps_its_georeferencing(tmp_path):
+    out = tmp_path / "o"
+    res = CliRunner().invoke(main, ["restore", "--demo", "landsat", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    src = read_frame(ROOT / "cli/data/landsat_red_blurred.tif")
+    f = read_frame(out / "landsat_red_blurred_restored.tif")
+    assert f.dtype == np.uint16 and f.shape == src.shape == (357, 468)
+    # pixel scale, tiepoint and GeoKeys carried through, byte for byte
+    assert {33550, 33922, 34735} <= set(src.geotiff) and set(f.geotiff) == set(src.geotiff)
+    assert all(f.geotiff[k].data == src.geotiff[k].data for k in src.geotiff)
+    sharp = read_frame(ROOT / "cli/data/landsat_red_sharp.tif").pixels
+    gain = quality.psnr(sharp, f.pixels) - quality.psnr(sharp, src.pixels)
+    assert gain > 4.5, gain  # measured +5.16 dB (16.13 -> 21.30)
+    bad = CliRunner().invoke(
+        main,
+        [
+            "restore",
+            str(ROOT / "cli/data/moon_blurred.tif"),
+            "--demo",
+            "moon",
+            "-o",
+            str(tmp_path / "x"),
+        ],
+    )
+    assert bad.exit_code == 2 and "without INPUTS" in bad.output
 
 
 def test_psf_simulate_evaluate_roundtrip(tmp_path):

@@ -17,11 +17,28 @@ COMMANDS = {
 }
 
 
+# command name -> its one-line help, for ``dynmtf --help`` without importing the commands
+SHORT_HELP = {
+    "bench": "Speed against error of the exact OTF and of the restorations",
+    "evaluate": "Quality of restored frames: PSNR, SSIM, ISNR against references",
+    "mtf": "MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.",
+    "psf": "Export the motion blur kernel of a scene for other tools.",
+    "restore": "Restore motion-blurred frames: files, folders and glob patterns.",
+    "simulate": "Blur SHARP by a scene's motion, as a camera would, and write OUTPUT.",
+}
+
+
 class LazyGroup(click.Group):
-    """A group whose subcommands are imported only when used (fast ``--help``)."""
+    """A group whose subcommands are imported only when used (fast ``--help``: the list of
+    commands comes from :data:`SHORT_HELP`, not from the command modules)."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(COMMANDS)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        rows = [(name, SHORT_HELP.get(name, "")) for name in self.list_commands(ctx)]
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         target = COMMANDS.get(cmd_name)

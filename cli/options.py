@@ -4,16 +4,20 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
-from ..mtf.scene import Scene, SceneError, load_scene, options_table, scene_from_options
+if TYPE_CHECKING:  # the model (numpy and all) loads when a scene is read, not for --help
+    from ..mtf.scene import Scene
 
 DEFAULT_SCENE = "paper"  # the paper's scene, embedded below
 
 
 def default_scene() -> Scene:
     """The paper's scene: drift 12 px/s along x + vibration 8 px at 1 Hz, te = 1 s."""
+    from ..mtf.scene import scene_from_options
+
     return scene_from_options(exposure=1.0, velocity=12.0, vibration=["8,1,0,0"])
 
 
@@ -83,6 +87,8 @@ class SceneSource:
     """Resolves the scene for a frame: file + per-frame overrides + options, or the default."""
 
     def __init__(self, path: Path | None, options: dict) -> None:
+        from ..mtf.scene import SceneError, load_scene, options_table
+
         self.path = path
         self.options = {k: v for k, v in options.items() if v is not None}
         try:
@@ -96,6 +102,8 @@ class SceneSource:
         return self._file is None and not self.options
 
     def for_frame(self, filename: str | None = None) -> Scene:
+        from ..mtf.scene import SceneError, scene_from_options
+
         try:
             if self._file is not None:
                 return self._file.for_frame(filename, overrides=self._overrides or None)

@@ -47,12 +47,15 @@ __all__ = [
     "simulate",
 ]
 
-try:
-    from importlib.metadata import version as _version
 
-    __version__ = _version("dynmtf")
-except Exception:  # pragma: no cover - a source tree that is not installed
-    __version__ = "0.1.0"
+def _package_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("dynmtf")
+    except Exception:  # pragma: no cover - a source tree that is not installed
+        return "0.1.0"
+
 
 # In a source checkout the subpackages are the sibling folders mtf/, restore/, cli/, which
 # setuptools' package-dir maps into dynmtf when it installs them: let a checkout on
@@ -76,6 +79,8 @@ _NAMES = {
 
 
 def __getattr__(name: str):
+    if name == "__version__":  # importlib.metadata loads when asked (~50 ms of start-up)
+        return _package_version()
     if name in ("io", "mtf", "restore", "cli"):
         return importlib.import_module(f"{__name__}.{name}")
     if name in _NAMES:

@@ -485,3 +485,27 @@ def test_a_fresh_numba_cache_is_told_apart(tmp_path):
     wiener(np.random.default_rng(0).random((40, 40)), m, boundary="reflect")
     m.otf(np.linspace(-0.5, 0.5, 3000), method="series")
     assert kernels_cached() is True
+
+
+def test_the_command_list_needs_no_command_module_and_matches_them():
+    """``dynmtf --help`` lists the commands from cli.main.SHORT_HELP (no command module is
+    imported, nor numpy); each line is the start of the command's own help."""
+    import importlib
+    import subprocess
+    import sys
+
+    from dynmtf.cli.main import COMMANDS, SHORT_HELP
+
+    assert set(SHORT_HELP) == set(COMMANDS)
+    for name, target in COMMANDS.items():
+        module, attr = target.split(":")
+        cmd = getattr(importlib.import_module(module), attr)
+        assert " ".join(cmd.help.split()).startswith(SHORT_HELP[name]), name
+    code = (
+        "import sys; from dynmtf.cli.main import main\n"
+        "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in sys.modules if m.startswith('dynmtf.cli.') or m == 'numpy'))"
+    )
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip().splitlines()[-1] == "['dynmtf.cli.main']", out.stdout + out.stderr

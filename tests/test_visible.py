@@ -36,12 +36,20 @@ ROUND_TRIP = {
 }
 
 
+SCENES = ("moon", "mosaic", "camera")
+NOISE = {"low": 4000.0, "high": 1000.0}  # photo-electrons per unit, as the round trip's
+
+
 @pytest.fixture(scope="module")
 def frames():
-    scene = images.get("mosaic")[:320, :320]
+    """The round-trip matrix: 3 scenes x 3 motions x 2 noise levels."""
     return {
-        name: restore.simulate(scene, m, oversample=2, photons=2000.0, read_noise=2.0, seed=5)
+        (scene, name, noise): restore.simulate(
+            images.get(scene)[:320, :320], m, oversample=2, photons=ph, read_noise=2.0, seed=5
+        )
+        for scene in SCENES
         for name, m in ROUND_TRIP.items()
+        for noise, ph in NOISE.items()
     }
 
 
@@ -103,9 +111,11 @@ def test_the_added_error_is_what_a_simulation_of_the_estimator_measures():
     assert measured == pytest.approx(rho, rel=0.1), (measured, rho)
 
 
+@pytest.mark.parametrize("noise", sorted(NOISE))
 @pytest.mark.parametrize("name", sorted(ROUND_TRIP))
-def test_the_simplified_restoration_is_within_005_db_of_the_full_one(frames, name):
-    sim = frames[name]
+@pytest.mark.parametrize("scene", SCENES)
+def test_the_simplified_restoration_is_within_005_db_of_the_full_one(frames, scene, name, noise):
+    sim = frames[scene, name, noise]
     full = ROUND_TRIP[name]
     _, rep = visible_model(sim.blurred, full)
     assert rep["simplified"], rep  # each case has a component the frame cannot see
@@ -119,9 +129,9 @@ def test_the_simplified_restoration_is_within_005_db_of_the_full_one(frames, nam
     assert abs(pb - pa) <= 0.05, (pa, pb, rep)
 
 
-def test_rl_with_the_simplified_model_is_within_005_db(frames):
-    name = "paper + tiny vibration"
-    sim, full = frames[name], ROUND_TRIP[name]
+@pytest.mark.parametrize("name", sorted(ROUND_TRIP))
+def test_rl_with_the_simplified_model_is_within_005_db(frames, name):
+    sim, full = frames["mosaic", name, "high"], ROUND_TRIP[name]
     a = restore.deconvolve(sim.blurred, full, "rl")
     b = restore.deconvolve(sim.blurred, full, "rl", simplify=True)
     crop = (slice(24, -24), slice(24, -24))

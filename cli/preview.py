@@ -1,7 +1,9 @@
 """The before/after figure of ``dynmtf restore``: labelled frames, a detail at native
 resolution, and the MTF of the model with the restoration's effective transfer.
 
-Drawn with matplotlib (imported here only, when a preview is written) into an RGB array,
+Drawn with matplotlib's object API (imported here only, when a preview is written; no
+pyplot, whose global state is not thread-safe, and batches draw from several threads) into
+an RGB array,
 then written by :func:`dynmtf.io.write_frame` with the ``preview`` provenance that tells
 the batch's resume logic it is not a restored frame.
 """
@@ -183,10 +185,10 @@ def before_after(
     >>> p.exists(), "input (blurred), 80 × 64 px" in texts
     (True, True)
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # the object API, not pyplot: a batch draws previews from several threads at once
+    import matplotlib.text
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
     from matplotlib.patches import Rectangle
 
     from dynmtf.io import write_frame
@@ -200,7 +202,8 @@ def before_after(
         return np.clip((np.nan_to_num(x) - lo) / (hi - lo), 0, 1)
 
     y0, x0, n = detail_box(b)
-    fig = plt.figure(figsize=(13, 8.6), dpi=100)
+    fig = Figure(figsize=(13, 8.6), dpi=100)
+    canvas = FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 3, height_ratios=(1.25, 1))
     cmap = "gray" if b.ndim == 2 else None
     for col, (img, label) in enumerate(((b, "input (blurred)"), (a, f"restored ({method})"))):
@@ -247,10 +250,9 @@ def before_after(
         _mtf_panel(fig.add_subplot(grid[1, 2]), model, method, params, work)
     fig.suptitle(f"{name}: restored by dynmtf ({method})", fontsize=12)
     fig.tight_layout()
-    fig.canvas.draw()
-    rgb = np.asarray(fig.canvas.buffer_rgba())[..., :3].astype(np.float32)
+    canvas.draw()
+    rgb = np.asarray(canvas.buffer_rgba())[..., :3].astype(np.float32)
     texts = [t.get_text() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]
-    plt.close(fig)
     write_frame(
         path,
         rgb,

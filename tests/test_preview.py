@@ -97,3 +97,34 @@ def test_dynmtf_mtf_cuts_along_each_vibration_and_detrends_the_phase(tmp_path):
     amp = np.array([float(x["mtf"]) for x in rows])
     ok = amp > 1e-3  # away from the zeros, where the phase is undefined
     assert np.all(np.minimum(np.abs(ptf[ok]), np.abs(ptf[ok] - math.pi)) < 1e-6)
+
+
+def test_previews_drawn_from_several_threads_at_once(tmp_path):
+    """A batch with --jobs N draws previews concurrently: no pyplot state is shared."""
+    import threading
+
+    errors = []
+
+    def work(i):
+        try:
+            g = np.random.default_rng(i).random((100, 120))
+            before_after(
+                tmp_path / f"p{i}.png",
+                g,
+                g,
+                name=f"f{i}",
+                model=mtf.Motion(1.0, mtf.Linear(5.0)),
+                method="rl",
+                params={},
+                figures={},
+                model_lines=[],
+            )
+        except Exception as exc:  # collected: a thread's exception would not fail the test
+            errors.append(repr(exc))
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == [] and len(list(tmp_path.glob("p*.png"))) == 4

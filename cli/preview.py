@@ -59,13 +59,14 @@ def detail_box(frame: np.ndarray, size: int = DETAIL) -> tuple[int, int, int]:
     c = np.zeros((h + 1, w + 1))
     c[1:, 1:] = e.cumsum(0).cumsum(1)
     step = max(1, n // 8)
-    best, arg = -1.0, (0, 0)
-    for y0 in range(0, h - n + 1, step):
-        for x0 in range(0, w - n + 1, step):
-            s = c[y0 + n, x0 + n] - c[y0, x0 + n] - c[y0 + n, x0] + c[y0, x0]
-            if s > best:
-                best, arg = s, (y0, x0)
-    return arg[0], arg[1], n
+    ys, xs = np.arange(0, h - n + 1, step), np.arange(0, w - n + 1, step)
+
+    def corner(dy, dx):  # the integral image at every window's corner (dy, dx)
+        return c[np.ix_(ys + dy, xs + dx)]
+
+    sums = corner(n, n) - corner(0, n) - corner(n, 0) + corner(0, 0)
+    i, j = np.unravel_index(int(np.argmax(sums)), sums.shape)
+    return int(ys[i]), int(xs[j]), n
 
 
 def cut_directions(model) -> list[tuple[float, str]]:
@@ -202,14 +203,22 @@ def before_after(
         return np.clip((np.nan_to_num(x) - lo) / (hi - lo), 0, 1)
 
     y0, x0, n = detail_box(b)
+    step = max(1, math.ceil(max(b.shape[:2]) / 1024))  # whole frames: at most 1024 px shown
     fig = Figure(figsize=(13, 8.6), dpi=100)
     canvas = FigureCanvasAgg(fig)
     grid = fig.add_gridspec(2, 3, height_ratios=(1.25, 1))
     cmap = "gray" if b.ndim == 2 else None
     for col, (img, label) in enumerate(((b, "input (blurred)"), (a, f"restored ({method})"))):
         ax = fig.add_subplot(grid[0, col])
-        ax.imshow(shown(img), cmap=cmap, vmin=0, vmax=1, interpolation="antialiased")
-        ax.add_patch(Rectangle((x0, y0), n, n, fill=False, ec="yellow", lw=1.2))
+        ax.imshow(
+            shown(img[::step, ::step]),
+            cmap=cmap,
+            vmin=0,
+            vmax=1,
+            interpolation="antialiased",
+            extent=(-0.5, img.shape[1] - 0.5, img.shape[0] - 0.5, -0.5),
+        )
+        ax.add_patch(Rectangle((x0 - 0.5, y0 - 0.5), n, n, fill=False, ec="yellow", lw=1.2))
         ax.set_title(f"{label}, {img.shape[1]} × {img.shape[0]} px", fontsize=10)
         ax.set_axis_off()
         dx = fig.add_subplot(grid[1, col])

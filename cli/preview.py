@@ -206,7 +206,18 @@ def before_after(
     step = max(1, math.ceil(max(b.shape[:2]) / 1024))  # whole frames: at most 1024 px shown
     fig = Figure(figsize=(13, 8.6), dpi=100)
     canvas = FigureCanvasAgg(fig)
-    grid = fig.add_gridspec(2, 3, height_ratios=(1.25, 1))
+    # fixed margins: tight_layout measured every tick label, 0.5 s of a 2 s figure
+    grid = fig.add_gridspec(
+        2,
+        3,
+        height_ratios=(1.25, 1),
+        left=0.02,
+        right=0.98,
+        top=0.92,
+        bottom=0.07,
+        wspace=0.12,
+        hspace=0.18,
+    )
     cmap = "gray" if b.ndim == 2 else None
     for col, (img, label) in enumerate(((b, "input (blurred)"), (a, f"restored ({method})"))):
         ax = fig.add_subplot(grid[0, col])
@@ -258,7 +269,6 @@ def before_after(
         work = tuple(params.get("work_shape") or b.shape[:2])
         _mtf_panel(fig.add_subplot(grid[1, 2]), model, method, params, work)
     fig.suptitle(f"{name}: restored by dynmtf ({method})", fontsize=12)
-    fig.tight_layout()
     canvas.draw()
     rgb = np.asarray(canvas.buffer_rgba())[..., :3].astype(np.float32)
     texts = [t.get_text() for t in fig.findobj(matplotlib.text.Text) if t.get_text()]

@@ -187,6 +187,7 @@ class Job:
     nodata: float | None = None  # the input's declared nodata value (plan_jobs)
     threads: int | None = None  # this job's share of the cores (run_batch; None: all)
     simplify: bool = True  # restore with what the frame can see (restore.visible); --exact
+    reference: str | None = None  # a sharp frame of the same scene (the demos'): PSNR
     notes: list[str] = field(default_factory=list)  # found while planning (e.g. pages)
 
 
@@ -501,6 +502,18 @@ def run_job(
     return rec
 
 
+def _against_reference(path: str, before: np.ndarray, after: np.ndarray) -> dict[str, float]:
+    """PSNR of the input and of the restoration against a sharp frame of the same scene
+    (the bundled demos'); nothing when its shape differs."""
+    from ..io import read_frame
+    from ..restore.quality import psnr
+
+    ref = read_frame(path).pixels
+    if ref.shape != after.shape:
+        return {}
+    return {"psnr": float(psnr(ref, after)), "psnr_input": float(psnr(ref, before))}
+
+
 def _visible(pixels: np.ndarray, job: Job, opts: dict[str, Any]):
     """``(model, report)``: the model the frame's noise can tell apart
     (:func:`dynmtf.restore.visible.visible_for_options`), or the job's as given with
@@ -539,6 +552,8 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad}; nothing was written")
         quality = no_reference(pixels, out, model, job.method, info)
+        if job.reference is not None:
+            quality.update(_against_reference(job.reference, pixels, out))
         if job.preview:
             from ..restore.visible import describe
             from .preview import before_after

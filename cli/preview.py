@@ -166,7 +166,8 @@ def before_after(
     params : dict
         The restoration's chosen parameters (``reg``, ``beta``, ``prior``, ``work_shape``).
     figures : dict
-        No-reference figures (:func:`dynmtf.restore.quality.no_reference`), or ``psnr``.
+        No-reference figures (:func:`dynmtf.restore.quality.no_reference`), and ``psnr``
+        and ``psnr_input`` when a sharp frame exists (the demos).
     model_lines : list of str
         The model's components as restored (:func:`dynmtf.restore.visible.describe`).
     overwrite : bool
@@ -252,7 +253,9 @@ def before_after(
     if params.get("iterations"):
         lines.append(f"iterations: {params['iterations'][0]}")
     if figures.get("psnr") is not None:
-        lines.append(f"PSNR {figures['psnr']:.2f} dB against the reference")
+        lines.append(f"PSNR {figures['psnr']:.2f} dB against the sharp frame")
+        if figures.get("psnr_input") is not None:
+            lines.append(f"  (the input: {figures['psnr_input']:.2f} dB)")
     else:
         lines.append("no reference: figures from the frames themselves")
     for key, label in (

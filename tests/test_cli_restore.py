@@ -312,6 +312,8 @@ def test_the_landsat_demo_restores_and_keeps_its_georeferencing(tmp_path):
     sharp = read_frame(ROOT / "cli/data/landsat_red_sharp.tif").pixels
     gain = quality.psnr(sharp, f.pixels) - quality.psnr(sharp, src.pixels)
     assert gain > 4.5, gain  # measured +5.16 dB (16.13 -> 21.30)
+    rec = report(out)["files"][0]  # the demos bring their sharp frame: the PSNR is reported
+    assert rec["psnr"] - rec["psnr_input"] == pytest.approx(gain, abs=0.05)
     bad = CliRunner().invoke(
         main,
         [

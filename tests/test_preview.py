@@ -49,6 +49,20 @@ def test_the_figure_names_its_panels_and_cuts_along_each_direction(tmp_path):
         assert want in texts, (want, texts)
     panel = next(t for t in texts if t.startswith("model restored with:"))
     assert "vibration 2 px at 5 Hz, 125 deg" in panel and "noise gain" in panel
+    assert "no reference: figures from the frames themselves" in panel
+    texts = before_after(
+        tmp_path / "r.png",
+        g,
+        r.image,
+        name="g.tif",
+        model=m,
+        method="wiener",
+        params=params,
+        figures={**figures, "psnr": 30.5, "psnr_input": 25.25},
+        model_lines=[],
+    )
+    panel = next(t for t in texts if t.startswith("model restored with:"))
+    assert "PSNR 30.50 dB against the sharp frame" in panel and "25.25 dB" in panel
     png = read_frame(p)
     assert png.shape == (860, 1300, 3) and png.provenance.get("preview") is True
 

@@ -1,22 +1,23 @@
 """Whether numba's cache already holds the compiled kernels (to tell a user why a first run
-is slow: compiling them once per install takes tens of seconds). The probes are the serial
-versions (:mod:`dynmtf.restore.jit`), the ones a first run on a small frame compiles."""
+is slow: compiling them once per install takes seconds on small frames, tens of seconds on
+large ones). The probes are serial compilations (:mod:`dynmtf.jit`) that a first run on a
+small frame may need: the OTF series of a vibration and the boundary of an oblique drift
+(the Wiener filter itself runs in numpy there)."""
 
 from __future__ import annotations
 
 import importlib
 import os
 
-#: A kernel of each module a restoration compiles (the Wiener filter, the boundary, the series).
+#: Kernels a first run on a small frame may compile (the series, the skewed boundary).
 _PROBES = (
-    ("dynmtf.restore.wiener", "_k_filter"),
     ("dynmtf.restore.boundary", "_k_mirror_skew"),
     ("dynmtf.mtf.series", "_series1"),
 )
 
 FIRST_RUN = (
-    "compiling numerical kernels, first run only (cached for later runs): ~15 s for "
-    "small frames; the parallel kernels of frames over 512 x 512 take ~40 s more, once"
+    "compiling numerical kernels as they are needed, first run only (cached for later "
+    "runs): up to ~10 s for small frames; frames over 512 x 512 take ~40 s more, once"
 )
 
 
@@ -36,7 +37,7 @@ def kernels_cached() -> bool | None:
     try:
         for module, name in _PROBES:
             fn = getattr(importlib.import_module(module), name)
-            fn = getattr(fn, "serial", fn)  # a restore.jit.Kernel: a first run's version
+            fn = getattr(fn, "serial", fn)  # a dynmtf.jit.Kernel: a first run's version
             if not os.path.exists(fn._cache._cache_file._index_path):
                 return False
     except (AttributeError, ImportError):

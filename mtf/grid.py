@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 from dataclasses import is_dataclass, replace
 
-import numba as nb
 import numpy as np
 from scipy import fft as sfft
 
@@ -112,34 +111,25 @@ def otf_grid(model, shape: tuple[int, int], *, tol: float = 1e-9) -> np.ndarray:
     return np.asarray(model.otf(fx_b, fy_b, tol=tol), dtype=complex)
 
 
-@nb.njit(cache=True)
-def _kb_window_ft_kernel(xi, b, delta, beta, out):
-    norm = beta / math.sinh(beta)
-    for i in range(xi.size):
-        x = xi.flat[i]
-        u = 2.0 * math.pi * b * x
-        box = 2.0 * b if u == 0.0 else math.sin(u) / (math.pi * x)
-        arg = beta * beta - (2.0 * math.pi * delta * x) ** 2
-        r = math.sqrt(abs(arg))
-        if r < 1e-8:
-            kb = 1.0
-        elif arg >= 0.0:
-            kb = math.sinh(r) / r
-        else:
-            kb = math.sin(r) / r
-        out.flat[i] = box * kb * norm
-
-
 def _kb_window_ft(xi: np.ndarray, b: float, delta: float, beta: float) -> np.ndarray:
     """FT of box[-b, b] convolved with the unit-mass Kaiser–Bessel bump of half-width delta.
 
     ``sin(2 pi b xi)/(pi xi) * KB^(xi)/KB^(0)`` with
-    ``KB^(xi) ~ sinh(sqrt(beta^2 - (2 pi delta xi)^2)) / sqrt(...)``.
+    ``KB^(xi) ~ sinh(sqrt(beta^2 - (2 pi delta xi)^2)) / sqrt(...)`` (``sin`` past the
+    bump's cutoff, where the root is imaginary). In numpy: the arrays are a lattice axis
+    by a frame axis, and the complex phase applied to the result costs as much.
     """
-    xi = np.ascontiguousarray(xi, dtype=np.float64)
-    out = np.empty_like(xi)
-    _kb_window_ft_kernel(xi, float(b), float(delta), float(beta), out)
-    return out
+    xi = np.asarray(xi, dtype=np.float64)
+    u = 2.0 * math.pi * b * xi
+    with np.errstate(divide="ignore", invalid="ignore"):
+        box = np.where(u == 0.0, 2.0 * b, np.sin(u) / (math.pi * xi))
+    arg = beta * beta - (2.0 * math.pi * delta * xi) ** 2
+    r = np.sqrt(np.abs(arg))
+    kb = np.ones_like(r)
+    inside, outside = (arg >= 0.0) & (r >= 1e-8), (arg < 0.0) & (r >= 1e-8)
+    kb[inside] = np.sinh(r[inside]) / r[inside]
+    kb[outside] = np.sin(r[outside]) / r[outside]
+    return box * kb * (beta / math.sinh(beta))
 
 
 def _axis_plan(a: float, fmin: float, fmax: float, beta: float):

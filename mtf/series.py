@@ -55,6 +55,7 @@ import math
 import numba as nb
 import numpy as np
 
+from ..jit import kernel
 from ._tol import check_tol
 
 __all__ = [
@@ -400,7 +401,7 @@ def _unit_phasors(c_hi, c_lo, nmax):
     return ur, ui
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel()
 def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
     n_f = fpar.shape[0]
     zabs_max = 0.0
@@ -505,7 +506,7 @@ def _orders_multi(xs, tol, squared):
     return N, bound
 
 
-@nb.njit(cache=True, parallel=True)
+@kernel()
 def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orders, bounds):
     """General K-vibration sum (odometer over the index box).
 

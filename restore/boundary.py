@@ -49,7 +49,7 @@ import math
 import numba
 import numpy as np
 
-from .jit import kernel
+from ..jit import kernel
 
 __all__ = [
     "BOUNDARIES",
@@ -182,7 +182,17 @@ def extend(
     return u, mask, (top, left)
 
 
-@kernel()
+def _place_mask_small(valid, top, left, out):
+    """:func:`_k_place_mask` in numpy (small calls, :mod:`dynmtf.jit`)."""
+    h, w = valid.shape
+    m, n = out.shape
+    out[...] = False
+    i0, i1, j0, j1 = max(top, 0), min(top + h, m), max(left, 0), min(left + w, n)
+    if i0 < i1 and j0 < j1:
+        out[i0:i1, j0:j1] = valid[i0 - top : i1 - top, j0 - left : j1 - left]
+
+
+@kernel(small=_place_mask_small)
 def _k_place_mask(valid, top, left, out):  # pragma: no cover - compiled
     """``out <- False`` with ``valid`` at ``(top, left)``, every element written once."""
     h, w = valid.shape
@@ -195,7 +205,13 @@ def _k_place_mask(valid, top, left, out):  # pragma: no cover - compiled
             out[i, j] = valid[k, q] if inside and 0 <= q < w else False
 
 
-@kernel()
+def _mirror_small(src, top, left, out):
+    """:func:`_k_mirror` in numpy (small calls)."""
+    (h, w), (m, n) = src.shape, out.shape
+    out[...] = np.pad(src, ((top, m - h - top), (left, n - w - left)), mode="symmetric")
+
+
+@kernel(small=_mirror_small)
 def _k_mirror(src, top, left, out):  # pragma: no cover - compiled
     """``out`` <- ``src`` at ``(top, left)``, mirrored (``np.pad`` mode "symmetric") around it;
     every pad no wider than the frame."""

@@ -18,7 +18,7 @@ import numba
 import numpy as np
 from scipy import fft as sfft
 
-from .jit import kernel
+from ..jit import kernel
 
 __all__ = [
     "WORKERS",
@@ -215,7 +215,12 @@ def fast_len(n: int) -> int:
     return int(sfft.next_fast_len(int(n), real=True))
 
 
-@kernel()
+def _rows_equal_small(b):
+    """:func:`_rows_equal_bits` in numpy (small calls, :mod:`dynmtf.jit`)."""
+    return bool((b[1:] == b[0]).all())
+
+
+@kernel(small=_rows_equal_small)
 def _rows_equal_bits(b):  # pragma: no cover - compiled
     m, n = b.shape
     differ = np.zeros(m, np.bool_)
@@ -260,7 +265,12 @@ def row_otf(h: np.ndarray) -> np.ndarray | None:
     return row
 
 
-@kernel(fastmath=True)
+def _cmul_row_small(y, h, conj):
+    """:func:`_k_cmul_row` in numpy (small calls)."""
+    y *= np.conj(h) if conj else h
+
+
+@kernel(fastmath=True, small=_cmul_row_small)
 def _k_cmul_row(y, h, conj):  # pragma: no cover - compiled
     """``y *= h[None, :]`` (or ``conj(h)``) in place."""
     m, n = y.shape

@@ -13,7 +13,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from .jit import kernel
+from ..jit import kernel
 from .reduce import all_finite
 
 __all__ = ["MaskedFrame", "as_frame", "finish"]
@@ -100,7 +100,16 @@ def as_frame(image, *, saturation: float | None = None, name: str = "image") -> 
     return MaskedFrame(data, valid, channels_last, arr.dtype)
 
 
-@kernel()
+def _valid_small(v, b, sat, out):
+    """:func:`_k_valid` in numpy (small calls, :mod:`dynmtf.jit`)."""
+    ex = np.uint32(0x7F800000)
+    np.not_equal(b & ex, ex, out=out)
+    with np.errstate(invalid="ignore"):
+        out &= ~(v >= sat)
+    return out.size - np.count_nonzero(out)
+
+
+@kernel(small=_valid_small)
 def _k_valid(v, b, sat, out):  # pragma: no cover - compiled
     """``out <- isfinite(v) & !(v >= sat)`` (finiteness from the exponent bits, so ``sat``
     may be inf); returns the number of invalid pixels. One parallel pass over a float32

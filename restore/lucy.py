@@ -61,10 +61,10 @@ import numba
 import numpy as np
 from scipy import fft as sfft
 
+from ..jit import kernel
 from .boundary import extend
 from .fft import conv_rows, irfft2, rfft2
 from .frame import as_frame, finish
-from .jit import kernel
 from .options import validate
 from .reduce import median_nonneg
 from .result import Restoration
@@ -131,7 +131,15 @@ def estimate_noise(frame2d: np.ndarray, valid: np.ndarray | None = None) -> floa
     return median_nonneg(d) / 2.0 / 0.6745 if d.size else 0.0
 
 
-@kernel(fastmath=True)
+def _haar_small(f, d):
+    """:func:`_k_haar` in numpy (small calls, :mod:`dynmtf.jit`)."""
+    m, n = d.shape
+    a, b = f[0 : 2 * m : 2, 0 : 2 * n : 2], f[0 : 2 * m : 2, 1 : 2 * n : 2]
+    c, e = f[1 : 2 * m : 2, 0 : 2 * n : 2], f[1 : 2 * m : 2, 1 : 2 * n : 2]
+    np.abs(a - b - c + e, out=d)
+
+
+@kernel(fastmath=True, small=_haar_small)
 def _k_haar(f, d):  # pragma: no cover - compiled
     """``d <- |a - b - c + e|`` over the 2 x 2 blocks of ``f`` (the unscaled diagonal detail)."""
     m, n = d.shape

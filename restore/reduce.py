@@ -12,7 +12,7 @@ import math
 import numba
 import numpy as np
 
-from .jit import kernel
+from ..jit import kernel
 
 __all__ = ["all_finite", "median_nonneg"]
 
@@ -101,7 +101,17 @@ def median_nonneg(d: np.ndarray) -> float:
     return float(0.5 * (sel[k0 - below] + sel[k1 - below]))
 
 
-@kernel(fastmath=True)
+_EXPONENT = np.uint32(0x7F800000)  # a float32 is inf or NaN when all its exponent bits are set
+
+
+def _otf_stats_small(v, b):
+    """:func:`_otf_stats_bits` in numpy (small calls, :mod:`dynmtf.jit`)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        top = (v[:, 0::2] * v[:, 0::2] + v[:, 1::2] * v[:, 1::2]).max(initial=0.0)
+    return np.float32(top), bool(((b & _EXPONENT) != _EXPONENT).all())
+
+
+@kernel(fastmath=True, small=_otf_stats_small)
 def _otf_stats_bits(v, b):  # pragma: no cover - compiled
     """``(max |h|^2, all finite)`` of a complex64 ``h`` seen as float32 ``v`` and uint32 ``b``
     (``(m, 2n)``): finiteness from the exponent bits (fastmath-proof), one parallel pass."""
@@ -132,7 +142,12 @@ def _otf_stats(h):
     return float(top), bool(finite)
 
 
-@kernel(fastmath=True)
+def _all_finite_small(b):
+    """:func:`_all_finite_bits` in numpy (small calls)."""
+    return bool(((b & _EXPONENT) != _EXPONENT).all())
+
+
+@kernel(fastmath=True, small=_all_finite_small)
 def _all_finite_bits(b):  # pragma: no cover - compiled
     m, n = b.shape
     bad = np.zeros(m, np.uint32)

@@ -45,10 +45,10 @@ import numpy as np
 from scipy import fft as sfft
 from scipy import optimize
 
+from ..jit import kernel
 from .boundary import extend, smooth_at, smooth_factors
 from .fft import irfft2, rfft2, scratch
 from .frame import as_frame, finish
-from .jit import kernel
 from .options import validate
 from .prior import PRIORS, prior_beta, prior_grid, prior_log_slope, prior_values
 from .result import Restoration
@@ -460,7 +460,42 @@ def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     return (dr[j] * aq[i] + dc[i] * br[j]) * k
 
 
-@kernel(fastmath=True)
+# The numpy versions of the kernels below serve small calls (:mod:`dynmtf.jit`):
+# each writes what its kernel writes and returns what it returns, sums in float64.
+
+
+def _power_small(h, power):
+    return h.real * h.real + h.imag * h.imag if power is None else power
+
+
+def _smooth_small(smooth):
+    """:func:`_smooth_at` on the whole grid."""
+    if smooth is None:
+        return np.complex64(0.0)
+    aq, dr, dc, br, cq, cr = smooth
+    den = cq[:, None] + cr[None, :]
+    with np.errstate(divide="ignore"):
+        k = np.where(den == 0, np.float32(0.0), np.float32(1.0) / den)
+    return (dr[None, :] * aq[:, None] + dc[:, None] * br[None, :]) * k
+
+
+def _wsum(wts, a):
+    """``sum_ij wts[j] a[i, j]`` in float64."""
+    return float(np.sum(a, axis=0, dtype=np.float64) @ wts.astype(np.float64))
+
+
+def _abs2(z):
+    return z.real * z.real + z.imag * z.imag
+
+
+def _filter_small(spec, h, power, q, smooth, reg):
+    sm = _smooth_small(smooth)
+    spec -= sm
+    spec *= np.conj(h) * (np.float32(1.0) / (_power_small(h, power) + reg * q))
+    spec += sm
+
+
+@kernel(fastmath=True, small=_filter_small)
 def _k_filter(spec, h, power, q, smooth, reg):  # pragma: no cover - compiled
     """``spec <- conj(H) (spec - S) / (P + reg Q) + S`` on the rfft2 grid, in place: ``h``
     the (mean) OTF, ``power`` its second moment or None, ``q`` the prior ``Q``,
@@ -482,7 +517,11 @@ def _half_weights(work: tuple[int, int]) -> np.ndarray:
     return wts
 
 
-@kernel(fastmath=True)
+def _mask_small(y, mask):
+    np.copyto(y, 0.0, where=~mask)
+
+
+@kernel(fastmath=True, small=_mask_small)
 def _k_mask(y, mask):  # pragma: no cover - compiled
     """``y *= mask`` (real, in place)."""
     m, n = y.shape
@@ -492,7 +531,13 @@ def _k_mask(y, mask):  # pragma: no cover - compiled
                 y[i, j] = 0.0
 
 
-@kernel(fastmath=True)
+def _apply_small(y, h, diag, p, wts):
+    y *= np.conj(h)
+    y += diag * p
+    return _wsum(wts, p.real * y.real + p.imag * y.imag)
+
+
+@kernel(fastmath=True, small=_apply_small)
 def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
     """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``."""
     m, n = y.shape
@@ -513,7 +558,13 @@ def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@kernel(fastmath=True)
+def _step_small(x, r, p, ap, pinv, alpha, wts):
+    x += alpha * p
+    r -= alpha * ap
+    return _wsum(wts, pinv * _abs2(r)), _wsum(wts, _abs2(p)), _wsum(wts, _abs2(x))
+
+
+@kernel(fastmath=True, small=_step_small)
 def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
     """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``, ``<p, p>`` and
     ``<x, x>`` (the last two for the size of the step relative to the estimate)."""
@@ -538,7 +589,13 @@ def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
     return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum()
 
 
-@kernel(fastmath=True)
+def _direction_small(p, r, pinv, beta, h, t):
+    p *= beta
+    p += pinv * r
+    np.multiply(h, p, out=t)
+
+
+@kernel(fastmath=True, small=_direction_small)
 def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
     """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product)."""
     m, n = p.shape
@@ -667,7 +724,17 @@ def _error_rule_applies(length: float | None, shape: tuple[int, int]) -> bool:
     return 1.0 - inner <= _ERROR_RULE_MAX_BAND
 
 
-@kernel(fastmath=True)
+def _preconditioner_small(h, power, q, reg, pinv, diag):
+    h2 = _abs2(h)
+    rq = reg * q
+    p = h2 if power is None else power
+    with np.errstate(divide="ignore"):
+        np.divide(np.float32(1.0), p + rq, out=pinv)
+    np.subtract(p, h2, out=diag)
+    diag += rq
+
+
+@kernel(fastmath=True, small=_preconditioner_small)
 def _k_preconditioner(h, power, q, reg, pinv, diag):  # pragma: no cover - compiled
     """``pinv <- 1 / (P + reg Q)`` and ``diag <- P - |H|^2 + reg Q`` (the operator's diagonal
     term: ``reg Q`` for a known motion), one pass."""
@@ -689,7 +756,12 @@ def _smooth32(sf):
     return (*(a.astype(c64) for a in (aq, dr, dc, br)), cq.astype(f32), cr.astype(f32))
 
 
-@kernel(fastmath=True)
+def _misfit_small(y, u, mask):
+    np.subtract(u, y, out=y)
+    np.copyto(y, 0.0, where=~mask)
+
+
+@kernel(fastmath=True, small=_misfit_small)
 def _k_misfit(y, u, mask):  # pragma: no cover - compiled
     """``y <- M (u - y)``: the data's misfit on the valid pixels."""
     m, n = y.shape
@@ -698,7 +770,12 @@ def _k_misfit(y, u, mask):  # pragma: no cover - compiled
             y[i, j] = u[i, j] - y[i, j] if mask[i, j] else 0.0
 
 
-@kernel(fastmath=True)
+def _rhs_norm_small(x, h, pinv, smooth, wts):
+    sm = _smooth_small(smooth)
+    return _wsum(wts, _abs2((x - sm) / pinv + np.conj(h) * sm) * pinv)
+
+
+@kernel(fastmath=True, small=_rhs_norm_small)
 def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
     """``<b0, M^-1 b0>`` for ``b0 = conj(H) U = (P + rQ) (x0 - S) + conj(H) S``, recovered
     from the one-shot start ``x0`` (its spectrum ``U`` was overwritten)."""
@@ -714,7 +791,12 @@ def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@kernel(fastmath=True)
+def _residual0_small(r, h, diag, x):
+    r *= np.conj(h)
+    r -= diag * x
+
+
+@kernel(fastmath=True, small=_residual0_small)
 def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
     """``r <- conj(H) r - D x`` in place (the start's residual, see :func:`_masked_pcg`)."""
     m, n = r.shape
@@ -728,7 +810,11 @@ def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
             )
 
 
-@kernel(fastmath=True)
+def _dot_w_small(r, pinv, wts):
+    return _wsum(wts, pinv * _abs2(r))
+
+
+@kernel(fastmath=True, small=_dot_w_small)
 def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
     """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
     m, n = r.shape
@@ -741,7 +827,11 @@ def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-@kernel(fastmath=True)
+def _weighted_sum_small(a, wts):
+    return _wsum(wts, a)
+
+
+@kernel(fastmath=True, small=_weighted_sum_small)
 def _k_weighted_sum(a, wts):  # pragma: no cover - compiled
     """The sum of a real array over the full grid, from its rfft2 half grid."""
     m, n = a.shape

@@ -8,10 +8,13 @@
   :func:`otf_quad` where both are affordable and used where the direct
   integral is too oscillatory (2 pi f D ~ 1000, te/T = 1e4).
 
-Neither shares code with :mod:`dynmtf.mtf`.
+Neither shares code with :mod:`dynmtf.mtf`. Both are memoised (several tests ask for
+the same cases, the slowest taking seconds each).
 """
 
 from __future__ import annotations
+
+import functools
 
 import mpmath as mp
 
@@ -30,8 +33,14 @@ def _path(t, te, v, ang_v, vibs):
 
 def otf_quad(fx, fy, te, v=0.0, ang_v=0.0, vibs=()):
     """Direct integral; vibs is a sequence of (D, nu, phi, angle)."""
-    fx, fy, te, v, ang_v = (mp.mpf(float(a)) for a in (fx, fy, te, v, ang_v))
-    vibs = [tuple(mp.mpf(float(a)) for a in vib) for vib in vibs]
+    key = tuple(float(a) for a in (fx, fy, te, v, ang_v))
+    return _otf_quad(*key, tuple(tuple(float(a) for a in vib) for vib in vibs))
+
+
+@functools.cache
+def _otf_quad(fx, fy, te, v, ang_v, vibs):
+    fx, fy, te, v, ang_v = (mp.mpf(a) for a in (fx, fy, te, v, ang_v))
+    vibs = [tuple(mp.mpf(a) for a in vib) for vib in vibs]
 
     def g(t):
         x, y = _path(t, te, v, ang_v, vibs)
@@ -48,7 +57,12 @@ def otf_quad(fx, fy, te, v=0.0, ang_v=0.0, vibs=()):
 
 def otf_series_mp(f, te, v, D, nu, phi, extra=60):
     """One vibration along the drift axis (angle 0), all in mpmath."""
-    f, te, v, D, nu, phi = (mp.mpf(float(a)) for a in (f, te, v, D, nu, phi))
+    return _otf_series_mp(*(float(a) for a in (f, te, v, D, nu, phi)), int(extra))
+
+
+@functools.cache
+def _otf_series_mp(f, te, v, D, nu, phi, extra):
+    f, te, v, D, nu, phi = (mp.mpf(a) for a in (f, te, v, D, nu, phi))
     z = 2 * mp.pi * f * D
     d = f * v * te
     c = nu * te

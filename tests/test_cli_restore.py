@@ -489,6 +489,46 @@ def test_a_fresh_numba_cache_is_told_apart(tmp_path):
     assert kernels_cached() is True
 
 
+_COUNT_COMPILES = """
+import sys
+from numba.core import event
+compiled = []
+class Count(event.Listener):
+    def on_start(self, e):
+        compiled.append(e.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, e):
+        pass
+event.register("numba:compile", Count())
+from dynmtf.cli.main import main
+try:
+    main(["restore", "--no-preview", "-o", sys.argv[1]])
+except SystemExit as stop:
+    assert not stop.code, stop.code
+print("compiled:", ",".join(compiled))
+"""
+
+
+def test_the_main_job_compiles_nothing_on_a_fresh_install(tmp_path):
+    """The README's main job (Wiener, the embedded frame) runs its small-frame kernels in
+    numpy (dynmtf.jit): with an empty numba cache it compiles no kernel at all, so a first
+    run takes as long as a later one (issue 11, goal 4)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty-cache"))
+    out = subprocess.run(
+        [sys.executable, "-c", _COUNT_COMPILES, str(tmp_path / "out")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "compiled: \n" in out.stdout, out.stdout
+    assert (tmp_path / "out" / "moon_blurred_restored.tif").exists()
+
+
 def test_the_command_list_needs_no_command_module_and_matches_them():
     """``dynmtf --help`` lists the commands from cli.main.SHORT_HELP (no command module is
     imported, nor numpy); each line is the start of the command's own help."""

@@ -18,6 +18,7 @@ import dynmtf
 
 MODULES = [
     "dynmtf",
+    "dynmtf.jit",
     *sorted(
         info.name
         for sub in ("bench", "io", "mtf", "restore", "cli")

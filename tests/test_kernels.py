@@ -13,14 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from dynmtf import mtf
+from dynmtf import jit, mtf
 from dynmtf.mtf.kernel import Kernel, band_limited_kernel, centred, pixel_kernel, psf
 from dynmtf.mtf.system import Detector, DiffractionOptics, GaussianOptics, System
 from dynmtf.restore import (
     fft,
     frame,
     images,
-    jit,
     otf_for,
     quality,
     reduce,
@@ -37,23 +36,17 @@ SMALL = mtf.Motion(1.0, mtf.Linear(5.0, 0.6), [mtf.Vibration(1.2, 3.0, 0.3, 2.2)
 ROW = mtf.Motion(1.0, mtf.Linear(6.0), [mtf.Vibration(1.5, 2.0)])
 
 
-@pytest.fixture(params=["serial", "parallel"])
-def both_versions(request, monkeypatch):
-    """The restoration's kernels run in both compiled versions (``dynmtf.restore.jit``:
-    serial below ``PARALLEL_FROM`` elements, parallel above), each against its formula."""
-    monkeypatch.setattr(jit, "PARALLEL_FROM", 0 if request.param == "parallel" else 2**62)
-    return request.param
-
-
 def test_kernel_versions_are_picked_by_the_largest_array(monkeypatch):
     from dynmtf.restore.wiener import _k_mask
 
     small, big = np.zeros((4, 4), np.complex64), np.zeros((600, 600), np.complex64)
-    assert _k_mask.pick((small, np.ones((4, 4), bool))) is _k_mask.serial
+    assert _k_mask.pick((small, np.ones((4, 4), bool))) is _k_mask.small
     assert _k_mask.pick((big, np.ones((4, 4), bool))) is _k_mask.parallel
+    assert _k_mask.serial is None and not hasattr(_k_mask.small, "py_func")  # numpy: no compiling
     monkeypatch.setattr(jit, "PARALLEL_FROM", 0)
     assert _k_mask.pick((small,)) is _k_mask.parallel
-    assert _k_mask.serial.py_func.__qualname__ == "_k_mask_serial"  # its own cache files
+    assert L._k_cmul.small is L._k_cmul.serial  # no numpy version: the serial compilation
+    assert L._k_cmul.serial.py_func.__qualname__ == "_k_cmul_serial"  # its own cache files
 
 
 def _frame(shape=(24, 28), seed=0, channels=None):
@@ -197,6 +190,36 @@ def test_cg_reductions_are_their_formulas():
     b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
     want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
     assert w._k_rhs_norm(x, h, pinv, None, wts) == pytest.approx(want, rel=1e-5)
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_filter_with_a_smooth_component_is_its_formula():
+    """The fused filter ``conj(H) (U - S) / (P + reg Q) + S`` with Moisan's smooth component
+    ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])`` (0 where the denominator is),
+    for a known motion and with a second moment, against the formula in complex128."""
+    import importlib
+
+    w = importlib.import_module("dynmtf.restore.wiener")
+    rng = np.random.default_rng(11)
+    m, n = 10, 7
+
+    def c(*shape):
+        return (rng.normal(size=shape) + 1j * rng.normal(size=shape)).astype(np.complex64)
+
+    spec, h = c(m, n), c(m, n)
+    q = rng.uniform(0.5, 2.0, (m, n)).astype(np.float32)
+    aq, dr, dc, br = c(m), c(n), c(m), c(n)
+    cq, cr = rng.uniform(0, 1, m).astype(np.float32), rng.uniform(0, 1, n).astype(np.float32)
+    cq[0], cr[0] = 0.0, 0.0  # the origin: no smooth component there
+    den = cq[:, None].astype(float) + cr[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sm = np.where(den == 0, 0, (dr[None, :] * aq[:, None] + dc[:, None] * br[None, :]) / den)
+    for power in (None, rng.uniform(1.0, 3.0, (m, n)).astype(np.float32)):
+        p = np.abs(h.astype(complex)) ** 2 if power is None else power
+        want = np.conj(h) * (spec - sm) / (p + 0.3 * q) + sm
+        got = spec.copy()
+        w._k_filter(got, h, power, q, (aq, dr, dc, br, cq, cr), np.float32(0.3))
+        assert np.allclose(got, want, rtol=1e-5, atol=1e-5 * np.abs(want).max())
 
 
 def _error_rule_frame(length=5.0, n=520):

@@ -11,6 +11,7 @@ import scipy.special as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from dynmtf import jit
 from dynmtf.mtf import Linear, Motion, Vibration, series
 from dynmtf.mtf import baselines as bl
 
@@ -62,6 +63,7 @@ def test_hard_cases_against_mpmath_integral(case, method):
     assert abs(got - ref) <= TOL, (got, ref)
 
 
+@pytest.mark.usefixtures("both_versions")
 @pytest.mark.parametrize("case", EXTREME_1D, ids=[c[0] for c in EXTREME_1D])
 def test_extreme_cases_against_mpmath_series(case):
     _, f, te, v, D, nu, phi = case
@@ -146,6 +148,19 @@ def test_angled_and_multi_vibration_against_mpmath(case, method):
     ref = otf_quad(fx, fy, te, v, ang, vibs)
     got = m.otf(fx, fy, method=method)
     assert abs(got - ref) <= TOL, (got, ref)
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_parallel_compilation_on_the_hard_cases(monkeypatch):
+    """The series' parallel compilation (frequency counts from ``dynmtf.jit.PARALLEL_FROM``
+    on; the cases above run the serial one) against the same mpmath references."""
+    monkeypatch.setattr(jit, "PARALLEL_FROM", 0)
+    for _, f, te, v, D, nu, phi in HARD_1D:
+        ref = otf_quad(f, 0.0, te, v, 0.0, [(D, nu, phi, 0.0)])
+        assert abs(_motion(te, v, D, nu, phi).otf(f, method="series") - ref) <= TOL
+    for _, (fx, fy), te, v, ang, vibs in ANGLED:
+        m = Motion(te, Linear(v, ang), [Vibration(*vb) for vb in vibs])
+        assert abs(m.otf(fx, fy, method="series") - otf_quad(fx, fy, te, v, ang, vibs)) <= TOL
 
 
 def test_array_of_frequencies_is_never_nan_and_meets_tol():

@@ -1,14 +1,25 @@
-"""Numba kernels compiled on demand: serially for small arrays, in parallel for large ones.
+"""Numba kernels compiled on demand, in parallel for large arrays; numpy or a serial
+compilation for small ones.
 
 A ``parallel=True`` kernel takes 3-5x longer to compile than the same loop compiled
 serially (numba's parfor passes; measured on a 2-core machine: 38.6 s against 11.8 s for
 the 17 kernels of a first Wiener restoration), and on a small frame its threads buy
-nothing. :func:`kernel` compiles each kernel from one source twice, each on first use:
-serially for calls whose largest array has fewer than :data:`PARALLEL_FROM` elements (the
-README's demo frame, a user's first run), in parallel above. ``prange`` is ``range`` when
-compiled serially, so both versions compute the same thing, reductions included; the
-tests check both against plain-numpy references. Both are cached by numba (the serial
-version under the kernel's name with ``_serial`` appended).
+nothing; even the serial compilation (~0.2-1.4 s a kernel) is most of a first run on a
+small frame. The kernels exist for large frames: one pass, no temporaries, all cores.
+:func:`kernel` therefore gives each kernel a version for small calls, those whose largest
+array has fewer than :data:`PARALLEL_FROM` elements (the README's demo frame, a user's
+first run):
+
+* ``small=`` a numpy function written from the same formula, where the kernel is an
+  elementwise pass or a reduction that numpy says in a line or two (the Wiener filter,
+  its conjugate-gradient steps, the frame checks): nothing to compile, and on such
+  sizes as fast;
+* otherwise the kernel's own source compiled serially (``prange`` is ``range`` then, so
+  both compilations compute the same thing, reductions included), cached by numba under
+  the kernel's name with ``_serial`` appended.
+
+The tests check every version against plain-numpy references written from the formula
+(``tests/test_kernels.py``).
 """
 
 from __future__ import annotations
@@ -46,6 +57,10 @@ class Kernel:
     ----------
     fn : callable
         The kernel's Python source (loops over ``numba.prange``).
+    small : callable, optional
+        The version for small calls, a numpy function with the kernel's signature and
+        effect (same outputs written, same value returned); default: ``fn`` compiled
+        serially.
     cache : bool
         Cache both versions on disk (numba's ``cache``; a function without a source file,
         such as one typed into a prompt, cannot be cached).
@@ -61,27 +76,37 @@ class Kernel:
     ...     for i in numba.prange(x.size):
     ...         s += x[i]
     ...     return s
-    >>> total(np.ones(10)), total.pick((np.ones(10),)) is total.serial
+    >>> total(np.ones(10)), total.pick((np.ones(10),)) is total.small
     (10.0, True)
     """
 
-    def __init__(self, fn: Callable, cache: bool = True, **options) -> None:
+    def __init__(
+        self, fn: Callable, small: Callable | None = None, cache: bool = True, **options
+    ) -> None:
         functools.update_wrapper(self, fn)
         self.parallel = numba.njit(parallel=True, cache=cache, **options)(fn)
-        self.serial = numba.njit(cache=cache, **options)(_renamed(fn, "_serial"))
+        #: the serial compilation (None where a numpy version serves small calls)
+        self.serial = (
+            None
+            if small is not None
+            else numba.njit(cache=cache, **options)(_renamed(fn, "_serial"))
+        )
+        #: the version for calls below :data:`PARALLEL_FROM` elements
+        self.small = small if small is not None else self.serial
 
     def pick(self, args: tuple) -> Callable:
         """The version that a call with ``args`` runs."""
         n = max((a.size for a in args if isinstance(a, np.ndarray)), default=0)
-        return self.parallel if n >= PARALLEL_FROM else self.serial
+        return self.parallel if n >= PARALLEL_FROM else self.small
 
     def __call__(self, *args):
         return self.pick(args)(*args)
 
 
 def kernel(**options) -> Callable[[Callable], Kernel]:
-    """Decorator: a :class:`Kernel` (``options`` as for ``numba.njit``, e.g.
-    ``fastmath=True``; ``parallel`` is set by the kernel, ``cache`` defaults to True).
+    """Decorator: a :class:`Kernel` (``small``: its numpy version for small calls;
+    ``options`` as for ``numba.njit``, e.g. ``fastmath=True``; ``parallel`` is set by the
+    kernel, ``cache`` defaults to True).
 
     Parameters
     ----------

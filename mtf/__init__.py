@@ -3,6 +3,7 @@
 See :mod:`dynmtf.mtf.model` for units and the OTF convention.
 """
 
+from .edge import EdgeCandidate, EdgeMeasurement, find_edges, measure_edge
 from .model import (
     Jitter,
     Linear,
@@ -20,6 +21,8 @@ from .trajectory import Trajectory
 __all__ = [
     "Detector",
     "DiffractionOptics",
+    "EdgeCandidate",
+    "EdgeMeasurement",
     "GaussianOptics",
     "Jitter",
     "Linear",
@@ -33,6 +36,8 @@ __all__ = [
     "Trajectory",
     "Vibration",
     "cpp_to_lpmm",
+    "find_edges",
     "load_scene",
     "lpmm_to_cpp",
+    "measure_edge",
 ]

@@ -13,6 +13,7 @@ COMMANDS = {
     "psf": "dynmtf.cli.psf_cmd:psf",
     "simulate": "dynmtf.cli.simulate_cmd:simulate",
     "evaluate": "dynmtf.cli.evaluate_cmd:evaluate",
+    "measure": "dynmtf.cli.measure_cmd:measure",
     "bench": "dynmtf.cli.bench_cmd:bench",
 }
 
@@ -21,6 +22,7 @@ COMMANDS = {
 SHORT_HELP = {
     "bench": "Speed against error of the exact OTF and of the restorations",
     "evaluate": "Quality of restored frames: PSNR, SSIM, ISNR against references",
+    "measure": "The MTF measured from straight edges in frames (slanted-edge method).",
     "mtf": "MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.",
     "psf": "Export the motion blur kernel of a scene for other tools.",
     "restore": "Restore motion-blurred frames: files, folders and glob patterns.",

@@ -612,6 +612,18 @@ def measure_edge(
         theta, c, b = theta + math.pi, -c, -b
     theta = math.atan2(math.sin(theta), math.cos(theta))
     d = xr * math.cos(theta) + yr * math.sin(theta) - c
+    # a slanted edge puts its pixels at every phase of the pixel grid only if it crosses
+    # one pixel or more of the grid along its length
+    near = np.abs(d) < 2.0
+    length = float(np.ptp(-xr[near] * math.sin(theta) + yr[near] * math.cos(theta)))
+    off_axis = min(abs(math.remainder(theta, math.pi / 2)), math.pi / 4)
+    if length * math.tan(off_axis) < 1.0:
+        raise ValueError(
+            f"{where}: the edge is {math.degrees(off_axis):.2f} degrees from the pixel grid, "
+            f"so along its {length:.0f} px it crosses {length * math.tan(off_axis):.2f} px "
+            "of the grid (need 1 or more for the ESF's bins); slant the edge by 2 degrees "
+            "or more, or use a longer edge"
+        )
     # two passes: the background's tilt from the pixels beyond 3 widths of the fitted
     # step, then again from beyond the LSF's window (an LSF with wide ringing or tails
     # would otherwise leak into the tilt and slope the plateaus)
@@ -663,6 +675,15 @@ def measure_edge(
         raise ValueError(
             f"{where}: the step ({contrast:.3g}) is under 5x the noise ({noise:.3g} per "
             "pixel): no usable edge"
+        )
+    resid = flat - np.interp(d, centres, esf)
+    inside = (d >= support[0]) & (d <= support[1])
+    scatter = float(np.sqrt(np.mean(resid[inside] ** 2))) if inside.any() else 0.0
+    if scatter > 3.0 * noise and scatter > 0.02 * contrast:
+        raise ValueError(
+            f"{where}: near the edge the pixels scatter about the ESF {scatter / noise:.1f}x "
+            "the noise: the region holds more than one edge, a curved edge or texture "
+            "(choose a region with one straight edge)"
         )
     lw = lsf * w
     area = float(lw.sum() * step)

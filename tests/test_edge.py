@@ -97,7 +97,7 @@ def test_snr_300_within_a_hundredth(name):
 @pytest.mark.parametrize("name", list(MOTIONS))
 def test_snr_60_within_three_hundredths(name):
     """0.03 to Nyquist at SNR 60 on 160 px edges (measured 0.023 at worst over 12 seeds of
-    the 15 px drift; 128 px edges reach 0.034); the normal within 0.5 degrees."""
+    the 15 px drift; 128 px edges reach 0.034); the normal within 0.5 degrees (measured 0.017)."""
     for seed, deg in enumerate((5, 20, 70, -160)):
         frame = E.poisson(_frame(name, deg, 160), 60.0, seed=seed)
         err, m = _errors(measure_edge(frame, (0, 0, 160, 160)), name)
@@ -107,7 +107,8 @@ def test_snr_60_within_three_hundredths(name):
 
 def test_a_wide_lsf_is_not_cut():
     """A 40 px drift across the edge: its LSF is 40 px wide (a fixed +-20 px window would
-    cut it); the support found covers it and the MTF is the truth's to 0.004."""
+    cut it); the support found covers it and the MTF is the truth's to 0.004 (measured
+    0.0012)."""
     rx, ry = E.path(1.0, 800, drift=40.0, drift_angle=math.radians(7))
     frame = E.edge_frame((128, 192), math.radians(7), rx, ry)
     m = measure_edge(frame)
@@ -119,7 +120,7 @@ def test_a_wide_lsf_is_not_cut():
 def test_ptf_of_a_symmetric_and_an_asymmetric_blur():
     """The PTF referred to the LSF's centroid: 0 or pi for a drift (a symmetric LSF), and
     the truth's phase for a quarter period of vibration (an asymmetric one), within 0.02
-    rad where the MTF exceeds 0.1 (measured 0.004)."""
+    rad where the MTF exceeds 0.1 (measured 0.0019)."""
     for kw in ({"drift": 9.0, "drift_angle": 0.1}, {"vibrations": [(4.0, 0.25, 0.0, 0.2)]}):
         rx, ry = E.path(1.0, 800, **kw)
         deg = 12.0

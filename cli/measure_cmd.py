@@ -1,0 +1,309 @@
+"""``dynmtf measure``: the MTF measured from straight edges in frames (slanted-edge method)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import sys
+from pathlib import Path
+
+import click
+
+from ._files import atomic_write
+from .options import scene_options
+
+COLUMNS = (
+    "file",
+    "edge",
+    "status",
+    "x0",
+    "y0",
+    "x1",
+    "y1",
+    "normal_deg",
+    "normal_sigma_deg",
+    "mtf_nyquist",
+    "model_mtf_nyquist",
+    "rer",
+    "overshoot",
+    "undershoot",
+    "fwhm",
+    "noise",
+    "contrast",
+    "snr",
+    "pixels",
+    "truncated",
+    "plot",
+    "error",
+)
+
+
+def _roi(text: str) -> tuple[int, int, int, int]:
+    try:
+        vals = tuple(int(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) != 4:
+        raise click.BadParameter(f"{text!r}: give x0,y0,x1,y1 (integers)", param_hint="--roi")
+    return vals  # type: ignore[return-value]
+
+
+def _plane(pixels, channel: int | None, name: str):
+    import numpy as np
+
+    a = np.asarray(pixels)
+    if a.ndim == 3:
+        if channel is None:
+            if a.shape[-1] == 1:
+                return a[..., 0]
+            raise ValueError(
+                f"{name} has {a.shape[-1]} channels: pick one with --channel (0 to "
+                f"{a.shape[-1] - 1})"
+            )
+        if not 0 <= channel < a.shape[-1]:
+            raise ValueError(f"{name} has {a.shape[-1]} channels; --channel {channel} is none")
+        return a[..., channel]
+    return a
+
+
+def _model_curve(model, m):
+    """The model's MTF and centroid-referred PTF along the measured normal, with a square
+    pixel's aperture for a bare motion (a System brings its own detector)."""
+    import numpy as np
+
+    from .mtf_cmd import _centroid_along
+
+    c, s = math.cos(m.normal), math.sin(m.normal)
+    f = m.frequency
+    h = np.asarray(model.otf(f * c, f * s), dtype=complex)
+    if getattr(model, "motion", model) is model:
+        h = h * np.sinc(f * c) * np.sinc(f * s)
+    centroid = _centroid_along(model, m.normal)
+    return np.abs(h), np.angle(h * np.exp(2j * math.pi * f * centroid))
+
+
+def _plot(path: Path, m, title: str, curve=None) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13.5, 4.0))
+    ax_e, ax_l, ax_m = fig.subplots(1, 3)
+    fig.subplots_adjust(left=0.05, right=0.95, top=0.84, bottom=0.14, wspace=0.28)
+    d = m.distance
+    ax_e.plot(d, m.esf, color="k", lw=1.2)
+    ax_e.axhline(0, color="0.7", lw=0.6)
+    ax_e.axhline(1, color="0.7", lw=0.6)
+    ax_e.axvspan(*m.support, color="tab:blue", alpha=0.08, label="LSF support")
+    ax_e.set(xlabel="distance from the edge along its normal (px)", ylabel="ESF (normalised)")
+    ax_e.set_title(f"ESF: RER {m.rer:.3f}, overshoot {m.overshoot:.3f}", fontsize=10)
+    ax_e.legend(loc="lower right", fontsize=8)
+    ax_l.plot(d, m.lsf / max(m.lsf.max(), 1e-300), color="tab:blue", lw=1.2, label="LSF")
+    ax_l.plot(d, m.window, color="tab:orange", lw=0.9, ls="--", label="window")
+    span = d[m.window > 0]
+    pad = 0.5 * (span[-1] - span[0])
+    ax_l.set(xlabel="distance (px)", ylabel="LSF (peak 1)", xlim=(span[0] - pad, span[-1] + pad))
+    ax_l.set_title(f"LSF: FWHM {m.fwhm:.2f} px, noise {m.noise:.3g}", fontsize=10)
+    ax_l.legend(loc="upper right", fontsize=8)
+    f = m.frequency
+    ax_m.plot(f, m.mtf, color="k", lw=1.4, label="measured MTF")
+    if curve is not None:
+        ax_m.plot(f, curve[0], color="tab:red", lw=1.0, ls="--", label="model x pixel")
+    ax_m.axvline(0.5, color="0.6", lw=0.7, ls=":")
+    ax_m.text(0.5, 1.02, " Nyquist", fontsize=8, color="0.4")
+    ax_m.set(xlabel="cycles/px along the normal", ylabel="MTF", ylim=(0, 1.1), xlim=(0, f[-1]))
+    ax_m.set_title(f"MTF at Nyquist {m.mtf_nyquist:.3f}", fontsize=10)
+    axp = ax_m.twinx()
+    keep = m.mtf > 0.05
+    axp.plot(f[keep], m.ptf[keep], color="tab:green", lw=0.8, alpha=0.7, label="PTF")
+    if curve is not None:
+        axp.plot(f[keep], curve[1][keep], color="tab:olive", lw=0.7, ls=":", label="model PTF")
+    axp.set(ylabel="PTF about the centroid (rad)", ylim=(-math.pi, math.pi))
+    h1, l1 = ax_m.get_legend_handles_labels()
+    h2, l2 = axp.get_legend_handles_labels()
+    ax_m.legend(h1 + h2, l1 + l2, loc="upper right", fontsize=8)
+    fig.suptitle(
+        f"{title}\nedge at {m.point[0]:.1f}, {m.point[1]:.1f} (x, y); normal "
+        f"{math.degrees(m.normal):.2f} deg (dark to bright); SNR {m.snr:.0f}; "
+        f"ROI {m.roi}{'; LSF truncated by the ROI' if m.truncated else ''}",
+        fontsize=10,
+    )
+    atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
+
+
+@click.command()
+@click.argument("frames", nargs=-1, required=True)
+@click.option(
+    "--roi",
+    "rois",
+    multiple=True,
+    metavar="X0,Y0,X1,Y1",
+    help="A region holding one straight edge (half-open pixels, x the column); repeat "
+    "for several. Default: find the edges (--edges).",
+)
+@click.option(
+    "--edges",
+    "n_edges",
+    type=click.IntRange(1, 50),
+    default=3,
+    show_default=True,
+    help="Without --roi: measure the best this many regions found.",
+)
+@click.option(
+    "--size",
+    type=click.IntRange(16, 1024),
+    default=64,
+    show_default=True,
+    help="Without --roi: the side of the regions searched, px.",
+)
+@click.option("--channel", type=int, help="The channel of a multi-channel frame.")
+@click.option(
+    "--oversample",
+    type=click.IntRange(2, 16),
+    default=4,
+    show_default=True,
+    help="ESF bins per pixel.",
+)
+@scene_options
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path("dynmtf-measure"),
+    show_default=True,
+    help="Folder for measure.json, measure.csv and a PNG per edge.",
+)
+@click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+def measure(
+    frames,
+    rois,
+    n_edges: int,
+    size: int,
+    channel: int | None,
+    oversample: int,
+    scene_source,
+    output: Path,
+    overwrite: bool,
+) -> None:
+    """The MTF measured from straight edges in FRAMES (ISO 12233 slanted-edge method):
+    per edge its MTF and PTF along the normal, ESF, LSF, RER, overshoot, FWHM and noise.
+    With a scene (--scene or the scene options) the model's MTF along each normal is
+    drawn beside the measured one.
+
+    FRAMES may be files, folders and globs. Edges should be slanted 2 degrees or more
+    from the pixel grid and its diagonals.
+
+    \b
+    Examples:
+      dynmtf measure frame.tif                       # the 3 best edges found
+      dynmtf measure frame.tif --roi 100,40,164,104 --scene scene.toml -o m/
+
+    Exit codes: 0 ok, 1 some frames or edges could not be measured, 2 usage error.
+    """
+    import numpy as np
+
+    from ..io import FrameIOError, read_frame
+    from ..mtf.edge import find_edges, measure_edge
+    from . import batch
+
+    boxes = [_roi(r) for r in rois]
+    table, doc = output / "measure.csv", output / "measure.json"
+    for p in (table, doc):
+        if p.exists() and not overwrite:
+            raise click.UsageError(f"{p} exists; pass --overwrite to replace it")
+    files, errors = batch.expand_inputs(frames)
+    rows = [
+        {"file": e["input"], "edge": "", "status": "failed", "error": e["error"]} for e in errors
+    ]
+    curves = []
+    output.mkdir(parents=True, exist_ok=True)
+    for f in files:
+        try:
+            frame = read_frame(f)
+            plane = _plane(frame.pixels, channel, str(f))
+            model = None if scene_source.is_default else scene_source.for_frame(str(f)).model
+            if boxes:
+                todo = list(boxes)
+            else:  # candidates beyond n_edges stand in for those that cannot be measured
+                todo = [c.roi for c in find_edges(plane, size=size, count=3 * n_edges)]
+                if not todo:
+                    raise ValueError(
+                        f"no straight edge found in {f} (regions of {size} px); give one "
+                        "with --roi, or try another --size"
+                    )
+        except (FrameIOError, ValueError, OSError) as exc:
+            rows.append({"file": str(f), "edge": "", "status": "failed", "error": str(exc)})
+            continue
+        k = 0
+        for box in todo:
+            if not boxes and k >= n_edges:
+                break
+            x0, y0, x1, y1 = box
+            row = {"file": str(f), "edge": k, "x0": x0, "y0": y0, "x1": x1, "y1": y1}
+            try:
+                m = measure_edge(plane, box, oversample=oversample)
+            except ValueError as exc:
+                # a region found automatically that does not measure is passed over
+                row.update(status="skipped" if not boxes else "failed", error=str(exc))
+                row["edge"] = ""
+                rows.append(row)
+                continue
+            fig = m.figures()
+            png = output / f"{f.stem}_edge{k}.png"
+            if png.exists() and not overwrite:
+                row.update(status="failed", error=f"{png} exists; pass --overwrite")
+                rows.append(row)
+                continue
+            row.update(
+                {key: fig[key] for key in fig if key in COLUMNS},
+                status="ok",
+                plot=str(png),
+                error="",
+            )
+            entry = {"file": str(f), "edge": k, "figures": fig, **m.as_dict()}
+            curve = None
+            if model is not None:
+                curve = _model_curve(model, m)
+                row["model_mtf_nyquist"] = float(np.interp(0.5, m.frequency, curve[0]))
+                entry.update(model_mtf=curve[0].tolist(), model_ptf=curve[1].tolist())
+            _plot(png, m, f"{f.name}, edge {k}", curve)
+            rows.append(row)
+            curves.append(entry)
+            k += 1
+        if not boxes and k == 0:
+            rows.append(
+                {
+                    "file": str(f),
+                    "edge": "",
+                    "status": "failed",
+                    "error": f"none of the {len(todo)} regions found holds a usable edge",
+                }
+            )
+
+    def write_csv(tmp: Path) -> None:
+        with tmp.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, COLUMNS, extrasaction="ignore")
+            w.writeheader()
+            for r in rows:
+                w.writerow({c: r.get(c, "") for c in COLUMNS})
+
+    atomic_write(table, write_csv)
+    atomic_write(doc, lambda tmp: tmp.write_text(json.dumps({"edges": curves}, indent=1)))
+    ok = [r for r in rows if r["status"] == "ok"]
+    for r in ok:
+        click.echo(
+            f"{r['file']} edge {r['edge']} ({r['x0']},{r['y0']},{r['x1']},{r['y1']}): "
+            f"MTF at Nyquist {r['mtf_nyquist']:.3f}, RER {r['rer']:.3f}, overshoot "
+            f"{r['overshoot']:.3f}, FWHM {r['fwhm']:.2f} px, normal {r['normal_deg']:.2f} deg"
+            + (
+                f"; model {r['model_mtf_nyquist']:.3f}"
+                if r.get("model_mtf_nyquist") is not None
+                else ""
+            )
+        )
+    for r in rows:
+        if r["status"] != "ok":
+            where = f" edge {r['edge']}" if r.get("edge") != "" else ""
+            box = f" ({r['x0']},{r['y0']},{r['x1']},{r['y1']})" if "x0" in r else ""
+            click.echo(f"{r['status']}: {r['file']}{where}{box}: {r['error']}", err=True)
+    click.echo(f"{len(ok)} edge(s) measured; wrote {table}, {doc}")
+    sys.exit(1 if any(r["status"] == "failed" for r in rows) or not ok else 0)

@@ -1,0 +1,90 @@
+"""``dynmtf measure``: edges in frames on disk, found or given, with and without a scene."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+from click.testing import CliRunner
+
+from dynmtf.cli.main import main
+from dynmtf.io import write_frame
+
+from . import edges as E
+
+VIB = (2.0, 5.0, 0.7, math.radians(115))
+SCENE = f"""exposure_s = 1.0
+[drift]
+velocity_px_s = 8.0
+angle_deg = 30.0
+[[vibrations]]
+amplitude_px = {VIB[0]}
+frequency_hz = {VIB[1]}
+phase_deg = {math.degrees(VIB[2])!r}
+angle_deg = 115.0
+"""
+
+
+def run(args):
+    return CliRunner().invoke(main, [str(a) for a in args], catch_exceptions=False)
+
+
+def _edge_file(path, channels=None, deg=20.0):
+    """A 256 x 320 uint16 frame: a flat field with one blurred slanted edge in a 128 px
+    square (the square's own sides are pixel-aligned: not usable)."""
+    rx, ry = E.path(1.0, 500, drift=8.0, drift_angle=math.radians(30), vibrations=[VIB])
+    frame = np.full((256, 320), 0.3)
+    frame[40:168, 150:278] = E.edge_frame((128, 128), math.radians(deg), rx, ry)
+    frame = np.clip(E.poisson(frame, 300.0, seed=2) * 60000, 0, 65535).astype(np.uint16)
+    if channels:
+        frame = np.stack([frame] * channels, axis=-1)
+    write_frame(path, frame)
+    return rx, ry
+
+
+def test_edges_found_measured_and_compared_with_the_scene(tmp_path):
+    rx, ry = _edge_file(tmp_path / "edge.tif")
+    (tmp_path / "scene.toml").write_text(SCENE)
+    out = tmp_path / "m"
+    res = run(["measure", tmp_path / "edge.tif", "--scene", tmp_path / "scene.toml", "-o", out])
+    assert res.exit_code == 0, res.output
+    rows = list(csv.DictReader((out / "measure.csv").open()))
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert ok and all(r["status"] in ("ok", "skipped") for r in rows)
+    doc = json.loads((out / "measure.json").read_text())["edges"]
+    assert len(doc) == len(ok)
+    for entry in doc:
+        f = np.asarray(entry["frequency"])
+        truth = E.true_mtf(f, entry["normal"], rx, ry)
+        k = f <= 0.5
+        # measured and model against the simulation's truth (measured 0.006 and 0.004)
+        assert np.abs(np.asarray(entry["mtf"]) - truth)[k].max() < 0.015
+        assert np.abs(np.asarray(entry["model_mtf"]) - truth)[k].max() < 0.01
+        assert abs(math.degrees(entry["normal"]) - 20.0) < 0.3
+    assert all((out / f"edge_edge{r['edge']}.png").stat().st_size > 10_000 for r in ok)
+    assert "MTF at Nyquist" in res.output
+
+
+def test_a_given_region_without_an_edge_fails_with_its_reason(tmp_path):
+    _edge_file(tmp_path / "edge.tif")
+    res = run(["measure", tmp_path / "edge.tif", "--roi", "0,0,100,100", "-o", tmp_path / "m"])
+    assert res.exit_code == 1
+    assert "no straight edge" in res.output or "no edge" in res.output
+    rows = list(csv.DictReader((tmp_path / "m" / "measure.csv").open()))
+    assert rows[0]["status"] == "failed" and rows[0]["x0"] == "0"
+
+
+def test_channels_outputs_and_bad_arguments(tmp_path):
+    _edge_file(tmp_path / "rgb.tif", channels=3)
+    res = run(["measure", tmp_path / "rgb.tif", "-o", tmp_path / "m"])
+    assert res.exit_code == 1 and "--channel" in res.output
+    res = run(["measure", tmp_path / "rgb.tif", "--channel", "1", "-o", tmp_path / "m2"])
+    assert res.exit_code == 0, res.output
+    res = run(["measure", tmp_path / "rgb.tif", "--channel", "1", "-o", tmp_path / "m2"])
+    assert res.exit_code == 2 and "--overwrite" in res.output  # nothing replaced silently
+    res = run(["measure", tmp_path / "rgb.tif", "--roi", "1,2,3", "-o", tmp_path / "m3"])
+    assert res.exit_code == 2 and "x0,y0,x1,y1" in res.output
+    res = run(["measure", tmp_path / "missing.tif", "-o", tmp_path / "m4"])
+    assert res.exit_code == 1

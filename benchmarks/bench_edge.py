@@ -1,7 +1,8 @@
 """Slanted-edge MTF, speed against accuracy: dynmtf.mtf.measure_edge beside quickMTF's SFR.
 
-    python benchmarks/bench_edge.py            # sizes 64-512, 3 noise seeds (about 4 min)
-    python benchmarks/bench_edge.py --quick    # sizes 64 and 128, one seed (under 30 s)
+    python benchmarks/bench_edge.py                   # sizes 64-512, 3 noise seeds (4-5 min)
+    python benchmarks/bench_edge.py --quick           # sizes 64 and 128, one seed (~20 s)
+    python benchmarks/bench_edge.py --sizes 64 128 256  # without 512 (~1.5 min)
 
 The edge frames come from the independent simulator in ``tests/edges.py``: a half-plane's
 exact pixel coverage averaged over the motion's path (te = 1, 500 path samples), Poisson
@@ -34,6 +35,7 @@ import argparse
 import contextlib
 import io
 import math
+import os
 import statistics
 import sys
 import time
@@ -142,8 +144,11 @@ def main(argv=None) -> None:
     ap.add_argument("--quick", action="store_true", help="sizes 64 and 128, one noise seed")
     ap.add_argument("--repeat", type=int, default=3, help="timed calls per case (median)")
     ap.add_argument("--seeds", type=int, default=None, help="noise seeds (default 3; quick 1)")
+    ap.add_argument("--sizes", type=int, nargs="+", help="frame sizes, even (default 64-512)")
     args = ap.parse_args(argv)
-    sizes = (64, 128) if args.quick else (64, 128, 256, 512)
+    sizes = args.sizes or ((64, 128) if args.quick else (64, 128, 256, 512))
+    if any(n % 2 for n in sizes):
+        ap.error("--sizes must be even (each frame is a centred crop of the largest)")
     seeds = args.seeds or (1 if args.quick else 3)
     peer = _peer_version()
     tools = {"measure_edge": _measure_edge}
@@ -161,7 +166,8 @@ def main(argv=None) -> None:
     print(
         f"square frames {', '.join(map(str, sizes))} px, the ROI the whole frame; te = 1, "
         f"500 path samples; {seeds} noise seed(s), worst error; median of "
-        f"max({args.repeat}, seeds) calls"
+        f"max({args.repeat}, seeds) calls; {os.cpu_count()} cores, load average "
+        f"{os.getloadavg()[0]:.1f} at the start"
     )
     t_all = time.perf_counter()
     # the largest frame of each motion and normal; the smaller ones are its centred crops
@@ -178,7 +184,7 @@ def main(argv=None) -> None:
         with contextlib.suppress(Exception):
             tool(warm)
 
-    notes: list[str] = []
+    notes: dict[str, int] = {}  # a failure's reason -> its number in the notes
 
     def cell(tool, crops, rx, ry, deg):
         t, results = _run(tool, crops, args.repeat)
@@ -186,8 +192,8 @@ def main(argv=None) -> None:
         try:
             e, ei, ed = _errors(results, rx, ry, deg, grid)
         except Exception as exc:
-            notes.append(f"{type(exc).__name__}: {exc}")
-            return f"{t * 1e3:8.1f} {f'fail [{len(notes)}]':<{width - 9}}"
+            k = notes.setdefault(f"{type(exc).__name__}: {exc}", len(notes) + 1)
+            return f"{t * 1e3:8.1f} {f'fail [{k}]':<{width - 9}}"
         figs = [e, ei, ed] if tool is _quickmtf else [e, ed]
         return f"{t * 1e3:8.1f} " + " ".join(f"{x:8.4f}" for x in figs[:-1]) + f" {ed:6.3f}"
 
@@ -216,8 +222,8 @@ def main(argv=None) -> None:
                 print(f"{row} | " + " | ".join(cells))
     if notes:
         print("notes:")
-        for i, note in enumerate(notes, 1):
-            print(f"  [{i}] {note}")
+        for note, k in notes.items():
+            print(f"  [{k}] {note}")
     print(
         f"total {time.perf_counter() - t_all:.0f} s (of which the simulator's frames {t_sim:.0f} s)"
     )

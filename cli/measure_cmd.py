@@ -130,6 +130,41 @@ def _plot(path: Path, m, title: str, curve=None) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
 
 
+def _fit(f: Path, measured, scene_source, output: Path, overwrite: bool, rows) -> dict | None:
+    """The motion fitted to one frame's edges, written as a scene file; None (and a failed
+    row) when it cannot be."""
+    from ..mtf.fit import fit_motion
+
+    exposure = 1.0 if scene_source.is_default else scene_source.for_frame(str(f)).model.exposure
+    path = output / f"{f.stem}_fit.toml"
+    try:
+        if path.exists() and not overwrite:
+            raise ValueError(f"{path} exists; pass --overwrite to replace it")
+        fit = fit_motion(measured, exposure)
+    except ValueError as exc:
+        rows.append({"file": str(f), "edge": "fit", "status": "failed", "error": str(exc)})
+        return None
+    atomic_write(
+        path,
+        lambda tmp: tmp.write_text(
+            fit.scene_toml(f"fitted by dynmtf measure --fit to {len(measured)} edge(s) of {f.name}")
+        ),
+    )
+    return {
+        "file": str(f),
+        "scene_file": str(path),
+        "exposure_s": exposure,
+        "kind": fit.kind,
+        "parameters": fit.parameters,
+        "sigma": fit.sigma,
+        "identifiable": fit.identifiable,
+        "correlation": fit.correlation,
+        "notes": list(fit.notes),
+        "chi2": fit.chi2,
+        "edges": len(measured),
+    }
+
+
 @click.command()
 @click.argument("frames", nargs=-1, required=True)
 @click.option(
@@ -163,6 +198,15 @@ def _plot(path: Path, m, title: str, curve=None) -> None:
     show_default=True,
     help="ESF bins per pixel.",
 )
+@click.option(
+    "--fit",
+    "do_fit",
+    is_flag=True,
+    help="Also fit the motion to each frame's edges (drift, and a vibration where the "
+    "edges need one) and write it as <stem>_fit.toml for dynmtf restore --scene. "
+    "Frequencies are in Hz of the scene's exposure (--exposure/--scene), else per "
+    "1 s exposure.",
+)
 @scene_options
 @click.option(
     "-o",
@@ -180,6 +224,7 @@ def measure(
     size: int,
     channel: int | None,
     oversample: int,
+    do_fit: bool,
     scene_source,
     output: Path,
     overwrite: bool,
@@ -214,9 +259,10 @@ def measure(
     rows = [
         {"file": e["input"], "edge": "", "status": "failed", "error": e["error"]} for e in errors
     ]
-    curves = []
+    curves, fits = [], []
     output.mkdir(parents=True, exist_ok=True)
     for f in files:
+        measured = []
         try:
             frame = read_frame(f)
             plane = _plane(frame.pixels, channel, str(f))
@@ -268,7 +314,10 @@ def measure(
             _plot(png, m, f"{f.name}, edge {k}", curve)
             rows.append(row)
             curves.append(entry)
+            measured.append(m)
             k += 1
+        if do_fit and measured:
+            fits.append(_fit(f, measured, scene_source, output, overwrite, rows))
         if not boxes and k == 0:
             rows.append(
                 {
@@ -287,7 +336,9 @@ def measure(
                 w.writerow({c: r.get(c, "") for c in COLUMNS})
 
     atomic_write(table, write_csv)
-    atomic_write(doc, lambda tmp: tmp.write_text(json.dumps({"edges": curves}, indent=1)))
+    fits = [x for x in fits if x is not None]
+    body = {"edges": curves, **({"fits": fits} if do_fit else {})}
+    atomic_write(doc, lambda tmp: tmp.write_text(json.dumps(body, indent=1)))
     ok = [r for r in rows if r["status"] == "ok"]
     for r in ok:
         click.echo(
@@ -305,5 +356,14 @@ def measure(
             where = f" edge {r['edge']}" if r.get("edge") != "" else ""
             box = f" ({r['x0']},{r['y0']},{r['x1']},{r['y1']})" if "x0" in r else ""
             click.echo(f"{r['status']}: {r['file']}{where}{box}: {r['error']}", err=True)
+    for fit in fits:
+        shown = ", ".join(
+            f"{k} {v:.4g} ± {fit['sigma'][k]:.2g}"
+            + ("" if fit["identifiable"][k] else " (not identified)")
+            for k, v in fit["parameters"].items()
+        )
+        click.echo(f"fit {fit['file']}: {fit['kind']}: {shown}; wrote {fit['scene_file']}")
+        for note in fit["notes"]:
+            click.echo(f"  note: {note}")
     click.echo(f"{len(ok)} edge(s) measured; wrote {table}, {doc}")
     sys.exit(1 if any(r["status"] == "failed" for r in rows) or not ok else 0)

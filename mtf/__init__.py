@@ -4,6 +4,7 @@ See :mod:`dynmtf.mtf.model` for units and the OTF convention.
 """
 
 from .edge import EdgeCandidate, EdgeMeasurement, find_edges, measure_edge
+from .fit import MotionFit, fit_motion
 from .model import (
     Jitter,
     Linear,
@@ -27,6 +28,7 @@ __all__ = [
     "Jitter",
     "Linear",
     "Motion",
+    "MotionFit",
     "OTFInfo",
     "Scene",
     "SceneError",
@@ -37,6 +39,7 @@ __all__ = [
     "Vibration",
     "cpp_to_lpmm",
     "find_edges",
+    "fit_motion",
     "load_scene",
     "lpmm_to_cpp",
     "measure_edge",

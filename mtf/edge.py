@@ -81,6 +81,10 @@ class EdgeMeasurement:
     mtf : ndarray
         The MTF at ``frequency`` (1 at 0), corrected for the central difference and the
         bins' width.
+    mtf_sigma : ndarray
+        The MTF's standard error from the pixels' noise (propagated from the ESF's bins
+        through the difference, the window and the DFT; also the standard error of the
+        complex spectrum's component along and across its phasor).
     ptf : ndarray
         The phase in radians, referred to the LSF's centroid, wrapped to ``(-pi, pi]``.
     distance : ndarray
@@ -137,6 +141,7 @@ class EdgeMeasurement:
 
     frequency: np.ndarray
     mtf: np.ndarray
+    mtf_sigma: np.ndarray
     ptf: np.ndarray
     distance: np.ndarray
     esf: np.ndarray
@@ -170,8 +175,7 @@ class EdgeMeasurement:
         --------
         >>> import numpy as np
         >>> y, x = np.mgrid[0:64, 0:64]
-        >>> edge = (x - 31.5 + 0.1 * (y - 31.5) > 0).astype(float)
-        >>> m = measure_edge(edge)
+        >>> m = measure_edge(np.clip(x - 31.5 + 0.1 * (y - 31.5), -1, 1))
         >>> sorted(m.figures())[:4]
         ['contrast', 'fwhm', 'mtf_nyquist', 'noise']
         """
@@ -204,7 +208,7 @@ class EdgeMeasurement:
         --------
         >>> import numpy as np
         >>> y, x = np.mgrid[0:64, 0:64]
-        >>> m = measure_edge((x - 31.5 + 0.1 * (y - 31.5) > 0).astype(float))
+        >>> m = measure_edge(np.clip(x - 31.5 + 0.1 * (y - 31.5), -1, 1))
         >>> d = m.as_dict(); len(d["frequency"]) == len(d["mtf"])
         True
         """
@@ -682,8 +686,8 @@ def measure_edge(
     if scatter > 3.0 * noise and scatter > 0.02 * contrast:
         raise ValueError(
             f"{where}: near the edge the pixels scatter about the ESF {scatter / noise:.1f}x "
-            "the noise: the region holds more than one edge, a curved edge or texture "
-            "(choose a region with one straight edge)"
+            "the noise: the region holds more than one edge, a curved edge or texture, or "
+            "an edge sharper than the ESF's bins (choose a region with one straight edge)"
         )
     lw = lsf * w
     area = float(lw.sum() * step)
@@ -694,6 +698,20 @@ def measure_edge(
     spec = phase @ lsf_n * step
     corr = np.sinc(2.0 * freq * step) * np.sinc(freq * step)
     spec = spec / corr
+    # its standard error: each ESF bin's noise reaches the DFT through the two LSF bins
+    # around it, weighted by the window (a_j below); half the complex variance lies
+    # along the spectrum's phasor, so that much is the MTF's
+    wp = np.zeros(w.size + 2)
+    wp[1:-1] = w
+    ph_lo = np.exp(
+        -2j * math.pi * np.outer(freq, np.r_[centres[:1] - step, centres[:-1]] - centroid)
+    )
+    ph_hi = np.exp(
+        -2j * math.pi * np.outer(freq, np.r_[centres[1:], centres[-1:] + step] - centroid)
+    )
+    a = wp[None, :-2] * ph_lo - wp[None, 2:] * ph_hi
+    var = (np.abs(a) ** 2 @ sigma_e**2) / (2.0 * area) ** 2
+    mtf_sigma = np.sqrt(0.5 * var) / corr
     mtf = np.abs(spec)
     ptf = np.angle(spec)
     esf_n = (esf - dark) / contrast
@@ -709,6 +727,7 @@ def measure_edge(
     return EdgeMeasurement(
         frequency=freq,
         mtf=mtf,
+        mtf_sigma=mtf_sigma,
         ptf=ptf,
         distance=centres,
         esf=esf_n,

@@ -7,6 +7,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 from click.testing import CliRunner
 
 from dynmtf.cli.main import main
@@ -88,3 +89,23 @@ def test_channels_outputs_and_bad_arguments(tmp_path):
     assert res.exit_code == 2 and "x0,y0,x1,y1" in res.output
     res = run(["measure", tmp_path / "missing.tif", "-o", tmp_path / "m4"])
     assert res.exit_code == 1
+
+
+def test_fit_writes_a_scene_that_restore_reads(tmp_path):
+    """One edge (normal 20 deg): the fit gives the motion's projection onto it and says
+    so; the scene file it writes loads as a scene."""
+    from dynmtf.mtf import load_scene
+
+    _edge_file(tmp_path / "edge.tif")
+    out = tmp_path / "m"
+    res = run(["measure", tmp_path / "edge.tif", "--edges", "1", "--fit", "-o", out])
+    assert res.exit_code == 0, res.output
+    fit = json.loads((out / "measure.json").read_text())["fits"][0]
+    assert any("one normal" in n for n in fit["notes"])
+    # the drift's and the vibration's projections onto 20 deg: 8 cos 10 = 7.9 px and
+    # 2 cos 95 = 0.17 px (too small to need a vibration)
+    projection = 8.0 * math.cos(math.radians(10))
+    assert fit["parameters"]["drift_px"] == pytest.approx(projection, rel=0.05)
+    scene = load_scene(out / "edge_fit.toml").for_frame(None)
+    assert scene.model.linear is not None
+    assert "note:" in res.output and "wrote" in res.output

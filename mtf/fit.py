@@ -1,0 +1,550 @@
+"""The motion fitted to edges: drift, a vibration and jitter from measured edge MTFs and PTFs.
+
+An edge with normal ``n`` measures ``H(f n)``: the blur's OTF along ``n`` (times the
+pixel's aperture), its phase referred to the LSF's centroid
+(:func:`dynmtf.mtf.measure_edge`). :func:`fit_motion` fits the parameters of a
+:class:`~dynmtf.mtf.Motion` to one edge or several by weighted least squares on the
+complex OTF, with the exact model:
+
+``r_j(f) = [H_model(f n_j) P(f n_j) exp(2 pi i f c_j) - M_j(f) exp(i phi_j(f))] / s_j(f)``
+
+for ``0 < f <= fmax``, ``P`` the square pixel's aperture, ``c_j`` the model's centroid
+along ``n_j`` (closed form), ``M, phi`` the measured MTF and PTF and ``s`` the MTF's
+standard error (``mtf_sigma``, with the method's own error of 0.003 added in quadrature).
+The drift is fitted as its displacement vector over the
+exposure and a vibration as its displacement amplitude vector ``D (cos a, sin a)``, its
+frequency and phase; the jitter (optional) as an isotropic Gaussian ``sigma``.
+
+What one exposure cannot tell apart (the result's ``notes`` say which apply):
+
+* an edge sees the distribution of the displacement along its normal, not the path: a
+  vibration's frequency and phase trade against each other (several cycles in the
+  exposure leave almost the arcsine distribution whatever the phase; under one cycle,
+  frequency and phase together set which part of the cosine is swept);
+* edges of one normal see only the motion's projections onto it: the drift's and the
+  vibration's components along the edge are not measured (fitted as 1-D motions along
+  the normal instead);
+* a drift's LSF is symmetric, so its sign along each normal is not measured: with edges
+  of two normals, the drift mirrored about one of them may fit as well (the fit checks
+  and says so; a third normal resolves it);
+* a Gaussian jitter and a Gaussian optic are the same blur.
+
+The MTF's noise is correlated over about one over the LSF window's length in frequency,
+so the data hold about ``2 fmax W`` independent numbers per edge (``W`` the window's
+length); the chi-square, the information criterion and the covariance count those, not
+the samples. Uncertainties come from the Gauss-Newton covariance at the optimum (scaled
+by the reduced chi-square where it exceeds 1); a parameter whose standard error exceeds
+30 % of its value,
+or which correlates beyond 0.98 with another, is marked not identifiable. With
+``vibrations="auto"`` the model is picked by the Bayesian information criterion among
+drift alone and drift plus one vibration (the vibration only when it lowers the criterion
+by 10 or more, "very strong" evidence: its frequency and phase are searched over a grid,
+which fits some noise whatever), and the result is then simplified
+(:meth:`Motion.simplify`) to within the measurement's noise, so it holds only what the
+edges need.
+
+References
+----------
+.. [1] Xu, Y., et al., "Analysis of Dynamic Modulation Transfer Function for Complex
+   Image Motion", Sensors 19 (2019) 5142, doi:10.3390/s19235142.
+.. [2] Hadar, O., Fisher, M., Kopeika, N. S. "Image resolution limits resulting from
+   mechanical vibrations. Part III: numerical calculation of modulation transfer
+   function." Optical Engineering 31 (1992): 581-589.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import Jitter, Linear, Motion, Vibration
+
+__all__ = ["MotionFit", "fit_motion"]
+
+
+@dataclass(frozen=True)
+class MotionFit:
+    """What :func:`fit_motion` found.
+
+    Attributes
+    ----------
+    motion : Motion
+        The fitted motion (simplified to what the edges need when asked).
+    kind : str
+        The model fitted: ``"drift"`` or ``"drift+vibration"`` (``+jitter``).
+    parameters, sigma : dict
+        Each fitted parameter and its standard error: ``drift_px`` (length over the
+        exposure), ``drift_deg``, ``vibration_px`` (amplitude), ``vibration_hz``,
+        ``vibration_phase_deg``, ``vibration_deg``, ``jitter_px``.
+    identifiable : dict
+        Per parameter: whether the edges determine it (see the module doc).
+    correlation : dict
+        The strongest correlations between parameters, ``"a~b": rho`` for ``|rho| > 0.9``.
+    notes : tuple of str
+        What the edges cannot tell apart, and what was simplified away.
+    chi2 : float
+        The reduced chi-square of the fit (about 1 when the model explains the edges to
+        their noise).
+    bic : dict
+        The information criterion of each model tried.
+
+    Examples
+    --------
+    >>> fit = MotionFit(Motion(1.0, Linear(6.0)), "drift", {"drift_px": 6.0}, {}, {}, {}, (), 1.0)
+    >>> fit.motion.linear.velocity, fit.kind
+    (6.0, 'drift')
+    """
+
+    motion: Motion
+    kind: str
+    parameters: dict[str, float]
+    sigma: dict[str, float]
+    identifiable: dict[str, bool]
+    correlation: dict[str, float]
+    notes: tuple[str, ...]
+    chi2: float
+    bic: dict[str, float] = field(default_factory=dict)
+
+    def scene_toml(self, description: str = "fitted to edges by dynmtf measure") -> str:
+        """The fitted motion as a scene file for ``dynmtf restore --scene``.
+
+        Parameters
+        ----------
+        description : str
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> fit = MotionFit(Motion(1.0, Linear(6.0, 0.5)), "drift", {}, {}, {}, {}, (), 1.0)
+        >>> print(fit.scene_toml().splitlines()[1])
+        exposure_s = 1.0
+        """
+        return scene_toml(self.motion, description)
+
+
+def scene_toml(motion: Motion, description: str) -> str:
+    """A scene file's text for ``motion`` (the keys of ``samples/scenes/example.toml``)."""
+    lines = [
+        f"description = {description!r}".replace("'", '"'),
+        f"exposure_s = {motion.exposure!r}",
+    ]
+    if motion.linear is not None and motion.linear.velocity != 0.0:
+        lin = motion.linear
+        lines += [
+            "",
+            "[drift]",
+            f"velocity_px_s = {lin.velocity!r}",
+            f"angle_deg = {math.degrees(lin.angle)!r}",
+        ]
+    for v in motion.vibrations:
+        lines += [
+            "",
+            "[[vibrations]]",
+            f"amplitude_px = {v.amplitude!r}",
+            f"frequency_hz = {v.frequency!r}",
+            f"phase_deg = {math.degrees(v.phase)!r}",
+            f"angle_deg = {math.degrees(v.angle)!r}",
+        ]
+    if motion.jitter is not None:
+        lines += ["", "[jitter]", f"sigma_px = {motion.jitter.sigma!r}"]
+        if motion.jitter.angle is not None:
+            lines.append(f"angle_deg = {math.degrees(motion.jitter.angle)!r}")
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------- the model
+#: The slanted-edge method's own error, added in quadrature to each datum's noise: its
+#: largest MTF error to Nyquist on noise-free edges is 0.0023 (``tests/test_edge.py``);
+#: without it a fit reads the method's bias as motion (a 0.14 px vibration on a drift).
+_SYSTEMATIC = 0.003
+
+
+def _window_length(e) -> float:
+    """The LSF window's length, px (its support where the measurement has no window)."""
+    w = getattr(e, "window", None)
+    d = getattr(e, "distance", None)
+    if w is not None and d is not None and np.any(w > 0):
+        span = d[w > 0]
+        return float(span[-1] - span[0])
+    return float(e.support[1] - e.support[0])
+
+
+class _Problem:
+    """The edges' data and the map from a parameter vector to a Motion."""
+
+    def __init__(self, edges, exposure, fmax, kind, jitter, along):
+        self.te = float(exposure)
+        self.kind, self.jitter, self.along = kind, jitter, along
+        fs, nx, ny, data, sig = [], [], [], [], []
+        for e in edges:
+            k = (e.frequency > 0) & (e.frequency <= fmax)
+            f = e.frequency[k]
+            fs.append(f)
+            nx.append(np.full(f.size, math.cos(e.normal)))
+            ny.append(np.full(f.size, math.sin(e.normal)))
+            data.append(e.mtf[k] * np.exp(1j * e.ptf[k]))
+            sig.append(np.hypot(e.mtf_sigma[k], _SYSTEMATIC))
+        self.f = np.concatenate(fs)
+        self.nx, self.ny = np.concatenate(nx), np.concatenate(ny)
+        self.data, self.sig = np.concatenate(data), np.concatenate(sig)
+        self.pixel = np.sinc(self.f * self.nx) * np.sinc(self.f * self.ny)
+        self.names = self._names()
+        # the MTF's noise is correlated over 1 / (the LSF window's length) in frequency:
+        # the independent data are about 2 fmax W per edge (real and imaginary parts),
+        # fewer than the samples
+        n_eff = sum(2.0 * fmax * max(_window_length(e), 1.0) for e in edges)
+        self.n = 2 * self.f.size
+        self.n_eff = min(float(self.n), max(n_eff, len(self.names) + 1.0))
+        self.oversampling = self.n / self.n_eff
+
+    def _names(self):
+        names = ["drift_x", "drift_y"] if self.along is None else ["drift_n"]
+        if self.kind == "drift+vibration":
+            names += ["vib_x", "vib_y"] if self.along is None else ["vib_n"]
+            names += ["vib_hz", "vib_phase"]
+        if self.jitter:
+            names.append("jitter")
+        return names
+
+    def motion(self, p) -> Motion:
+        q = dict(zip(self.names, p, strict=True))
+        if self.along is None:
+            dx, dy = q["drift_x"], q["drift_y"]
+        else:
+            dx, dy = q["drift_n"] * math.cos(self.along), q["drift_n"] * math.sin(self.along)
+        lin = Linear(math.hypot(dx, dy) / self.te, math.atan2(dy, dx)) if dx or dy else None
+        vibs = []
+        if self.kind == "drift+vibration":
+            if self.along is None:
+                vx, vy = q["vib_x"], q["vib_y"]
+            else:
+                vx, vy = q["vib_n"] * math.cos(self.along), q["vib_n"] * math.sin(self.along)
+            amp, hz, phase = math.hypot(vx, vy), q["vib_hz"], q["vib_phase"]
+            if hz < 0:  # cos(-w t + p) = cos(w t - p)
+                hz, phase = -hz, -phase
+            phase = math.remainder(phase, 2.0 * math.pi)
+            if amp > 0:
+                vibs.append(Vibration(amp, hz, phase, math.atan2(vy, vx)))
+        jit = Jitter(abs(q["jitter"])) if self.jitter and q["jitter"] != 0 else None
+        return Motion(self.te, lin, vibs, jit)
+
+    def centroid(self, m: Motion) -> np.ndarray:
+        """The model's mean displacement along each datum's normal (closed form)."""
+        cx = cy = 0.0
+        if m.linear is not None:
+            half = 0.5 * m.linear.velocity * self.te
+            cx, cy = half * math.cos(m.linear.angle), half * math.sin(m.linear.angle)
+        for v in m.vibrations:
+            w = 2.0 * math.pi * v.frequency * self.te
+            mean = (
+                v.amplitude * math.cos(v.phase)
+                if w < 1e-12
+                else v.amplitude * (math.sin(w + v.phase) - math.sin(v.phase)) / w
+            )
+            cx, cy = cx + mean * math.cos(v.angle), cy + mean * math.sin(v.angle)
+        return cx * self.nx + cy * self.ny
+
+    def residual(self, p) -> np.ndarray:
+        m = self.motion(p)
+        # the series is ~15x quicker than what "auto" picks on these few frequencies, and
+        # 1e-8 is far below the edges' noise
+        h = np.asarray(
+            m.otf(self.f * self.nx, self.f * self.ny, tol=1e-8, method="series"), dtype=complex
+        )
+        h = h * self.pixel * np.exp(2j * math.pi * self.f * self.centroid(m))
+        r = (h - self.data) / self.sig
+        return np.concatenate([r.real, r.imag])
+
+
+def _drift_starts(prob: _Problem, edges) -> list[list[float]]:
+    """Drift lengths from the LSFs' widths, at several angles."""
+    width = max(float(e.support[1] - e.support[0]) for e in edges)
+    lengths = [0.3 * width, 0.6 * width, 0.9 * width]
+    if prob.along is not None:
+        return [[ell] for ell in lengths]
+    return [
+        [ell * math.cos(a), ell * math.sin(a)]
+        for ell in lengths
+        for a in np.radians(np.arange(0.0, 180.0, 22.5))
+    ]
+
+
+#: Vibration frequencies tried, cycles per exposure: a vibration's distribution changes
+#: with the fraction of a cycle swept, so the cost is many-valleyed in frequency.
+_CYCLES = (*np.arange(0.25, 8.01, 0.25), 10.0, 13.0, 17.0, 25.0, 40.0)
+_PHASES = np.arange(8) * (math.pi / 4)
+
+
+def _least_squares(prob: _Problem, x0, max_nfev: int = 600):
+    from scipy.optimize import least_squares
+
+    return least_squares(prob.residual, x0, method="trf", x_scale="jac", max_nfev=max_nfev)
+
+
+def _solve(prob: _Problem, edges, drift=None):
+    """The best of local fits from a grid of starts (for a vibration: a grid of its
+    frequency, phase and direction around the drift fitted alone)."""
+
+    def cost(x):
+        r = prob.residual(x)
+        return float(r @ r)
+
+    if prob.kind == "drift":
+        starts = [np.array(d + ([0.3] if prob.jitter else [])) for d in _drift_starts(prob, edges)]
+        keep = 3
+    else:
+        width = max(float(e.support[1] - e.support[0]) for e in edges)
+        amp = 0.2 * width
+        dirs = [None] if prob.along is not None else list(np.arange(4) * (math.pi / 4))
+        starts = []
+        # the drift fitted alone also takes up the vibration's spread: the starts try it
+        # shortened too, each length its own valley
+        for cyc in _CYCLES:  # the best start of each frequency and drift: one per valley
+            for scale in (1.0, 0.4):
+                group = []
+                for ph in _PHASES:
+                    for a in dirs:
+                        vib = [amp] if a is None else [amp * math.cos(a), amp * math.sin(a)]
+                        x = [scale * v for v in drift[: 1 if prob.along is not None else 2]]
+                        x += vib + [cyc / prob.te, ph] + ([drift[-1]] if prob.jitter else [])
+                        group.append(np.array(x))
+                # a few steps from it: the drift fitted alone is biased by the vibration,
+                # so the starts' own costs do not rank the valleys
+                starts.append(_least_squares(prob, min(group, key=cost), max_nfev=15).x)
+        keep = 4
+    costs = [cost(x) for x in starts]
+    best = None
+    for i in np.argsort(costs)[:keep]:
+        fit = _least_squares(prob, starts[i])
+        if best is None or fit.cost < best.cost:
+            best = fit
+    return best
+
+
+def fit_motion(
+    edges,
+    exposure: float = 1.0,
+    *,
+    vibrations: str | int = "auto",
+    jitter: bool = False,
+    fmax: float = 0.5,
+    simplify: bool = True,
+) -> MotionFit:
+    """The motion that explains the MTFs and PTFs measured on edges.
+
+    Parameters
+    ----------
+    edges : EdgeMeasurement or sequence of them
+        From :func:`dynmtf.mtf.measure_edge`, of one frame (one exposure).
+    exposure : float
+        The exposure, s (sets the vibration's frequency in Hz; the displacements are in
+        pixels whatever it is).
+    vibrations : "auto", 0 or 1
+        Fit no vibration, one, or pick by the information criterion (``"auto"``).
+    jitter : bool
+        Also fit an isotropic Gaussian jitter (it absorbs a Gaussian optic).
+    fmax : float
+        Fit the data up to this frequency, cycles/px (above Nyquist aliasing enters).
+    simplify : bool
+        Simplify the fitted motion to within the measurement's noise.
+
+    Returns
+    -------
+    MotionFit
+
+    Raises
+    ------
+    ValueError
+        Without edges, or for bad arguments.
+
+    Examples
+    --------
+    A 9 px drift at 0.3 rad seen by two edges (their OTFs written from the closed form
+    ``sinc(f L cos(t - a))`` times the pixel, as measured data):
+
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> f = np.linspace(0, 1, 101)
+    >>> def edge(t):
+    ...     c = np.sinc(f * np.cos(t)) * np.sinc(f * np.sin(t))
+    ...     h = np.sinc(f * 9.0 * np.cos(t - 0.3)) * c
+    ...     return SimpleNamespace(frequency=f, mtf=np.abs(h), ptf=np.angle(h), normal=t,
+    ...                            mtf_sigma=np.full(f.size, 1e-3), support=(-5.0, 5.0))
+    >>> fit = fit_motion([edge(0.2), edge(1.4)], vibrations=0)
+    >>> round(fit.parameters["drift_px"], 3), round(fit.parameters["drift_deg"], 2)
+    (9.0, 17.19)
+
+    References
+    ----------
+    .. [1] Xu, Y., et al., "Analysis of Dynamic Modulation Transfer Function for Complex
+       Image Motion", Sensors 19 (2019) 5142.
+    """
+    if not isinstance(edges, list | tuple):
+        edges = [edges]
+    if not edges:
+        raise ValueError("fit_motion needs at least one edge measurement")
+    if not (math.isfinite(exposure) and exposure > 0):
+        raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
+    if vibrations not in ("auto", 0, 1):
+        raise ValueError(f"vibrations must be 'auto', 0 or 1, got {vibrations!r}")
+    if not 0 < fmax <= 1.0:
+        raise ValueError(f"fmax must be in (0, 1] cycles/px, got {fmax!r}")
+    normals = [e.normal for e in edges]
+    spread = max(
+        abs(math.remainder(a - b, math.pi)) for a in normals for b in normals
+    )  # normals modulo pi: an edge and its opposite see the same projection
+    along = None if spread > math.radians(10) else float(normals[0])
+    notes = []
+    if along is not None:
+        notes.append(
+            f"all edges share one normal ({math.degrees(along):.1f} deg): only the motion's "
+            "projection onto it is measured; the drift and vibration are fitted along it "
+            "(add an edge with another normal to measure their directions)"
+        )
+    kinds = (
+        ["drift", "drift+vibration"]
+        if vibrations == "auto"
+        else (["drift"] if vibrations == 0 else ["drift+vibration"])
+    )
+    results = {}
+    drift_prob = _Problem(edges, exposure, fmax, "drift", jitter, along)
+    drift_sol = _solve(drift_prob, edges)
+    for kind in kinds:
+        if kind == "drift":
+            prob, sol = drift_prob, drift_sol
+        else:
+            prob = _Problem(edges, exposure, fmax, kind, jitter, along)
+            sol = _solve(prob, edges, drift=list(drift_sol.x))
+        chi = 2.0 * sol.cost / prob.oversampling  # over the independent data
+        results[kind] = (prob, sol, chi + len(prob.names) * math.log(prob.n_eff))
+    kind = min(results, key=lambda k: results[k][2])
+    if kind != "drift" and "drift" in results and results["drift"][2] - results[kind][2] < 10:
+        # a vibration's frequency and phase are searched over a grid, so it fits some
+        # noise whatever: take it only on very strong evidence (BIC lower by 10 or more)
+        kind = "drift"
+    prob, sol, _ = results[kind]
+    dof = max(prob.n_eff - len(prob.names), 1.0)
+    chi2 = 2.0 * sol.cost / prob.oversampling / dof
+    jac = sol.jac
+    cov = np.linalg.pinv(jac.T @ jac) * prob.oversampling * max(chi2, 1.0)
+    raw_sigma = np.sqrt(np.clip(np.diag(cov), 0, None))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(raw_sigma, raw_sigma)
+    motion = prob.motion(sol.x)
+    params, sigma = _physical(prob, sol.x, cov)
+    strong = {}
+    for i in range(len(prob.names)):
+        for j in range(i + 1, len(prob.names)):
+            if abs(corr[i, j]) > 0.9:
+                strong[f"{prob.names[i]}~{prob.names[j]}"] = float(corr[i, j])
+    identifiable = {}
+    for k, v in params.items():
+        s = sigma.get(k, math.nan)
+        identifiable[k] = bool(math.isfinite(s) and (abs(v) == 0 or s <= 0.3 * abs(v)))
+    for k in ("drift_deg", "vibration_deg", "vibration_phase_deg"):
+        if k in params:
+            identifiable[k] = bool(math.isfinite(sigma[k]) and sigma[k] <= 10.0)
+    for pair, rho in strong.items():
+        if abs(rho) > 0.98:
+            for name in pair.split("~"):
+                identifiable[_PHYSICAL.get(name, name)] = False
+    if prob.along is None:
+        # a drift's LSF is symmetric, so its sign along each normal is not measured: the
+        # drift mirrored about an edge's normal may fit as well
+        best = 2.0 * sol.cost / prob.oversampling
+        for e in edges:
+            c2, s2 = math.cos(2 * e.normal), math.sin(2 * e.normal)
+            x = np.array(sol.x, dtype=float)
+            dx, dy = x[0], x[1]
+            x[0], x[1] = c2 * dx + s2 * dy, s2 * dx - c2 * dy
+            r = prob.residual(x)
+            if float(r @ r) / prob.oversampling - best < 1.0:
+                alt = math.degrees(math.atan2(x[1], x[0]))
+                notes.append(
+                    f"the drift mirrored about the normal {math.degrees(e.normal):.1f} deg "
+                    f"(angle {alt:.1f} deg) fits as well: a drift's sign along each normal is "
+                    "not measured; an edge at another angle resolves it"
+                )
+                identifiable["drift_deg"] = False
+                break
+    if kind == "drift+vibration":
+        rho = corr[prob.names.index("vib_hz"), prob.names.index("vib_phase")]
+        notes.append(
+            "one exposure sees the distribution of displacements, not the path: the "
+            f"vibration's frequency and phase trade against each other (correlation "
+            f"{rho:+.2f})"
+        )
+    if jitter:
+        notes.append(
+            "a Gaussian jitter and a Gaussian optic are the same blur: jitter_px holds both"
+        )
+    if simplify:
+        tol = float(np.median(prob.sig))
+        simple = motion.simplify(tol=tol, fmax=fmax)
+        if simple.changes:
+            notes.append(
+                f"simplified to the edges' noise ({tol:.2g}): " + "; ".join(simple.changes)
+            )
+            motion = simple.motion
+    bic = {k: float(v[2]) for k, v in results.items()}
+    return MotionFit(
+        motion,
+        kind + ("+jitter" if jitter else ""),
+        params,
+        sigma,
+        identifiable,
+        strong,
+        tuple(notes),
+        chi2,
+        bic,
+    )
+
+
+_PHYSICAL = {
+    "drift_n": "drift_px",
+    "vib_n": "vibration_px",
+    "vib_hz": "vibration_hz",
+    "vib_phase": "vibration_phase_deg",
+    "jitter": "jitter_px",
+}
+
+
+def _physical(prob: _Problem, x, cov):
+    """Physical parameters and their standard errors (linearised through the map)."""
+
+    def phys(p):
+        m = prob.motion(p)
+        out = {}
+        lin = m.linear
+        out["drift_px"] = abs(lin.velocity) * prob.te if lin is not None else 0.0
+        out["drift_deg"] = math.degrees(lin.angle) if lin is not None else 0.0
+        if prob.kind == "drift+vibration":
+            v = m.vibrations[0] if m.vibrations else Vibration(0.0, 0.0)
+            out["vibration_px"] = v.amplitude
+            out["vibration_hz"] = v.frequency
+            out["vibration_phase_deg"] = math.degrees(v.phase)
+            out["vibration_deg"] = math.degrees(v.angle)
+        if prob.jitter:
+            out["jitter_px"] = m.jitter.sigma if m.jitter is not None else 0.0
+        return out
+
+    base = phys(x)
+    keys = list(base)
+    jac = np.zeros((len(keys), len(x)))
+    for i in range(len(x)):
+        h = 1e-6 * max(1.0, abs(x[i]))
+        xp = np.array(x, dtype=float)
+        xp[i] += h
+        q = phys(xp)
+        for r, k in enumerate(keys):
+            d = q[k] - base[k]
+            if k.endswith("_deg"):
+                d = (d + 180.0) % 360.0 - 180.0
+            jac[r, i] = d / h
+    pc = jac @ cov @ jac.T
+    return base, {k: float(math.sqrt(max(pc[r, r], 0.0))) for r, k in enumerate(keys)}

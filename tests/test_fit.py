@@ -1,0 +1,91 @@
+"""The motion fitted to edges (dynmtf.mtf.fit_motion) on edges made independently.
+
+Edges from ``tests/edges.py`` (exact coverage averaged over the path written out there,
+Poisson noise at SNR 100), measured by ``measure_edge``, then fitted. The issue's bounds:
+the drift length within 3 % and a vibration's amplitude within 5 % where the edges
+identify them, and a statement where they do not.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+import pytest
+
+from dynmtf import mtf
+from dynmtf.mtf import fit_motion, load_scene, measure_edge
+
+from . import edges as E
+
+DRIFT, DRIFT_DEG = 10.0, 25.0
+VIB = (2.5, 3.0, 0.4, math.radians(100))
+
+
+@functools.cache
+def _edges(normals, vibration=True, snr=100.0):
+    vibs = [VIB] if vibration else []
+    rx, ry = E.path(1.0, 500, drift=DRIFT, drift_angle=math.radians(DRIFT_DEG), vibrations=vibs)
+    out = []
+    for k, deg in enumerate(normals):
+        frame = E.poisson(E.edge_frame((128, 128), math.radians(deg), rx, ry), snr, seed=k)
+        out.append(measure_edge(frame, (0, 0, 128, 128)))
+    return out
+
+
+def test_three_normals_recover_drift_and_vibration(tmp_path):
+    """Measured: drift 9.986 px at 24.96 deg, vibration 2.495 px at 3.00 Hz, 100.1 deg."""
+    fit = fit_motion(_edges((10, 60, 130)), 1.0)
+    p = fit.parameters
+    assert fit.kind == "drift+vibration"
+    assert p["drift_px"] == pytest.approx(DRIFT, rel=0.03)
+    assert p["drift_deg"] == pytest.approx(DRIFT_DEG, abs=1.0)
+    assert p["vibration_px"] == pytest.approx(VIB[0], rel=0.05)
+    assert p["vibration_deg"] % 180 == pytest.approx(100.0, abs=2.0)
+    assert all(fit.identifiable[k] for k in ("drift_px", "vibration_px"))
+    assert any("frequency and phase trade" in n for n in fit.notes)
+    assert 0.5 < fit.chi2 < 3.0
+    # the scene file written from the fit is read back to the same motion
+    path = tmp_path / "fit.toml"
+    path.write_text(fit.scene_toml())
+    back = load_scene(path).for_frame(None).model
+    f = np.linspace(0, 0.5, 11)
+    assert np.allclose(back.otf(f, 0.3 * f), fit.motion.otf(f, 0.3 * f), atol=1e-12)
+
+
+def test_one_normal_measures_the_projections_and_says_so():
+    """An edge at 100 deg: the vibration (along it) and the drift's projection, 10 cos 75 =
+    2.59 px (measured 2.606 and 2.502 px); one at 10 deg cannot see the vibration across it:
+    the drift alone is fitted (measured 9.64 px of 9.66)."""
+    fit = fit_motion(_edges((100,)), 1.0)
+    assert fit.kind == "drift+vibration"
+    assert fit.parameters["drift_px"] == pytest.approx(DRIFT * math.cos(math.radians(75)), rel=0.03)
+    assert fit.parameters["vibration_px"] == pytest.approx(VIB[0], rel=0.05)
+    assert any("share one normal" in n for n in fit.notes)
+    fit = fit_motion(_edges((10,)), 1.0)
+    assert fit.kind == "drift"
+    assert fit.parameters["drift_px"] == pytest.approx(DRIFT * math.cos(math.radians(15)), rel=0.03)
+    assert any("only the motion's projection" in n for n in fit.notes)
+
+
+def test_a_drift_alone_is_not_given_a_vibration():
+    """Two normals 90 deg apart: the drift and its mirror about the normal at 20 deg (15
+    deg) project alike onto both, and the fit says so (measured 10.04 px at 24.9 deg)."""
+    fit = fit_motion(_edges((20, 110), vibration=False), 1.0)
+    assert fit.kind == "drift" and not fit.motion.vibrations
+    assert fit.parameters["drift_px"] == pytest.approx(DRIFT, rel=0.03)
+    deg = fit.parameters["drift_deg"]
+    assert min(abs(deg - DRIFT_DEG), abs(deg - 15.0)) < 1.0
+    assert any("mirrored" in n for n in fit.notes) and not fit.identifiable["drift_deg"]
+
+
+def test_bad_arguments():
+    edge = _edges((20, 110), vibration=False)[0]
+    with pytest.raises(ValueError, match="at least one edge"):
+        fit_motion([])
+    with pytest.raises(ValueError, match="exposure"):
+        fit_motion(edge, -1.0)
+    with pytest.raises(ValueError, match="vibrations"):
+        fit_motion(edge, vibrations=2)
+    assert isinstance(fit_motion(edge, vibrations=0).motion, mtf.Motion)

@@ -25,6 +25,18 @@ COLUMNS = (
     "overshoot",
     "mtf_nyquist_x_before",
     "mtf_nyquist_x_after",
+    "edges",
+    "edge_mtf_nyquist_before",
+    "edge_mtf_nyquist_after",
+    "rer_before",
+    "rer_after",
+    "edge_overshoot_before",
+    "edge_overshoot_after",
+    "edge_snr_before",
+    "edge_snr_after",
+    "edge_noise_gain",
+    "niirs_before",
+    "niirs_after",
     "reference",
     "blurred",
     "error",
@@ -90,6 +102,25 @@ def _model_of(scene_source, prov: dict, path: Path):
     type=click.Path(dir_okay=False, path_type=Path),
     help="Write the table as .json or .csv.",
 )
+@click.option(
+    "--edges",
+    "edges",
+    is_flag=True,
+    help="Also measure straight edges found in the blurred input, before and after: MTF "
+    "at Nyquist, RER, overshoot, SNR and noise gain (slanted-edge method).",
+)
+@click.option(
+    "--gsd",
+    type=click.FloatRange(min=0, min_open=True),
+    help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
+)
+@click.option(
+    "--elevation",
+    type=click.FloatRange(0, 90, min_open=True),
+    default=90.0,
+    show_default=True,
+    help="With --gsd: the sensor's elevation angle seen from the ground, degrees.",
+)
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 def evaluate(
     restored,
@@ -97,11 +128,16 @@ def evaluate(
     reference: Path | None,
     blurred: Path | None,
     output: Path | None,
+    edges: bool,
+    gsd: float | None,
+    elevation: float,
     overwrite: bool,
 ) -> None:
     """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
     the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model (the
-    scene options, else the scene and prior recorded in each file's provenance).
+    scene options, else the scene and prior recorded in each file's provenance). With
+    --edges, the MTF at Nyquist, RER, overshoot and SNR measured on straight edges of
+    the frame before and after (and the GIQE-5 NIIRS with --gsd).
 
     RESTORED may be files, folders and globs. ISNR needs the blurred input too.
 
@@ -110,6 +146,7 @@ def evaluate(
       dynmtf evaluate dynmtf-out/moon_blurred_restored.tif
       dynmtf evaluate out/ --reference sharp/ --blurred frames/ -o quality.csv
       dynmtf evaluate r.tif --reference ref.tif --blurred b.tif -o q.json
+      dynmtf evaluate out/ --blurred frames/ --edges --gsd 0.5 -o edges.csv
 
     Exit codes: 0 ok, 1 some files could not be evaluated, 2 usage error.
     """
@@ -164,6 +201,16 @@ def evaluate(
                 for k in ("noise_input", "noise_ratio", "overshoot"):
                     ref_q[k] = None
             row.update(ref_q)
+            if edges:
+                if blur is None:
+                    raise ValueError("--edges needs the blurred input (--blurred)")
+                import math
+
+                from ..restore.quality import edge_quality
+
+                row.update(
+                    edge_quality(blur, img.pixels, gsd=gsd, elevation=math.radians(elevation))
+                )
             if rpath is not None:
                 ref = read_frame(rpath).pixels
                 row["reference"] = str(rpath)

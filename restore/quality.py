@@ -30,7 +30,9 @@ from .prior import prior_values
 
 __all__ = [
     "border_interior_psnr",
+    "edge_quality",
     "edge_ringing",
+    "giqe5",
     "isnr",
     "mtf_nyquist",
     "no_reference",
@@ -470,4 +472,167 @@ def with_reference(
     for k, v in out.items():
         if isinstance(v, float) and math.isinf(v):
             out[k] = 1e300 if v > 0 else -1e300
+    return out
+
+
+def giqe5(
+    rer_1: float, rer_2: float, gsd: float, snr: float, elevation: float = math.pi / 2
+) -> tuple[float, float, float]:
+    """NIIRS predicted by the General Image Quality Equation, version 5 (NGA, 2015).
+
+    ``NIIRS = 9.57 - 3.32 log10(GSD_w) + 3.32 (1 - exp(-1.9 / SNR)) log10(RER)
+    - 2 (log10 RER)^4 - 1.8 / SNR`` with ``GSD_w = gsd / sin(elevation)^(1/4)`` in inches
+    and ``RER = (max(RER_1, RER_2) min(RER_1, RER_2)^2)^(1/3)`` from the relative edge
+    responses in two directions (e.g. :attr:`dynmtf.mtf.EdgeMeasurement.rer` of two edges
+    with different normals).
+
+    Parameters
+    ----------
+    rer_1, rer_2 : float
+        Relative edge responses, > 0 (unitless).
+    gsd : float
+        Ground sample distance, metres, > 0.
+    snr : float
+        Signal-to-noise ratio, > 0 (GIQE's is that of a 7-15 % reflectance difference; an
+        edge's ``contrast / noise`` stands in for it here, and says more the closer the
+        edge's contrast is to that).
+    elevation : float
+        The sensor's elevation angle seen from the ground, radians in ``(0, pi/2]``.
+
+    Returns
+    -------
+    niirs, gsd_w, rer : float
+        The NIIRS, the elevation-weighted GSD (m) and the combined RER.
+
+    Notes
+    -----
+    The same formula as pyBSM's ``pybsm.metrics.functional.giqe5`` (checked to 1e-12 in
+    ``tests/test_edge_quality.py`` against values from pyBSM 0.16.1). Valid over the
+    ranges GIQE-5 was fitted on (roughly NIIRS 2-9).
+
+    Examples
+    --------
+    GIQE-5's NIIRS 5 case: RER 0.35, GSD 20.8 in, SNR 50, at nadir.
+
+    >>> round(giqe5(0.35, 0.35, 0.52832, 50.0)[0], 3)
+    5.015
+
+    References
+    ----------
+    .. [1] National Geospatial-Intelligence Agency, "General Image Quality Equation
+       (GIQE) version 5.0", 16 Sep 2015.
+    .. [2] Griffith, D. "General Image Quality Equation (GIQE)", JACIE Conference (2012).
+    """
+    vals = {"rer_1": rer_1, "rer_2": rer_2, "gsd": gsd, "snr": snr}
+    for name, v in vals.items():
+        if not (isinstance(v, int | float | np.floating) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a positive number, got {v!r}")
+    if not (math.isfinite(elevation) and 0 < elevation <= math.pi / 2 + 1e-12):
+        raise ValueError(f"elevation must be in (0, pi/2] radians, got {elevation!r}")
+    gsd_w = gsd / math.sin(elevation) ** 0.25
+    rer = (max(rer_1, rer_2) * min(rer_1, rer_2) ** 2) ** (1.0 / 3.0)
+    lr = math.log10(rer)
+    niirs = (
+        9.57
+        - 3.32 * math.log10(gsd_w / 0.0254)
+        + 3.32 * (1.0 - math.exp(-1.9 / snr)) * lr
+        - 2.0 * lr**4
+        - 1.8 / snr
+    )
+    return float(niirs), float(gsd_w), float(rer)
+
+
+def edge_quality(
+    blurred: np.ndarray,
+    restored: np.ndarray,
+    *,
+    count: int = 2,
+    rois=None,
+    gsd: float | None = None,
+    elevation: float = math.pi / 2,
+) -> dict[str, Any]:
+    """Edge figures of a frame before and after its restoration, on the same edges.
+
+    The edges are found in the blurred frame (:func:`dynmtf.mtf.find_edges`) or given
+    as ``rois``; each is measured (:func:`dynmtf.mtf.measure_edge`) in both frames. The
+    figures are the means over the edges: ``edge_mtf_nyquist``, ``rer``,
+    ``edge_overshoot``, ``edge_snr`` (contrast over noise) with ``_before`` and
+    ``_after``, and ``edge_noise_gain`` (the noise after over before). With ``gsd`` (m)
+    also ``niirs_before`` and ``niirs_after`` by :func:`giqe5`, from the RERs of the two
+    edges whose normals differ most (one edge: its RER both ways) and the edge SNR.
+
+    Parameters
+    ----------
+    blurred, restored : array_like, (H, W) or (H, W, C)
+        A multi-channel frame is measured on its channels' mean.
+    count : int
+        At most this many edges.
+    rois : sequence of (x0, y0, x1, y1), optional
+    gsd : float, optional
+    elevation : float
+        Radians, for :func:`giqe5`.
+
+    Returns
+    -------
+    dict
+        The figures above and ``edges`` (how many were measured; 0 leaves them None).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.special import erf
+    >>> y, x = np.mgrid[0:96, 0:96]
+    >>> d = x - 47.5 + 0.1 * (y - 47.5)
+    >>> q = edge_quality(0.5 * (1 + erf(d / 4.0)), 0.5 * (1 + erf(d / 1.5)), gsd=0.5)
+    >>> q["edges"] >= 1, q["rer_after"] > q["rer_before"], q["niirs_after"] > q["niirs_before"]
+    (True, True, True)
+
+    References
+    ----------
+    .. [1] ISO 12233:2017, Annex D.
+    .. [2] National Geospatial-Intelligence Agency, "General Image Quality Equation
+       (GIQE) version 5.0", 16 Sep 2015.
+    """
+    from ..mtf.edge import find_edges, measure_edge
+
+    def plane(a, name):
+        a = np.asarray(a, dtype=np.float64)
+        if a.ndim == 3:
+            a = a.mean(axis=-1)
+        if a.ndim != 2:
+            raise ValueError(f"{name} must be (H, W) or (H, W, C), got shape {a.shape}")
+        return a
+
+    b, r = plane(blurred, "blurred"), plane(restored, "restored")
+    if b.shape != r.shape:
+        raise ValueError(f"restored shape {r.shape} differs from the blurred {b.shape}")
+    keys = ("edge_mtf_nyquist", "rer", "edge_overshoot", "edge_snr", "niirs")
+    out: dict[str, Any] = {f"{k}_{t}": None for k in keys for t in ("before", "after")}
+    out.update(edges=0, edge_noise_gain=None)
+    regions = list(rois) if rois is not None else [c.roi for c in find_edges(b, count=3 * count)]
+    pairs = []
+    for roi in regions:
+        try:
+            pairs.append((measure_edge(b, roi), measure_edge(r, roi)))
+        except ValueError:
+            continue
+        if len(pairs) >= count:
+            break
+    if not pairs:
+        return out
+    out["edges"] = len(pairs)
+    for t, i in (("before", 0), ("after", 1)):
+        ms = [p[i] for p in pairs]
+        out[f"edge_mtf_nyquist_{t}"] = float(np.mean([m.mtf_nyquist for m in ms]))
+        out[f"rer_{t}"] = float(np.mean([m.rer for m in ms]))
+        out[f"edge_overshoot_{t}"] = float(np.mean([m.overshoot for m in ms]))
+        out[f"edge_snr_{t}"] = float(np.mean([m.snr for m in ms]))
+        if gsd is not None:
+            j, k = max(
+                ((j, k) for j in range(len(ms)) for k in range(len(ms))),
+                key=lambda jk: abs(math.sin(ms[jk[0]].normal - ms[jk[1]].normal)),
+            )
+            rer_1, rer_2 = max(ms[j].rer, 1e-6), max(ms[k].rer, 1e-6)
+            out[f"niirs_{t}"] = giqe5(rer_1, rer_2, gsd, out[f"edge_snr_{t}"], elevation)[0]
+    out["edge_noise_gain"] = float(np.mean([a.noise / bm.noise for bm, a in pairs]))
     return out

@@ -109,3 +109,32 @@ def test_fit_writes_a_scene_that_restore_reads(tmp_path):
     scene = load_scene(out / "edge_fit.toml").for_frame(None)
     assert scene.model.linear is not None
     assert "note:" in res.output and "wrote" in res.output
+
+
+def test_evaluate_edges_before_and_after(tmp_path):
+    """``dynmtf evaluate --edges --gsd``: the same edges measured in the blurred frame and in
+    a sharper one standing for its restoration; the figures rise."""
+    _edge_file(tmp_path / "b.tif")
+    rx, ry = E.path(1.0, 500, drift=1.2, drift_angle=math.radians(30))  # MTF(0.5) ~ 0.3
+    frame = np.full((256, 320), 0.3)
+    frame[40:168, 150:278] = E.edge_frame((128, 128), math.radians(20.0), rx, ry)
+    write_frame(tmp_path / "r.tif", (E.poisson(frame, 300.0, seed=3) * 60000).astype(np.uint16))
+    out = tmp_path / "q.json"
+    res = run(
+        [
+            "evaluate",
+            tmp_path / "r.tif",
+            "--blurred",
+            tmp_path / "b.tif",
+            "--edges",
+            "--gsd",
+            "0.5",
+            "-o",
+            out,
+        ]
+    )
+    assert res.exit_code == 0, res.output
+    row = json.loads(out.read_text())["files"][0]
+    assert row["edges"] >= 1
+    assert row["rer_after"] > row["rer_before"] and row["niirs_after"] > row["niirs_before"]
+    assert row["edge_mtf_nyquist_after"] > row["edge_mtf_nyquist_before"]

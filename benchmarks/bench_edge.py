@@ -1,6 +1,6 @@
 """Slanted-edge MTF, speed against accuracy: dynmtf.mtf.measure_edge beside quickMTF's SFR.
 
-    python benchmarks/bench_edge.py                   # sizes 64-512, 3 noise seeds (4.5-5 min)
+    python benchmarks/bench_edge.py                   # sizes 64-512, 3 noise seeds (~2.5 min)
     python benchmarks/bench_edge.py --quick           # sizes 64 and 128, one seed (20-35 s)
     python benchmarks/bench_edge.py --sizes 64 128 256  # without 512 (~1.5-2 min)
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -204,8 +205,6 @@ def evaluate(
             if edges:
                 if blur is None:
                     raise ValueError("--edges needs the blurred input (--blurred)")
-                import math
-
                 from ..restore.quality import edge_quality
 
                 row.update(

@@ -135,7 +135,10 @@ def _fit(f: Path, measured, scene_source, output: Path, overwrite: bool, rows) -
     row) when it cannot be."""
     from ..mtf.fit import fit_motion
 
-    exposure = 1.0 if scene_source.is_default else scene_source.for_frame(str(f)).model.exposure
+    exposure = 1.0
+    if not scene_source.is_default:  # a System's exposure is its motion's
+        model = scene_source.for_frame(str(f)).model
+        exposure = float(getattr(getattr(model, "motion", model), "exposure", 1.0))
     path = output / f"{f.stem}_fit.toml"
     try:
         if path.exists() and not overwrite:

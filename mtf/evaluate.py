@@ -10,6 +10,7 @@ Gauss–Legendre, per frequency, by cost.
 from __future__ import annotations
 
 import math
+import sys
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,9 +29,9 @@ _QUAD_NODE_COST = 6.0
 #: (a few milliseconds of numpy: a few hundred frequencies of the paper's scene) are
 #: integrated by quadrature: the series' compiled kernels cost about a second to load the
 #: first time a process uses them (the first-call rows of ``benchmarks/bench_otf.py``), more
-#: than the whole evaluation of a small input. Larger inputs go by the cost model, where
-#: the loaded series wins. Both methods meet ``tol`` with a rigorous bound; ``info.method``
-#: says which one ran.
+#: than the whole evaluation of a small input. Larger inputs, and small ones once the
+#: process has loaded the series, go by the cost model, where the loaded series wins.
+#: Both methods meet ``tol`` with a rigorous bound; ``info.method`` says which one ran.
 _SMALL_NODES = 2e4
 
 
@@ -129,6 +130,18 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
     )
 
 
+def _series_ready(k: int) -> bool:
+    """Whether this process has already loaded the series kernel that a small input with
+    ``k`` vibrations runs (then its load is paid, and the cost model alone decides: the
+    series is ~15x quicker than quadrature on 150 frequencies of a 5-cycle vibration,
+    0.9 against 16 ms)."""
+    mod = sys.modules.get(__name__.rsplit(".", 1)[0] + ".series")
+    if mod is None:
+        return False
+    small = (mod._series1 if k == 1 else mod._series_multi).small
+    return bool(getattr(small, "signatures", None))
+
+
 def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float):
     """``(use_series, plan)``: True where the series is used, and the quadrature plan of all
     the frequencies when it was made to decide that they all go to quadrature (else None).
@@ -150,7 +163,8 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
     series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
     nodes = math.pi * (np.abs(d) + np.sum(az * np.abs(c)[:, None], axis=0))
     nodes = nodes + 0.5 * math.log(1.0 / tol) + 4.0
-    if float(nodes.sum()) <= _SMALL_NODES:  # maybe cheaper than loading the series' kernels:
+    small = float(nodes.sum()) <= _SMALL_NODES
+    if small and not _series_ready(z.shape[0]):  # maybe cheaper than loading the series:
         panels, per_panel, bound = quadrature.quadrature_plan(d, z, c, tol)  # real counts
         planned = np.all(bound <= tol) and np.all(per_panel > 0)
         if planned and float(np.sum(panels * per_panel.astype(float))) <= _SMALL_NODES:

@@ -223,8 +223,8 @@ def test_auto_picks_series_for_many_cycles_and_quadrature_for_several_slow_vibra
     f = np.full(4000, 0.4)  # enough work that loading the series' kernels pays
     _, info = m.otf(f, info=True)
     assert set(info.method) == {"series"}
-    _, info = m.otf(0.4, info=True)  # one frequency: quadrature, no kernels to load
-    assert info.method == "quadrature"
+    _, info = m.otf(0.4, info=True)  # the series is loaded now: the cost model decides
+    assert info.method == "series"
     slow3 = Motion(
         1.0,
         Linear(1.0),
@@ -236,6 +236,29 @@ def test_auto_picks_series_for_many_cycles_and_quadrature_for_several_slow_vibra
         0.4, 0.1, 1.0, 1.0, 0.0, [(20.0, 0.05, 0, 0), (15.0, 0.07, 1, 1), (10.0, 0.1, 2, 2)]
     )
     assert abs(h - ref) <= TOL
+
+
+def test_a_fresh_process_integrates_small_inputs_rather_than_load_the_series():
+    """Before the series' kernels are loaded (about a second), a small input goes to
+    quadrature; once they are, the cost model decides, and the two agree to 1e-12."""
+    import subprocess
+    import sys
+
+    code = (
+        "from dynmtf.mtf import Motion, Linear, Vibration; import numpy as np\n"
+        "m = Motion(1.0, Linear(10.0, 0.44), [Vibration(2.5, 3.0, 0.4, 1.75)])\n"
+        "f = np.linspace(0.01, 0.5, 150)\n"
+        "a, i = m.otf(f, 0.4 * f, info=True); m.otf(f, method='series')\n"
+        "b, j = m.otf(f, 0.4 * f, info=True)\n"
+        "names = lambda x: ','.join(sorted(map(str, set(x.method))))\n"
+        "print(names(i), names(j), float(np.abs(a - b).max()))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    first, then, diff = out.stdout.split()
+    assert first == "closed,quadrature" or first == "quadrature", out.stdout
+    assert "quadrature" not in then and "series" in then, out.stdout
+    assert float(diff) <= 1e-12
 
 
 freq = st.floats(-0.7, 0.7, allow_nan=False)

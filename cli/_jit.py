@@ -17,7 +17,8 @@ _PROBES = (
 
 FIRST_RUN = (
     "compiling numerical kernels as they are needed, first run only (cached for later "
-    "runs): up to ~10 s for small frames; frames over 512 x 512 take ~40 s more, once"
+    "runs): up to ~7 s for small frames (Richardson-Lucy ~12 s more); frames over "
+    "512 x 512 take ~40 s more, once"
 )
 
 

@@ -118,9 +118,8 @@ def _model_of(scene_source, prov: dict, path: Path):
 @click.option(
     "--elevation",
     type=click.FloatRange(0, 90, min_open=True),
-    default=90.0,
-    show_default=True,
-    help="With --gsd: the sensor's elevation angle seen from the ground, degrees.",
+    help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
+    "(default 90, nadir).",
 )
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 def evaluate(
@@ -131,7 +130,7 @@ def evaluate(
     output: Path | None,
     edges: bool,
     gsd: float | None,
-    elevation: float,
+    elevation: float | None,
     overwrite: bool,
 ) -> None:
     """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
@@ -155,6 +154,11 @@ def evaluate(
     from ..restore.quality import no_reference, with_reference
     from . import batch
 
+    if gsd is not None and not edges:
+        raise click.UsageError("--gsd needs --edges (the NIIRS comes from edges' RER)")
+    if elevation is not None and gsd is None:
+        raise click.UsageError("--elevation needs --gsd")
+    elevation = 90.0 if elevation is None else elevation
     if output is not None:
         if output.suffix.lower() not in (".json", ".csv"):
             raise click.BadParameter("use a .json or .csv file", param_hint="--output")

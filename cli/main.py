@@ -22,7 +22,7 @@ COMMANDS = {
 SHORT_HELP = {
     "bench": "Speed against error of the exact OTF and of the restorations",
     "evaluate": "Quality of restored frames: PSNR, SSIM, ISNR against references",
-    "measure": "The MTF measured from straight edges in frames (slanted-edge method).",
+    "measure": "The MTF measured from straight edges in FRAMES (ISO 12233 slanted-edge method)",
     "mtf": "MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.",
     "psf": "Export the motion blur kernel of a scene for other tools.",
     "restore": "Restore motion-blurred frames: files, folders and glob patterns.",

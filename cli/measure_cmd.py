@@ -130,7 +130,7 @@ def _plot(path: Path, m, title: str, curve=None) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
 
 
-def _fit(f: Path, measured, scene_source, output: Path, overwrite: bool, rows) -> dict | None:
+def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bool, rows):
     """The motion fitted to one frame's edges, written as a scene file; None (and a failed
     row) when it cannot be."""
     from ..mtf.fit import fit_motion
@@ -139,7 +139,7 @@ def _fit(f: Path, measured, scene_source, output: Path, overwrite: bool, rows) -
     if not scene_source.is_default:  # a System's exposure is its motion's
         model = scene_source.for_frame(str(f)).model
         exposure = float(getattr(getattr(model, "motion", model), "exposure", 1.0))
-    path = output / f"{f.stem}_fit.toml"
+    path = output / f"{stem}_fit.toml"
     try:
         if path.exists() and not overwrite:
             raise ValueError(f"{path} exists; pass --overwrite to replace it")
@@ -264,8 +264,16 @@ def measure(
     ]
     curves, fits = [], []
     output.mkdir(parents=True, exist_ok=True)
+    stems: dict[str, Path] = {}
     for f in files:
         measured = []
+        # outputs are named by the frame's stem: two frames of one stem (a/x.tif, b/x.tif)
+        # get x and x-2, never each other's files
+        stem, n = f.stem, 1
+        while stems.get(stem, f) != f:
+            n += 1
+            stem = f"{f.stem}-{n}"
+        stems[stem] = f
         try:
             frame = read_frame(f)
             plane = _plane(frame.pixels, channel, str(f))
@@ -297,7 +305,7 @@ def measure(
                 rows.append(row)
                 continue
             fig = m.figures()
-            png = output / f"{f.stem}_edge{k}.png"
+            png = output / f"{stem}_edge{k}.png"
             if png.exists() and not overwrite:
                 row.update(status="failed", error=f"{png} exists; pass --overwrite")
                 rows.append(row)
@@ -320,7 +328,7 @@ def measure(
             measured.append(m)
             k += 1
         if do_fit and measured:
-            fits.append(_fit(f, measured, scene_source, output, overwrite, rows))
+            fits.append(_fit(f, stem, measured, scene_source, output, overwrite, rows))
         if not boxes and k == 0:
             rows.append(
                 {

@@ -38,8 +38,8 @@ exp(-2 pi i f.u) du``, ``ptf(f) = arg H(f n) + 2 pi f c`` with ``c`` the LSF's c
 
 Accuracy (measured by ``tests/test_edge.py`` on edges made independently of the code: a
 half-plane's exact pixel coverage averaged over the motion's path, Poisson noise): within
-0.002 of the true MTF to Nyquist without noise, 0.01 at SNR 300, 0.03 at SNR 60; the
-normal's angle within 0.1 degrees (0.5 at SNR 60), edges 2-20 degrees off either axis.
+0.0023 of the true MTF to Nyquist without noise, 0.0066 at SNR 300, 0.023 at SNR 60 (160 px
+edges); the normal's angle within 0.02 degrees; edges 2-20 degrees off either axis.
 
 References
 ----------
@@ -54,6 +54,7 @@ References
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -119,11 +120,12 @@ class EdgeMeasurement:
         The LSF's full width at half maximum, px.
     noise : float
         The pixels' noise standard deviation, frame units (from their scatter about the
-        ESF on its flat parts).
+        ESF on its flat parts; the root mean square of the dark and the bright side's).
     contrast : float
         The bright plateau minus the dark one, frame units.
     snr : float
-        ``contrast / noise``.
+        ``contrast / noise``. (In :meth:`figures` and :meth:`as_dict`, a figure that is
+        not finite, such as the FWHM of an LSF without a half-maximum crossing, is None.)
     roi : tuple of int
         ``(x0, y0, x1, y1)``: the region measured (half-open, frame pixels).
     oversample : int
@@ -184,13 +186,13 @@ class EdgeMeasurement:
         ['contrast', 'fwhm', 'mtf_nyquist', 'noise']
         """
         keys = ("mtf_nyquist", "rer", "overshoot", "undershoot", "fwhm", "noise")
-        out = {k: float(getattr(self, k)) for k in keys}
+        out = {k: _finite(getattr(self, k)) for k in keys}
         out.update(
             contrast=float(self.contrast),
-            snr=float(self.snr) if math.isfinite(self.snr) else None,
+            snr=_finite(self.snr),
             normal_rad=float(self.normal),
             normal_deg=math.degrees(self.normal),
-            normal_sigma_deg=math.degrees(self.normal_sigma),
+            normal_sigma_deg=_finite(math.degrees(self.normal_sigma)),
             point_x=float(self.point[0]),
             point_y=float(self.point[1]),
             support_px=[float(s) for s in self.support],
@@ -217,7 +219,20 @@ class EdgeMeasurement:
         True
         """
         d = asdict(self)
-        return {k: v.tolist() if isinstance(v, np.ndarray) else v for k, v in d.items()}
+        return {
+            k: v.tolist()
+            if isinstance(v, np.ndarray)
+            else _finite(v)
+            if isinstance(v, float)
+            else v
+            for k, v in d.items()
+        }
+
+
+def _finite(x) -> float | None:
+    """A float for JSON: None where it is not finite (JSON has no NaN)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 @dataclass(frozen=True)
@@ -283,15 +298,18 @@ def _check_roi(roi, shape: tuple[int, int]) -> tuple[int, int, int, int]:
             f"roi {(x0, y0, x1, y1)} is not inside the {w} x {h} frame "
             "(x0 < x1 <= width, y0 < y1 <= height, half-open)"
         )
-    if (x1 - x0) < 12 or (y1 - y0) < 12:
-        raise ValueError(f"roi {(x0, y0, x1, y1)} is too small: at least 12 x 12 px")
+    if (x1 - x0) < 15 or (y1 - y0) < 15:
+        raise ValueError(f"roi {(x0, y0, x1, y1)} is too small: at least 15 x 15 px")
     return x0, y0, x1, y1
 
 
 def _saturation_of(a: np.ndarray, saturation) -> float:
     if saturation is None:
         return float(np.iinfo(a.dtype).max) if np.issubdtype(a.dtype, np.integer) else math.inf
-    s = float(saturation)
+    try:
+        s = float(saturation)
+    except (TypeError, ValueError):
+        raise ValueError(f"saturation must be a number or None, got {saturation!r}") from None
     if math.isnan(s):
         raise ValueError(f"saturation must be a number or None, got {saturation!r}")
     return s
@@ -428,15 +446,23 @@ def _bin_esf(d, v, step):
 
 
 def _noise(d, flat, centres, esf, lsf):
-    """The pixels' noise: the robust spread of their scatter about the ESF where it is
-    flat (the ESF's slope under 5 % of its largest)."""
+    """The pixels' noise on the dark and on the bright side, ``(sigma_dark, sigma_bright)``:
+    the robust spread of their scatter about the ESF where it is flat (the ESF's slope
+    under 5 % of its largest). Photon noise differs between the sides."""
     slope = np.interp(d, centres, np.abs(lsf))
     resid = flat - np.interp(d, centres, esf)
     calm = slope <= 0.05 * np.abs(lsf).max()
     if calm.sum() < 50:
         calm = np.ones_like(calm)
-    r = resid[calm]
-    return 1.4826 * float(np.median(np.abs(r - np.median(r))))
+
+    def spread(r):
+        return 1.4826 * float(np.median(np.abs(r - np.median(r))))
+
+    both = spread(resid[calm])
+    sides = []
+    for side in (calm & (d < 0), calm & (d > 0)):
+        sides.append(spread(resid[side]) if side.sum() >= 50 else both)
+    return sides[0], sides[1]
 
 
 def _running_mean(a: np.ndarray, n: int) -> np.ndarray:
@@ -576,6 +602,8 @@ def measure_edge(
        IS&T PICS Conference (2000): 135-138.
     """
     a = _as_plane(image)
+    if isinstance(oversample, bool) or not isinstance(oversample, numbers.Integral):
+        raise ValueError(f"oversample must be an integer in [2, 16], got {oversample!r}")
     oversample = int(oversample)
     if not 2 <= oversample <= 16:
         raise ValueError(f"oversample must be an integer in [2, 16], got {oversample}")
@@ -583,7 +611,10 @@ def measure_edge(
     if frequency is None:
         freq = np.linspace(0.0, 1.0, 101)
     else:
-        freq = np.atleast_1d(np.asarray(frequency, dtype=float))
+        try:
+            freq = np.atleast_1d(np.asarray(frequency, dtype=float))
+        except (TypeError, ValueError):
+            raise ValueError(f"frequency must be numbers (cycles/px), got {frequency!r}") from None
         if freq.ndim != 1 or not np.all(np.isfinite(freq)):
             raise ValueError("frequency must be a 1-D array of finite numbers")
         if freq.size and (freq.min() < 0 or freq.max() >= 0.5 / step):
@@ -617,7 +648,12 @@ def measure_edge(
         raise ValueError(
             f"{where} has {n_ok} valid pixels (need {_MIN_PIXELS}): NaN, inf or saturated"
         )
-    theta0, coherence, g2 = _structure_normal(v, ok)
+    # the edge is placed on the values scaled to about 1 (frames in any units, up to
+    # float64's range, without overflow in the squares)
+    offset = float(np.median(v[ok]))
+    scale = float(np.ptp(v[ok])) or 1.0
+    vs = (v - offset) / scale
+    theta0, coherence, g2 = _structure_normal(vs, ok)
     if coherence < 0.3:
         raise ValueError(
             f"{where} holds no straight edge: the gradients' orientation coherence is "
@@ -625,8 +661,8 @@ def measure_edge(
         )
     yy, xx = np.nonzero(ok)
     xm, ym = 0.5 * (x1 - x0 - 1), 0.5 * (y1 - y0 - 1)
-    xr, yr, vals = xx - xm, yy - ym, v[ok]
-    fit = _fit_edge(xr, yr, vals, theta0, g2[ok])
+    xr, yr, vals = xx - xm, yy - ym, vs[ok]  # the scaled values throughout
+    fit = _fit_edge(xr, yr, vs[ok], theta0, g2[ok])
     theta, c, b = fit["theta"], fit["c"], fit["b"]
     if b < 0:  # the fitted step falls along the normal: turn the normal round
         theta, c, b = theta + math.pi, -c, -b
@@ -661,22 +697,36 @@ def measure_edge(
                 "edge by 2 degrees or more from both, or use a longer edge"
             )
         if centres[0] > -3.0 or centres[-1] < 3.0:
+            left_out = v.size - n_ok
             raise ValueError(
                 f"{where}: the edge lies too near the region's side (the ESF spans "
                 f"{centres[0]:.1f} to {centres[-1]:.1f} px; need 3 px or more each side)"
+                + (
+                    f"; {left_out} of its {v.size} pixels were left out as saturated or "
+                    "not finite (a clipped side has no plateau to measure)"
+                    if left_out
+                    else ""
+                )
             )
         lsf = np.zeros_like(esf)
         lsf[1:-1] = (esf[2:] - esf[:-2]) / (2.0 * step)
-        noise = _noise(d, flat, centres, esf, lsf)
-        noise = max(noise, 1e-5 * abs(b))  # noise-free data: the support is where the LSF is
-        sigma_e = noise / np.sqrt(np.maximum(counts, 1))
+        s_dark, s_bright = _noise(d, flat, centres, esf, lsf)
+        floor = 1e-5 * abs(b)  # noise-free data: the support is then where the LSF is
+        s_dark, s_bright = max(s_dark, floor), max(s_bright, floor)
+        noise = math.sqrt(0.5 * (s_dark**2 + s_bright**2))
+        # each bin's noise: the variance between the sides' as the ESF rises (photon
+        # noise's variance is linear in the level)
+        level = np.clip((esf - esf[0]) / (esf[-1] - esf[0] or 1.0), 0.0, 1.0)
+        sigma_e = np.sqrt(s_dark**2 + (s_bright**2 - s_dark**2) * level)
+        sigma_e = sigma_e / np.sqrt(np.maximum(counts, 1))
         sigma_l = np.zeros_like(esf)
         sigma_l[1:-1] = np.sqrt(sigma_e[2:] ** 2 + sigma_e[:-2] ** 2) / (2.0 * step)
         sigma_l[0], sigma_l[-1] = sigma_l[1], sigma_l[-2]
         win = _window(centres, lsf, np.maximum(sigma_l, 1e-300), oversample)
         if win is None:
             raise ValueError(
-                f"{where} holds no edge above the noise (step {b:.3g}, noise {noise:.3g} per pixel)"
+                f"{where} holds no edge above the noise (step {b * scale:.3g}, noise "
+                f"{noise * scale:.3g} per pixel)"
             )
         w, support, truncated = win
         nz = np.flatnonzero(w > 0)
@@ -690,10 +740,14 @@ def measure_edge(
     dark, bright = float(esf[dark_sel].mean()), float(esf[bright_sel].mean())
     contrast = bright - dark
     if not contrast > 0:
-        raise ValueError(f"{where}: no step between the plateaus ({dark:.3g}, {bright:.3g})")
+        raise ValueError(
+            f"{where}: no step between the plateaus ({dark * scale + offset:.3g}, "
+            f"{bright * scale + offset:.3g})"
+        )
     if contrast < 5.0 * noise:
         raise ValueError(
-            f"{where}: the step ({contrast:.3g}) is under 5x the noise ({noise:.3g} per "
+            f"{where}: the step ({contrast * scale:.3g}) is under 5x the noise "
+            f"({noise * scale:.3g} per "
             "pixel): no usable edge"
         )
     resid = flat - np.interp(d, centres, esf)
@@ -714,20 +768,23 @@ def measure_edge(
     spec = phase @ lsf_n * step
     corr = np.sinc(2.0 * freq * step) * np.sinc(freq * step)
     spec = spec / corr
-    # its standard error: each ESF bin's noise reaches the DFT through the two LSF bins
-    # around it, weighted by the window (a_j below); half the complex variance lies
-    # along the spectrum's phasor, so that much is the MTF's
+    # its standard error: each ESF bin's noise e_j reaches the unnormalised DFT N(f)
+    # through the two LSF bins around it, dN = e_j a_j(f) / 2 with
+    # a_j = w[j-1] E[j-1] - w[j+1] E[j+1] (E the phase factors), and the spectrum
+    # N / N(0) through N(0) too: b_j = (a_j(f) - spec(f) a_j(0)) / (2 N(0)). The MTF's
+    # share is the part along the spectrum's phasor u (0 at f = 0, where the MTF is 1).
     wp = np.zeros(w.size + 2)
     wp[1:-1] = w
-    ph_lo = np.exp(
-        -2j * math.pi * np.outer(freq, np.r_[centres[:1] - step, centres[:-1]] - centroid)
-    )
-    ph_hi = np.exp(
-        -2j * math.pi * np.outer(freq, np.r_[centres[1:], centres[-1:] + step] - centroid)
-    )
-    a = wp[None, :-2] * ph_lo - wp[None, 2:] * ph_hi
-    var = (np.abs(a) ** 2 @ sigma_e**2) / (2.0 * area) ** 2
-    mtf_sigma = np.sqrt(0.5 * var) / corr
+    d_lo = np.r_[centres[:1] - step, centres[:-1]] - centroid
+    d_hi = np.r_[centres[1:], centres[-1:] + step] - centroid
+    a = wp[None, :-2] * np.exp(-2j * math.pi * np.outer(freq, d_lo))
+    a -= wp[None, 2:] * np.exp(-2j * math.pi * np.outer(freq, d_hi))
+    a0 = wp[:-2] - wp[2:]
+    raw = spec * corr  # the spectrum before the corrections
+    b_j = (a - raw[:, None] * a0[None, :]) / (2.0 * area)
+    u = np.exp(-1j * np.angle(raw))
+    var = ((u[:, None] * b_j).real ** 2) @ sigma_e**2
+    mtf_sigma = np.sqrt(var) / corr
     mtf = np.abs(spec)
     ptf = np.angle(spec)
     esf_n = (esf - dark) / contrast
@@ -758,8 +815,8 @@ def measure_edge(
         overshoot=overshoot,
         undershoot=undershoot,
         fwhm=_fwhm(centres, _running_mean(lsf_n, max(1, oversample // 2))),
-        noise=noise,
-        contrast=contrast,
+        noise=noise * scale,
+        contrast=contrast * scale,
         snr=contrast / noise if noise > 0 else math.inf,
         roi=(x0, y0, x1, y1),
         oversample=oversample,
@@ -781,8 +838,8 @@ def find_edges(
     structure tensor of their gradients: its coherence (1 for one straight edge, lower
     for corners, texture and noise) squared, times the step's height over the frame's
     noise. Regions whose edge is within 1.5 degrees of the pixel grid (too few phases
-    for the ESF's bins), off the region's centre, or with invalid pixels are skipped;
-    overlapping regions keep the best.
+    for the ESF's bins) or of its diagonal, off the region's centre, or with over 10 %
+    invalid pixels are skipped; overlapping regions keep the best.
 
     Parameters
     ----------
@@ -809,9 +866,11 @@ def find_edges(
     (6.0, True)
     """
     a = _as_plane(image).astype(np.float64)
-    size = int(size)
+    size, count = int(size), int(count)
     if size < 16:
         raise ValueError(f"size must be at least 16 px, got {size}")
+    if count < 1:
+        raise ValueError(f"count must be at least 1, got {count}")
     h, w = a.shape
     if h < size or w < size:
         return []
@@ -863,8 +922,8 @@ def find_edges(
                 continue
             coh = math.sqrt((jxx - jyy) ** 2 + 4 * jxy**2) / tr
             theta = 0.5 * math.atan2(2 * jxy, jxx - jyy)
-            off_axis = min(abs(math.degrees(theta) - k * 90.0) for k in range(-2, 3))
-            if off_axis < 1.5 or coh < 0.5:
+            off_axis = min(abs(math.degrees(theta) - k * 45.0) for k in range(-4, 5))
+            if off_axis < 1.5 or coh < 0.5:  # within 1.5 deg of the grid or its diagonal
                 continue
             g = box(sums["g2"])
             cx, cy = box(sx) / g, box(sy) / g  # where the gradients are, on average

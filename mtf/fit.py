@@ -25,8 +25,9 @@ What one exposure cannot tell apart (the result's ``notes`` say which apply):
   vibration's components along the edge are not measured (fitted as 1-D motions along
   the normal instead);
 * a drift's LSF is symmetric, so its sign along each normal is not measured: with edges
-  of two normals, the drift mirrored about one of them may fit as well (the fit checks
-  and says so; a third normal resolves it);
+  of two normals, the drift with the same spreads but the opposite sign along one of
+  them fits as well (the fit tries it for each pair of normals and says so; a third
+  normal resolves it);
 * a Gaussian jitter and a Gaussian optic are the same blur.
 
 The MTF's noise is correlated over about one over the LSF window's length in frequency,
@@ -127,12 +128,26 @@ class MotionFit:
         return scene_toml(self.motion, description)
 
 
+def _toml_string(text: str) -> str:
+    """``text`` as a TOML basic string (quotes, backslashes and control characters
+    escaped)."""
+    out = []
+    for ch in str(text):
+        code = ord(ch)
+        if ch in ('"', "\\"):
+            out.append("\\" + ch)
+        elif code < 0x20 or code == 0x7F:
+            out.append(f"\\u{code:04X}")
+        elif 0xD800 <= code <= 0xDFFF:  # a lone surrogate (from a file name): no character
+            out.append("\\uFFFD")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def scene_toml(motion: Motion, description: str) -> str:
     """A scene file's text for ``motion`` (the keys of ``samples/scenes/example.toml``)."""
-    lines = [
-        f"description = {description!r}".replace("'", '"'),
-        f"exposure_s = {motion.exposure!r}",
-    ]
+    lines = [f"description = {_toml_string(description)}", f"exposure_s = {motion.exposure!r}"]
     if motion.linear is not None and motion.linear.velocity != 0.0:
         lin = motion.linear
         lines += [
@@ -384,16 +399,28 @@ def fit_motion(
     .. [1] Xu, Y., et al., "Analysis of Dynamic Modulation Transfer Function for Complex
        Image Motion", Sensors 19 (2019) 5142.
     """
-    if not isinstance(edges, list | tuple):
-        edges = [edges]
+    many = isinstance(edges, list | tuple) or hasattr(edges, "__next__")
+    edges = list(edges) if many else [edges]
     if not edges:
         raise ValueError("fit_motion needs at least one edge measurement")
-    if not (math.isfinite(exposure) and exposure > 0):
+    try:
+        te = float(exposure)
+    except (TypeError, ValueError):
+        te = math.nan
+    if not (math.isfinite(te) and te > 0):
         raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
+    exposure = te
     if vibrations not in ("auto", 0, 1):
         raise ValueError(f"vibrations must be 'auto', 0 or 1, got {vibrations!r}")
     if not 0 < fmax <= 1.0:
         raise ValueError(f"fmax must be in (0, 1] cycles/px, got {fmax!r}")
+    for k, e in enumerate(edges):
+        f = np.asarray(getattr(e, "frequency", ()), dtype=float)
+        if not np.any((f > 0) & (f <= fmax)):
+            raise ValueError(
+                f"edge {k} has no measured frequency in (0, {fmax:g}] cycles/px (measure it "
+                "with frequencies there, e.g. measure_edge's default)"
+            )
     normals = [e.normal for e in edges]
     spread = max(
         abs(math.remainder(a - b, math.pi)) for a in normals for b in normals
@@ -449,29 +476,23 @@ def fit_motion(
     for k in ("drift_deg", "vibration_deg", "vibration_phase_deg"):
         if k in params:
             identifiable[k] = bool(math.isfinite(sigma[k]) and sigma[k] <= 10.0)
+    if along is not None:  # fixed by the one normal, not measured
+        for k in ("drift_deg", "vibration_deg"):
+            if k in params:
+                identifiable[k], sigma[k] = False, math.nan
     for pair, rho in strong.items():
         if abs(rho) > 0.98:
             for name in pair.split("~"):
                 identifiable[_PHYSICAL.get(name, name)] = False
     if prob.along is None:
-        # a drift's LSF is symmetric, so its sign along each normal is not measured: the
-        # drift mirrored about an edge's normal may fit as well
-        best = 2.0 * sol.cost / prob.oversampling
-        for e in edges:
-            c2, s2 = math.cos(2 * e.normal), math.sin(2 * e.normal)
-            x = np.array(sol.x, dtype=float)
-            dx, dy = x[0], x[1]
-            x[0], x[1] = c2 * dx + s2 * dy, s2 * dx - c2 * dy
-            r = prob.residual(x)
-            if float(r @ r) / prob.oversampling - best < 1.0:
-                alt = math.degrees(math.atan2(x[1], x[0]))
-                notes.append(
-                    f"the drift mirrored about the normal {math.degrees(e.normal):.1f} deg "
-                    f"(angle {alt:.1f} deg) fits as well: a drift's sign along each normal is "
-                    "not measured; an edge at another angle resolves it"
-                )
-                identifiable["drift_deg"] = False
-                break
+        alt = _mirror_drift(prob, sol, edges)
+        if alt is not None:
+            notes.append(
+                f"a drift of {alt[0]:.3g} px at {alt[1]:.1f} deg fits as well: a drift's sign "
+                "along each normal is not measured (its LSF is symmetric), and these normals "
+                "do not pin it down; an edge at a third angle does"
+            )
+            identifiable["drift_deg"] = identifiable["drift_px"] = False
     if kind == "drift+vibration":
         rho = corr[prob.names.index("vib_hz"), prob.names.index("vib_phase")]
         notes.append(
@@ -503,6 +524,29 @@ def fit_motion(
         chi2,
         bic,
     )
+
+
+def _mirror_drift(prob: _Problem, sol, edges):
+    """Another drift that fits as well, ``(length px, angle deg)``, or None: for each pair
+    of normals ``n_i, n_j``, the drift ``d'`` with ``d'.n_i = d.n_i`` and
+    ``d'.n_j = -d.n_j`` (the same spread along both), tried with the rest of the fit."""
+    best = 2.0 * sol.cost / prob.oversampling
+    d = np.array(sol.x[:2], dtype=float)
+    normals = [np.array([math.cos(e.normal), math.sin(e.normal)]) for e in edges]
+    for i in range(len(normals)):
+        for j in range(i + 1, len(normals)):
+            a = np.vstack([normals[i], normals[j]])
+            if abs(np.linalg.det(a)) < math.sin(math.radians(10)):
+                continue  # (nearly) one normal
+            alt = np.linalg.solve(a, np.array([d @ normals[i], -(d @ normals[j])]))
+            if np.allclose(alt, d, atol=1e-3) or np.allclose(alt, -d, atol=1e-3):
+                continue
+            x = np.array(sol.x, dtype=float)
+            x[:2] = alt
+            r = prob.residual(x)
+            if float(r @ r) / prob.oversampling - best < 1.0:
+                return float(np.hypot(*alt)), math.degrees(math.atan2(alt[1], alt[0]))
+    return None
 
 
 _PHYSICAL = {

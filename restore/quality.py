@@ -22,6 +22,7 @@ The figures of the reports of ``dynmtf restore`` and ``dynmtf evaluate``:
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
@@ -525,7 +526,7 @@ def giqe5(
     """
     vals = {"rer_1": rer_1, "rer_2": rer_2, "gsd": gsd, "snr": snr}
     for name, v in vals.items():
-        if not (isinstance(v, int | float | np.floating) and math.isfinite(v) and v > 0):
+        if not (isinstance(v, numbers.Real) and math.isfinite(v) and v > 0):
             raise ValueError(f"{name} must be a positive number, got {v!r}")
     if not (math.isfinite(elevation) and 0 < elevation <= math.pi / 2 + 1e-12):
         raise ValueError(f"elevation must be in (0, pi/2] radians, got {elevation!r}")
@@ -596,12 +597,18 @@ def edge_quality(
     from ..mtf.edge import find_edges, measure_edge
 
     def plane(a, name):
-        a = np.asarray(a, dtype=np.float64)
-        if a.ndim == 3:
-            a = a.mean(axis=-1)
-        if a.ndim != 2:
-            raise ValueError(f"{name} must be (H, W) or (H, W, C), got shape {a.shape}")
-        return a
+        """One plane, NaN where any channel is saturated (an integer type's maximum) or
+        not finite, so that the edge measurement leaves those pixels out."""
+        raw = np.asarray(a)
+        if raw.ndim not in (2, 3):
+            raise ValueError(f"{name} must be (H, W) or (H, W, C), got shape {raw.shape}")
+        data = raw.astype(np.float64)
+        bad = ~np.isfinite(data)
+        if np.issubdtype(raw.dtype, np.integer):
+            bad |= raw >= np.iinfo(raw.dtype).max
+        if data.ndim == 3:
+            bad, data = bad.any(axis=-1), data.mean(axis=-1)
+        return np.where(bad, np.nan, data)
 
     b, r = plane(blurred, "blurred"), plane(restored, "restored")
     if b.shape != r.shape:
@@ -621,18 +628,24 @@ def edge_quality(
     if not pairs:
         return out
     out["edges"] = len(pairs)
+
+    def mean(values):
+        v = [x for x in values if math.isfinite(x)]
+        return float(np.mean(v)) if v else None
+
     for t, i in (("before", 0), ("after", 1)):
         ms = [p[i] for p in pairs]
-        out[f"edge_mtf_nyquist_{t}"] = float(np.mean([m.mtf_nyquist for m in ms]))
-        out[f"rer_{t}"] = float(np.mean([m.rer for m in ms]))
-        out[f"edge_overshoot_{t}"] = float(np.mean([m.overshoot for m in ms]))
-        out[f"edge_snr_{t}"] = float(np.mean([m.snr for m in ms]))
+        out[f"edge_mtf_nyquist_{t}"] = mean(m.mtf_nyquist for m in ms)
+        out[f"rer_{t}"] = mean(m.rer for m in ms)
+        out[f"edge_overshoot_{t}"] = mean(m.overshoot for m in ms)
+        out[f"edge_snr_{t}"] = mean(m.snr for m in ms)
         if gsd is not None:
             j, k = max(
                 ((j, k) for j in range(len(ms)) for k in range(len(ms))),
                 key=lambda jk: abs(math.sin(ms[jk[0]].normal - ms[jk[1]].normal)),
             )
-            rer_1, rer_2 = max(ms[j].rer, 1e-6), max(ms[k].rer, 1e-6)
-            out[f"niirs_{t}"] = giqe5(rer_1, rer_2, gsd, out[f"edge_snr_{t}"], elevation)[0]
-    out["edge_noise_gain"] = float(np.mean([a.noise / bm.noise for bm, a in pairs]))
+            rer_1, rer_2, snr = ms[j].rer, ms[k].rer, out[f"edge_snr_{t}"]
+            if snr is not None and all(math.isfinite(v) and v > 0 for v in (rer_1, rer_2, snr)):
+                out[f"niirs_{t}"] = giqe5(rer_1, rer_2, gsd, snr, elevation)[0]
+    out["edge_noise_gain"] = mean(a.noise / bm.noise for bm, a in pairs)
     return out

@@ -491,7 +491,8 @@ def _abs2(z):
 def _filter_small(spec, h, power, q, smooth, reg):
     sm = _smooth_small(smooth)
     spec -= sm
-    spec *= np.conj(h) * (np.float32(1.0) / (_power_small(h, power) + reg * q))
+    with np.errstate(divide="ignore", invalid="ignore"):  # silent, as the kernel is
+        spec *= np.conj(h) * (np.float32(1.0) / (_power_small(h, power) + reg * q))
     spec += sm
 
 

@@ -138,3 +138,31 @@ def test_evaluate_edges_before_and_after(tmp_path):
     assert row["edges"] >= 1
     assert row["rer_after"] > row["rer_before"] and row["niirs_after"] > row["niirs_before"]
     assert row["edge_mtf_nyquist_after"] > row["edge_mtf_nyquist_before"]
+
+
+def test_frames_of_one_name_keep_their_own_outputs(tmp_path):
+    """a/edge.tif and b/edge.tif in one run: their plots and fits get distinct names, and
+    --gsd without --edges is a usage error rather than ignored."""
+    for sub in ("a", "b"):
+        (tmp_path / sub).mkdir()
+        _edge_file(tmp_path / sub / "edge.tif", deg=20.0 if sub == "a" else 25.0)
+    out = tmp_path / "m"
+    res = run(
+        [
+            "measure",
+            tmp_path / "a" / "edge.tif",
+            tmp_path / "b" / "edge.tif",
+            "--edges",
+            "1",
+            "-o",
+            out,
+        ]
+    )
+    assert res.exit_code == 0, res.output
+    rows = [r for r in csv.DictReader((out / "measure.csv").open()) if r["status"] == "ok"]
+    assert sorted(r["plot"] for r in rows) == [
+        str(out / "edge-2_edge0.png"),
+        str(out / "edge_edge0.png"),
+    ]
+    res = run(["evaluate", tmp_path / "a" / "edge.tif", "--gsd", "0.5"])
+    assert res.exit_code == 2 and "--edges" in res.output

@@ -233,3 +233,19 @@ def test_the_result_serialises():
     assert set(fig) >= {"mtf_nyquist", "rer", "overshoot", "fwhm", "noise", "normal_deg"}
     d = m.as_dict()
     assert len(d["esf"]) == len(d["distance"]) and d["frequency"][0] == 0.0
+
+
+def test_mtf_sigma_is_the_scatter_over_noise_realisations():
+    """The propagated standard error against 40 Poisson realisations of one edge: their
+    MTF's standard deviation over the mean reported one, 0.83-1.22 measured where the MTF
+    stands clear of its noise; 0 at f = 0 (the MTF is 1 there by construction)."""
+    rx, ry = E.path(1.0, 500, drift=8.0, drift_angle=math.radians(30))
+    frame = E.edge_frame((96, 96), math.radians(20), rx, ry)
+    ms = [measure_edge(E.poisson(frame, 100.0, seed=s), (0, 0, 96, 96)) for s in range(40)]
+    mtf = np.array([m.mtf for m in ms])
+    sigma = np.mean([m.mtf_sigma for m in ms], axis=0)
+    f = ms[0].frequency
+    k = (f > 0.02) & (f <= 0.45) & (mtf.mean(axis=0) > 5 * sigma)
+    ratio = mtf.std(axis=0)[k] / sigma[k]
+    assert 0.65 < np.median(ratio) < 1.35 and ratio.min() > 0.5 and ratio.max() < 1.8
+    assert sigma[0] < 1e-12

@@ -77,7 +77,43 @@ def test_a_drift_alone_is_not_given_a_vibration():
     assert fit.parameters["drift_px"] == pytest.approx(DRIFT, rel=0.03)
     deg = fit.parameters["drift_deg"]
     assert min(abs(deg - DRIFT_DEG), abs(deg - 15.0)) < 1.0
-    assert any("mirrored" in n for n in fit.notes) and not fit.identifiable["drift_deg"]
+    assert any("fits as well" in n for n in fit.notes) and not fit.identifiable["drift_deg"]
+
+
+def _ideal_edge(normal, length=9.0, angle=0.3):
+    """A drift's exact OTF along ``normal`` times the pixel, as a measurement."""
+    from types import SimpleNamespace
+
+    f = np.linspace(0, 1, 101)
+    h = np.sinc(f * length * np.cos(normal - angle))
+    h = h * np.sinc(f * np.cos(normal)) * np.sinc(f * np.sin(normal))
+    return SimpleNamespace(
+        frequency=f,
+        mtf=np.abs(h),
+        ptf=np.angle(h),
+        normal=normal,
+        mtf_sigma=np.full(f.size, 1e-3),
+        support=(-5.0, 5.0),
+    )
+
+
+def test_two_normals_at_any_angle_leave_the_drift_s_sign_open():
+    """Normals 0.2 and 1.4 rad (not perpendicular): 9 px at 0.3 rad and 11.9 px at -29.8
+    deg spread alike along both; the fit says so, and a third normal settles it."""
+    fit = fit_motion([_ideal_edge(0.2), _ideal_edge(1.4)], vibrations=0)
+    assert fit.parameters["drift_px"] == pytest.approx(9.0, rel=1e-3)
+    assert not fit.identifiable["drift_deg"] and not fit.identifiable["drift_px"]
+    assert any("11.9 px at -29.8 deg fits as well" in n for n in fit.notes)
+    fit = fit_motion([_ideal_edge(0.2), _ideal_edge(1.4), _ideal_edge(2.5)], vibrations=0)
+    assert fit.identifiable["drift_deg"] and not fit.notes
+
+
+def test_the_scene_file_quotes_any_description(tmp_path):
+    import tomllib
+
+    fit = fit_motion([_ideal_edge(0.2), _ideal_edge(1.4), _ideal_edge(2.5)], vibrations=0)
+    for text in ("frame's.tif", 'say "hi".tif', "bell\x07.tif", "back\\slash"):
+        assert tomllib.loads(fit.scene_toml(text))["description"] == text
 
 
 def test_bad_arguments():
@@ -88,4 +124,8 @@ def test_bad_arguments():
         fit_motion(edge, -1.0)
     with pytest.raises(ValueError, match="vibrations"):
         fit_motion(edge, vibrations=2)
+    with pytest.raises(ValueError, match="exposure"):
+        fit_motion(edge, "one")
+    with pytest.raises(ValueError, match="no measured frequency"):
+        fit_motion(edge, fmax=0.005)
     assert isinstance(fit_motion(edge, vibrations=0).motion, mtf.Motion)

@@ -150,7 +150,6 @@ def test_angled_and_multi_vibration_against_mpmath(case, method):
     assert abs(got - ref) <= TOL, (got, ref)
 
 
-@pytest.mark.usefixtures("both_versions")
 def test_parallel_compilation_on_the_hard_cases(monkeypatch):
     """The series' parallel compilation (frequency counts from ``dynmtf.jit.PARALLEL_FROM``
     on; the cases above run the serial one) against the same mpmath references."""
@@ -163,6 +162,7 @@ def test_parallel_compilation_on_the_hard_cases(monkeypatch):
         assert abs(m.otf(fx, fy, method="series") - otf_quad(fx, fy, te, v, ang, vibs)) <= TOL
 
 
+@pytest.mark.usefixtures("both_versions")
 def test_array_of_frequencies_is_never_nan_and_meets_tol():
     m = _motion(1.0, 12.0, 8.0, 1.0, 0.0)
     f = np.linspace(-0.5, 0.5, 4001)  # includes every resonance n nu = f v

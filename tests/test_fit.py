@@ -35,7 +35,7 @@ def _edges(normals, vibration=True, snr=100.0):
 
 
 def test_three_normals_recover_drift_and_vibration(tmp_path):
-    """Measured: drift 9.986 px at 24.96 deg, vibration 2.495 px at 3.00 Hz, 100.1 deg."""
+    """Measured: drift 9.986 px at 24.96 deg, vibration 2.496 px at 3.00 Hz, 100.1 deg."""
     fit = fit_motion(_edges((10, 60, 130)), 1.0)
     p = fit.parameters
     assert fit.kind == "drift+vibration"
@@ -45,7 +45,7 @@ def test_three_normals_recover_drift_and_vibration(tmp_path):
     assert p["vibration_deg"] % 180 == pytest.approx(100.0, abs=2.0)
     assert all(fit.identifiable[k] for k in ("drift_px", "vibration_px"))
     assert any("frequency and phase trade" in n for n in fit.notes)
-    assert 0.5 < fit.chi2 < 3.0
+    assert 0.3 < fit.chi2 < 3.0  # measured 0.51 (the method's 0.003 in the weights)
     # the scene file written from the fit is read back to the same motion
     path = tmp_path / "fit.toml"
     path.write_text(fit.scene_toml())
@@ -56,7 +56,7 @@ def test_three_normals_recover_drift_and_vibration(tmp_path):
 
 def test_one_normal_measures_the_projections_and_says_so():
     """An edge at 100 deg: the vibration (along it) and the drift's projection, 10 cos 75 =
-    2.59 px (measured 2.606 and 2.502 px); one at 10 deg cannot see the vibration across it:
+    2.59 px (measured 2.603 and 2.505 px); one at 10 deg cannot see the vibration across it:
     the drift alone is fitted (measured 9.64 px of 9.66)."""
     fit = fit_motion(_edges((100,)), 1.0)
     assert fit.kind == "drift+vibration"

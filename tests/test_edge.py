@@ -237,8 +237,9 @@ def test_the_result_serialises():
 
 def test_mtf_sigma_is_the_scatter_over_noise_realisations():
     """The propagated standard error against 40 Poisson realisations of one edge: their
-    MTF's standard deviation over the mean reported one, 0.83-1.22 measured where the MTF
-    stands clear of its noise; 0 at f = 0 (the MTF is 1 there by construction)."""
+    MTF's standard deviation over the mean reported one, 0.79-1.14 (median 1.01) measured
+    where the MTF stands clear of its noise; 0 at f = 0 (the MTF is 1 there by
+    construction)."""
     rx, ry = E.path(1.0, 500, drift=8.0, drift_angle=math.radians(30))
     frame = E.edge_frame((96, 96), math.radians(20), rx, ry)
     ms = [measure_edge(E.poisson(frame, 100.0, seed=s), (0, 0, 96, 96)) for s in range(40)]

@@ -18,10 +18,17 @@ class OTFInfo(NamedTuple):
 
     Examples
     --------
+    With ``method="auto"`` which method runs depends on the input's cost, and, for small
+    inputs, on whether the process has already loaded the series (a fresh one integrates
+    them rather than load it); both meet the tolerance:
+
     >>> from dynmtf.mtf import Linear, Motion, Vibration
-    >>> h, info = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)]).otf(0.1, info=True)
+    >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])
+    >>> h, info = m.otf(0.1, info=True, method="quadrature")
     >>> str(info.method), bool(info.error_bound <= 1e-12)
     ('quadrature', True)
+    >>> str(m.otf(0.1, info=True)[1].method) in ("series", "quadrature")
+    True
     """
 
     method: np.ndarray

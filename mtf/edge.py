@@ -38,7 +38,7 @@ exp(-2 pi i f.u) du``, ``ptf(f) = arg H(f n) + 2 pi f c`` with ``c`` the LSF's c
 
 Accuracy (measured by ``tests/test_edge.py`` on edges made independently of the code: a
 half-plane's exact pixel coverage averaged over the motion's path, Poisson noise): within
-0.0023 of the true MTF to Nyquist without noise, 0.0066 at SNR 300, 0.023 at SNR 60 (160 px
+0.0023 of the true MTF to Nyquist without noise, 0.0067 at SNR 300, 0.023 at SNR 60 (160 px
 edges); the normal's angle within 0.02 degrees; edges 2-20 degrees off either axis.
 
 References

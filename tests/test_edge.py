@@ -84,8 +84,8 @@ def test_noise_free_mtf_and_normal(name):
 
 @pytest.mark.parametrize("name", list(MOTIONS))
 def test_snr_300_within_a_hundredth(name):
-    """The issue's bound: 0.01 to Nyquist at SNR 300 (measured 0.0066 at worst); the normal
-    within 0.5 degrees (measured 0.013)."""
+    """The issue's bound: 0.01 to Nyquist at SNR 300 (measured 0.0067 at worst); the normal
+    within 0.5 degrees (measured 0.012)."""
     for deg in ANGLES:
         frame = E.poisson(_frame(name, deg), 300.0, seed=deg % 97)
         err, m = _errors(measure_edge(frame, (0, 0, 128, 128)), name)
@@ -97,7 +97,7 @@ def test_snr_300_within_a_hundredth(name):
 @pytest.mark.parametrize("name", list(MOTIONS))
 def test_snr_60_within_three_hundredths(name):
     """0.03 to Nyquist at SNR 60 on 160 px edges (measured 0.023 at worst over 12 seeds of
-    the 15 px drift; 128 px edges reach 0.034); the normal within 0.5 degrees (measured 0.017)."""
+    the 15 px drift; 128 px edges reach 0.034); the normal within 0.5 degrees (measured 0.020)."""
     for seed, deg in enumerate((5, 20, 70, -160)):
         frame = E.poisson(_frame(name, deg, 160), 60.0, seed=seed)
         err, m = _errors(measure_edge(frame, (0, 0, 160, 160)), name)

@@ -83,23 +83,74 @@ def _model_curve(model, m):
     return np.abs(h), np.angle(h * np.exp(2j * math.pi * f * centroid))
 
 
-def _plot(path: Path, m, title: str, curve=None) -> None:
+def _pixel_cdf(x, a: float, b: float):
+    """The distribution function of ``u.n`` for ``u`` uniform on a unit square pixel
+    (``a, b = |cos|, |sin|`` of the normal): the sum of two uniforms, a trapezoid."""
+    import numpy as np
+
+    a, b = max(a, b), min(a, b)
+    if b < 1e-12:
+        return np.clip(x / a + 0.5, 0.0, 1.0)
+    lo, mid = 0.5 * (a + b), 0.5 * (a - b)
+    out = np.where(x < -mid, (x + lo) ** 2 / (2 * a * b), (x + 0.5 * a) / a)
+    out = np.where(x >= mid, 1.0 - (lo - x) ** 2 / (2 * a * b), out)
+    return np.where(x < -lo, 0.0, np.where(x >= lo, 1.0, out))
+
+
+def _model_esf(model, m):
+    """The fitted motion's normalised ESF on the measurement's distances, centred as the
+    measured one is (on the LSF's centroid): the displacement along the normal at 4000
+    instants of the exposure, each moving the pixel's own ESF (a Gaussian jitter then
+    convolved in). In the spatial domain, so that a drift's sharp LSF has no ringing."""
+    import numpy as np
+
+    c, s = math.cos(m.normal), math.sin(m.normal)
+    te = model.exposure
+    t = (np.arange(4000) + 0.5) / 4000 * te
+    shift = np.zeros_like(t)
+    if model.linear is not None:
+        lin = model.linear
+        shift += lin.velocity * t * (math.cos(lin.angle) * c + math.sin(lin.angle) * s)
+    for v in model.vibrations:
+        proj = math.cos(v.angle) * c + math.sin(v.angle) * s
+        shift += v.amplitude * np.cos(2 * math.pi * v.frequency * t + v.phase) * proj
+    step = 1.0 / m.oversample
+    x = m.distance - float(np.sum(m.lsf * m.distance) * step)
+    esf = np.mean(_pixel_cdf(x[:, None] - (shift - shift.mean())[None, :], abs(c), abs(s)), axis=1)
+    if model.jitter is not None and model.jitter.sigma > 0:
+        sig = model.jitter.sigma
+        if model.jitter.angle is not None:
+            sig *= abs(math.cos(model.jitter.angle - m.normal))
+        k = np.arange(-int(4 * sig / step) - 1, int(4 * sig / step) + 2) * step
+        g = np.exp(-0.5 * (k / max(sig, 1e-9)) ** 2)
+        esf = np.convolve(np.pad(esf, k.size, mode="edge"), g / g.sum(), mode="same")
+        esf = esf[k.size : -k.size]
+    return esf
+
+
+def _plot(path: Path, m, title: str, curve=None, fitted=None) -> None:
+    """The edge's figure; ``curve`` the scene's model (MTF, PTF), ``fitted`` the fitted
+    motion's ``(mtf, esf)``."""
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(13.5, 4.0))
     ax_e, ax_l, ax_m = fig.subplots(1, 3)
     fig.subplots_adjust(left=0.05, right=0.95, top=0.84, bottom=0.14, wspace=0.28)
     d = m.distance
-    ax_e.plot(d, m.esf, color="k", lw=1.2)
+    ax_e.plot(d, m.esf, color="k", lw=1.2, label="measured")
+    if fitted is not None:
+        ax_e.plot(d, fitted[1], color="tab:purple", lw=1.0, ls="--", label="fitted motion")
     ax_e.axhline(0, color="0.7", lw=0.6)
     ax_e.axhline(1, color="0.7", lw=0.6)
     ax_e.axvspan(*m.support, color="tab:blue", alpha=0.08, label="LSF support")
+    span = d[m.window > 0]
+    reach = 1.5 * (span[-1] - span[0])
+    ax_e.set_xlim(max(d[0], span[0] - reach), min(d[-1], span[-1] + reach))
     ax_e.set(xlabel="distance from the edge along its normal (px)", ylabel="ESF (normalised)")
     ax_e.set_title(f"ESF: RER {m.rer:.3f}, overshoot {m.overshoot:.3f}", fontsize=10)
     ax_e.legend(loc="lower right", fontsize=8)
     ax_l.plot(d, m.lsf / max(m.lsf.max(), 1e-300), color="tab:blue", lw=1.2, label="LSF")
     ax_l.plot(d, m.window, color="tab:orange", lw=0.9, ls="--", label="window")
-    span = d[m.window > 0]
     pad = 0.5 * (span[-1] - span[0])
     ax_l.set(xlabel="distance (px)", ylabel="LSF (peak 1)", xlim=(span[0] - pad, span[-1] + pad))
     ax_l.set_title(f"LSF: FWHM {m.fwhm:.2f} px, noise {m.noise:.3g}", fontsize=10)
@@ -108,6 +159,8 @@ def _plot(path: Path, m, title: str, curve=None) -> None:
     ax_m.plot(f, m.mtf, color="k", lw=1.4, label="measured MTF")
     if curve is not None:
         ax_m.plot(f, curve[0], color="tab:red", lw=1.0, ls="--", label="model x pixel")
+    if fitted is not None:
+        ax_m.plot(f, fitted[0], color="tab:purple", lw=1.0, ls="--", label="fitted x pixel")
     ax_m.axvline(0.5, color="0.6", lw=0.7, ls=":")
     ax_m.text(0.5, 1.02, " Nyquist", fontsize=8, color="0.4")
     ax_m.set(xlabel="cycles/px along the normal", ylabel="MTF", ylim=(0, 1.1), xlim=(0, f[-1]))
@@ -131,8 +184,8 @@ def _plot(path: Path, m, title: str, curve=None) -> None:
 
 
 def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bool, rows):
-    """The motion fitted to one frame's edges, written as a scene file; None (and a failed
-    row) when it cannot be."""
+    """The motion fitted to one frame's edges, written as a scene file: ``(motion,
+    record)``, or ``(None, None)`` (and a failed row) when it cannot be."""
     from ..mtf.fit import fit_motion
 
     exposure = 1.0
@@ -146,14 +199,14 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
         fit = fit_motion(measured, exposure)
     except ValueError as exc:
         rows.append({"file": str(f), "edge": "fit", "status": "failed", "error": str(exc)})
-        return None
+        return None, None
     atomic_write(
         path,
         lambda tmp: tmp.write_text(
             fit.scene_toml(f"fitted by dynmtf measure --fit to {len(measured)} edge(s) of {f.name}")
         ),
     )
-    return {
+    return fit.motion, {
         "file": str(f),
         "scene_file": str(path),
         "exposure_s": exposure,
@@ -266,7 +319,7 @@ def measure(
     output.mkdir(parents=True, exist_ok=True)
     stems: dict[str, Path] = {}
     for f in files:
-        measured = []
+        measured, drawn = [], []
         # outputs are named by the frame's stem: two frames of one stem (a/x.tif, b/x.tif)
         # get x and x-2, never each other's files
         stem, n = f.stem, 1
@@ -326,9 +379,14 @@ def measure(
             rows.append(row)
             curves.append(entry)
             measured.append(m)
+            drawn.append((png, m, f"{f.name}, edge {k}", curve))
             k += 1
         if do_fit and measured:
-            fits.append(_fit(f, stem, measured, scene_source, output, overwrite, rows))
+            motion, record = _fit(f, stem, measured, scene_source, output, overwrite, rows)
+            fits.append(record)
+            if motion is not None:  # the figures again, with the fitted motion's curves
+                for png, m, title, curve in drawn:
+                    _plot(png, m, title, curve, (_model_curve(motion, m)[0], _model_esf(motion, m)))
         if not boxes and k == 0:
             rows.append(
                 {

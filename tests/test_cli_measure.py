@@ -166,3 +166,17 @@ def test_frames_of_one_name_keep_their_own_outputs(tmp_path):
     ]
     res = run(["evaluate", tmp_path / "a" / "edge.tif", "--gsd", "0.5"])
     assert res.exit_code == 2 and "--edges" in res.output
+
+
+def test_the_fitted_motion_s_esf_lies_on_the_measured_one():
+    """The figure's fitted ESF (the fitted path moving the pixel's own ESF) against the
+    measured ESF of the edge it was fitted to: within 0.01 (measured 0.0032; 0.0008 without
+    noise)."""
+    from dynmtf.cli.measure_cmd import _model_esf
+    from dynmtf.mtf import fit_motion, measure_edge
+
+    rx, ry = E.path(1.0, 500, drift=8.0, drift_angle=math.radians(30), vibrations=[VIB])
+    frame = E.poisson(E.edge_frame((128, 128), math.radians(20.0), rx, ry), 300.0, seed=2)
+    m = measure_edge(frame, (0, 0, 128, 128))
+    esf = _model_esf(fit_motion(m, 1.0).motion, m)
+    assert np.abs(esf - m.esf).max() < 0.01

@@ -105,15 +105,9 @@ def _model_esf(model, m):
     import numpy as np
 
     c, s = math.cos(m.normal), math.sin(m.normal)
-    te = model.exposure
-    t = (np.arange(4000) + 0.5) / 4000 * te
-    shift = np.zeros_like(t)
-    if model.linear is not None:
-        lin = model.linear
-        shift += lin.velocity * t * (math.cos(lin.angle) * c + math.sin(lin.angle) * s)
-    for v in model.vibrations:
-        proj = math.cos(v.angle) * c + math.sin(v.angle) * s
-        shift += v.amplitude * np.cos(2 * math.pi * v.frequency * t + v.phase) * proj
+    t = (np.arange(4000) + 0.5) / 4000 * model.exposure
+    px, py = model.position(t)
+    shift = px * c + py * s
     step = 1.0 / m.oversample
     x = m.distance - float(np.sum(m.lsf * m.distance) * step)
     esf = np.mean(_pixel_cdf(x[:, None] - (shift - shift.mean())[None, :], abs(c), abs(s)), axis=1)

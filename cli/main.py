@@ -14,6 +14,7 @@ COMMANDS = {
     "simulate": "dynmtf.cli.simulate_cmd:simulate",
     "evaluate": "dynmtf.cli.evaluate_cmd:evaluate",
     "measure": "dynmtf.cli.measure_cmd:measure",
+    "estimate": "dynmtf.cli.estimate_cmd:estimate",
     "bench": "dynmtf.cli.bench_cmd:bench",
 }
 
@@ -21,6 +22,7 @@ COMMANDS = {
 # command name -> its one-line help, for ``dynmtf --help`` without importing the commands
 SHORT_HELP = {
     "bench": "Speed against error of the exact OTF and of the restorations",
+    "estimate": "The motion estimated blind from FRAMES' spectra, written as scene files",
     "evaluate": "Quality of restored frames: PSNR, SSIM, ISNR against references",
     "measure": "The MTF measured from straight edges in FRAMES (ISO 12233 slanted-edge method)",
     "mtf": "MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.",

@@ -99,6 +99,14 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
     help="Any other option of restore.deconvolve (repeatable), e.g. prior=laplacian.",
 )
 @click.option(
+    "--estimate",
+    "do_estimate",
+    is_flag=True,
+    help="Estimate each frame's motion blind from its spectrum (a drift; see dynmtf "
+    "estimate) instead of a scene, and write it as OUT_DIR/<stem>_estimate.toml and in "
+    "the report. Velocities are per --exposure (default 1 s).",
+)
+@click.option(
     "--format",
     "fmt",
     metavar="EXT",
@@ -193,6 +201,7 @@ def restore(
     demo_name: str | None,
     exact: bool,
     max_pixels: int,
+    do_estimate: bool = False,
 ) -> None:
     """Restore motion-blurred frames: files, folders and glob patterns.
 
@@ -214,6 +223,7 @@ def restore(
       dynmtf restore 'raw/*.dng' --scene scene.toml --method rl --jobs 2
       dynmtf restore big.tif --scene scene.toml --tile 2048 --scheduler local -j 4
       dynmtf restore a.tif --velocity 12 --vibration 8,1 --option prior=laplacian
+      dynmtf restore frames/ --estimate -o out/        # no scene: the blur estimated
 
     The tool's own outputs and previews are never inputs; one run at a time
     writes into an output folder. Pixels equal to a GeoTIFF's nodata value,
@@ -238,7 +248,7 @@ def restore(
                 f"the bundled demo frame {demo_in} is missing from the installation"
             )
         inputs = (str(demo_in),)
-        if scene_source.is_default:
+        if scene_source.is_default and not do_estimate:
             from .options import SceneSource
 
             scene_source = SceneSource(demo_scene, {})
@@ -268,7 +278,11 @@ def restore(
     except ValueError as exc:
         raise click.BadParameter(str(exc), param_hint="--option") from None
 
-    scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
+    estimate_exposure = None
+    if do_estimate:
+        estimate_exposure = _estimate_exposure(scene_source)
+    else:
+        scene_source.for_frame(None)  # a bad scene is a usage error before any file is touched
     try:
         batch.check_scheduler(scheduler)
     except ValueError as exc:
@@ -307,6 +321,7 @@ def restore(
             ),
             fmt=fmt,
             preview=preview,
+            estimate_exposure=estimate_exposure,
         )
         _run(
             jobs_list,
@@ -357,9 +372,71 @@ def _preview_names(files: list[Path], out_dir: Path) -> dict[Path, Path]:
     }
 
 
-def _jobs(files, errors, out_dir: Path, scene_source, template, *, fmt, preview: bool):
+def _estimate_exposure(scene_source) -> float:
+    """The exposure of ``--estimate``'s motion: 1 s, or ``--exposure``; a scene file or
+    any other motion option is a usage error (the estimate replaces them)."""
+    if getattr(scene_source, "path", None) is not None:
+        raise click.UsageError("--estimate replaces the scene: give it without --scene")
+    extra = sorted(k for k in scene_source.options if k != "exposure")
+    if extra:
+        names = ", ".join("--" + k.replace("_", "-") for k in extra)
+        raise click.UsageError(f"--estimate replaces the scene's motion: give it without {names}")
+    return float(scene_source.options.get("exposure", 1.0))
+
+
+def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, overwrite: bool):
+    """The motion estimated from ``f``, written as ``<stem>_estimate.toml`` (or read back
+    from it on a rerun without --overwrite, so that resume skips the frame): ``(motion,
+    provenance, notes)``; raises ValueError (naming the file) when it cannot be."""
+    import tomllib
+
+    from ..io import read_frame
+    from ..mtf.estimate import estimate_motion
+    from ..mtf.scene import load_scene
+    from ._files import atomic_write
+    from .estimate_cmd import unique_stem
+
+    path = out_dir / f"{unique_stem(f, stems)}_estimate.toml"
+    if path.exists() and not overwrite:
+        model = load_scene(path).for_frame(None).model
+        notes = [f"the motion estimated by an earlier run, read from {path}"]
+    else:
+        try:
+            est = estimate_motion(read_frame(f).pixels, exposure)
+        except ValueError as exc:
+            raise ValueError(f"{f}: cannot estimate the motion: {exc}") from None
+        if est.kind == "none":
+            why = "; ".join(est.notes)
+            raise ValueError(f"{f}: the estimate finds no measurable blur ({why}): not restored")
+        desc = f"estimated blind by dynmtf restore --estimate from {f.name} ({est.kind})"
+        atomic_write(path, lambda tmp: tmp.write_text(est.scene_toml(desc)))
+        model = est.motion
+        p, s = est.parameters, est.sigma
+        notes = [
+            f"motion estimated blind ({est.kind}): drift {p['drift_px']:.2f} +- "
+            f"{s['drift_px']:.2g} px at {p['drift_deg']:.1f} +- {s['drift_deg']:.2g} deg, "
+            f"noise {p['noise']:.3g}; written to {path}",
+            *est.notes,
+        ]
+    table = tomllib.loads(path.read_text())
+    provenance = {"scene": str(path), "frame": None, "random_phase": False, "scene_table": table}
+    return model, {**provenance, "estimated": True}, notes
+
+
+def _jobs(
+    files,
+    errors,
+    out_dir: Path,
+    scene_source,
+    template,
+    *,
+    fmt,
+    preview: bool,
+    estimate_exposure: float | None = None,
+):
     """One job per input (``template`` gives the shared settings); name clashes, outputs
-    that would overwrite their input, go to ``errors``."""
+    that would overwrite their input, go to ``errors``. With ``estimate_exposure``, each
+    frame's motion is estimated blind (a frame that cannot be goes to ``errors``)."""
     from dataclasses import replace
 
     from . import batch
@@ -367,6 +444,7 @@ def _jobs(files, errors, out_dir: Path, scene_source, template, *, fmt, preview:
     jobs_list: list[batch.Job] = []
     taken: dict[Path, str] = {}
     previews = _preview_names(files, out_dir)
+    stems: dict[str, Path] = {}
     for f in files:
         out = batch.output_name(f, out_dir, fmt)
         if out.resolve() == f.resolve():
@@ -382,7 +460,20 @@ def _jobs(files, errors, out_dir: Path, scene_source, template, *, fmt, preview:
         taken[out] = str(f)
         if pvp is not None:
             taken[pvp] = str(f)
-        scene = scene_source.for_frame(str(f))
+        if estimate_exposure is not None:
+            click.echo(f"estimating the motion of {f} ...", err=True)
+            try:
+                model, provenance, notes = _estimated_scene(
+                    f, out_dir, estimate_exposure, stems, template.overwrite
+                )
+            except (ValueError, OSError) as exc:
+                errors.append(batch._failed(str(f), str(out), str(exc)))
+                continue
+            random_phase = False
+        else:
+            scene = scene_source.for_frame(str(f))
+            model, provenance, notes = scene.model, scene.provenance(), []
+            random_phase = bool(scene.random_phase)
         pv = str(pvp) if pvp is not None else None
         if pv is not None and pvp.exists() and not template.overwrite and not out.exists():
             pv = None  # never overwrite a preview we did not just make
@@ -392,11 +483,11 @@ def _jobs(files, errors, out_dir: Path, scene_source, template, *, fmt, preview:
                 input=str(f),
                 output=str(out),
                 preview=pv,
-                model=scene.model,
-                scene=scene.provenance(),
+                model=model,
+                scene=provenance,
                 options=dict(template.options),
-                unknown_phase=bool(scene.random_phase),
-                notes=[],
+                unknown_phase=random_phase,
+                notes=notes,
             )
         )
     return jobs_list

@@ -4,6 +4,7 @@ See :mod:`dynmtf.mtf.model` for units and the OTF convention.
 """
 
 from .edge import EdgeCandidate, EdgeMeasurement, find_edges, measure_edge
+from .estimate import MotionEstimate, estimate_motion
 from .fit import MotionFit, fit_motion
 from .model import (
     Jitter,
@@ -28,6 +29,7 @@ __all__ = [
     "Jitter",
     "Linear",
     "Motion",
+    "MotionEstimate",
     "MotionFit",
     "OTFInfo",
     "Scene",
@@ -38,6 +40,7 @@ __all__ = [
     "Trajectory",
     "Vibration",
     "cpp_to_lpmm",
+    "estimate_motion",
     "find_edges",
     "fit_motion",
     "load_scene",

@@ -1,0 +1,119 @@
+"""Blind motion estimates, speed against accuracy: dynmtf.mtf.estimate_motion beside the
+cepstral method alone.
+
+    python benchmarks/bench_estimate.py            # 3 sizes x 3 noises x 4 drifts (~3 min)
+    python benchmarks/bench_estimate.py --quick    # 256 px, 1 % noise, 4 drifts (~20 s)
+
+The frames are scikit-image's camera and astronaut (grey), blurred by
+``dynmtf.restore.simulate`` (the scene averaged along the path on a fine canvas and binned;
+no OTF is used), with Gaussian noise of 0.3, 1 and 3 % of the scene's range. Frame sizes:
+128 and 256 are crops of the 2x-oversampled simulation; 512 is the same simulation of the
+scene upsampled 2x (cubic). A simulation at 1x is not used: a 6 px drift splatted on the
+pixel grid itself is a staircase whose spectrum is not a camera's, and it moved the
+measured angle by 4-6 degrees.
+
+For each case it prints the drift's length error (%) and its axis error (degrees) of
+
+* ``whittle``: :func:`dynmtf.mtf.estimate_motion` (drift only, its default), and
+* ``cepstrum``: the peer, the classical cepstral estimate (the most negative value of
+  ``IFFT(log |G|^2)`` off the origin, at ``+-L u`` for a drift of length ``L`` along
+  ``u``; Cannon 1976, Moghaddam & Jamzad 2007) on the same periodogram, which is where
+  estimate_motion's search starts;
+
+with the wall time of one call of estimate_motion (the cepstrum costs a few ms). ``none``
+is printed where estimate_motion finds no blur.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+from skimage import data, transform
+
+from dynmtf import mtf, restore
+from dynmtf.mtf import estimate as E
+
+DRIFTS = [
+    (6.0, 10.0, "camera"),
+    (12.0, 33.0, "camera"),
+    (20.0, -60.0, "astronaut"),
+    (9.0, 150.0, "astronaut"),
+]
+
+
+def _scene(name):
+    img = getattr(data, name)()
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    return img.astype(float) / 255.0
+
+
+def _frame(length, angle, name, size, noise, seed=1):
+    m = mtf.Motion(1.0, mtf.Linear(length, math.radians(angle)))
+    scene = _scene(name)
+    if size == 512:  # the scene at 2x (cubic), so that the blur is made on a 2x canvas
+        scene = transform.rescale(scene, 2, order=3, anti_aliasing=False)
+    sim = restore.simulate(scene, m, oversample=2, photons=None, read_noise=noise, seed=seed)
+    g = sim.blurred
+    if size < 512:
+        y0, x0 = (g.shape[0] - size) // 2, (g.shape[1] - size) // 2
+        g = g[max(y0, 0) : max(y0, 0) + size, max(x0, 0) : max(x0, 0) + size]
+    return g
+
+
+def _axis_err(est_deg, true_deg):
+    return abs((est_deg - true_deg + 90.0) % 180.0 - 90.0)
+
+
+def _cepstrum(g):
+    u, _ = E._luminance(g)
+    spec = E._Spectrum(u)
+    length, angle = E._cepstral_peaks(spec, 0.25 * min(spec.shape), 1)[0]
+    return length, math.degrees(angle)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    sizes = [256] if args.quick else [128, 256, 512]
+    noises = [0.01] if args.quick else [0.003, 0.01, 0.03]
+    head = f"{'size':>5} {'noise':>6} {'drift':>12} | {'whittle dL%':>11} {'d deg':>6} {'s':>5}"
+    print(f"{head} | {'cepstrum dL%':>12} {'d deg':>6}")
+    worst = {}
+    for size in sizes:
+        for noise in noises:
+            for length, angle, name in DRIFTS:
+                g = _frame(length, angle, name, size, noise)
+                t0 = time.perf_counter()
+                est = E.estimate_motion(g)
+                dt = time.perf_counter() - t0
+                cl, ca = _cepstrum(g)
+                c_dl, c_da = 100 * (cl / length - 1), _axis_err(ca, angle)
+                label = f"{length:g}px@{angle:g}"
+                if est.kind == "none":
+                    w = "none".rjust(11) + " " * 7
+                    key_w = (math.inf, math.inf)
+                else:
+                    dl = 100 * (est.parameters["drift_px"] / length - 1)
+                    da = _axis_err(est.parameters["drift_deg"], angle)
+                    w = f"{dl:11.2f} {da:6.2f}"
+                    key_w = (abs(dl), da)
+                print(
+                    f"{size:5d} {noise:6.3f} {label:>12} | {w} {dt:5.1f} | {c_dl:12.2f} {c_da:6.2f}"
+                )
+                k = (size, noise)
+                old = worst.get(k, ((0, 0), (0, 0)))
+                worst[k] = (
+                    (max(old[0][0], key_w[0]), max(old[0][1], key_w[1])),
+                    (max(old[1][0], abs(c_dl)), max(old[1][1], c_da)),
+                )
+    print("\nworst per size and noise: whittle |dL| %, d deg; cepstrum |dL| %, d deg")
+    for (size, noise), (w, c) in worst.items():
+        print(f"{size:5d} {noise:6.3f}   {w[0]:6.2f} {w[1]:6.2f}   {c[0]:6.2f} {c[1]:6.2f}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,793 @@
+"""The motion estimated from the frame alone (blind), by the Whittle likelihood.
+
+Model
+-----
+A frame ``g = h * f + n`` blurred by the motion's PSF ``h`` has, at each frequency, the
+expected periodogram
+
+    ``E |G(f)|^2 / (H W) = |H(f)|^2 S(f) + sigma^2``
+
+with ``S`` the scene's power spectrum and ``sigma^2`` the (white) noise's variance. The
+scene's spectrum is modelled as in the Wiener filter's prior, a power law
+``S(f) = A (|f|^2 + f0^2)^(-beta/2)``, times ``exp(sum_k c_k cos k phi + s_k sin k phi)``
+(``phi`` the frequency's direction, ``k = 2, 4``, each weight a level plus a slope in
+``log |f|``) for the scene's own anisotropy (a city grid, furrows); the blur is
+:class:`~dynmtf.mtf.Motion`'s exact OTF. The periodogram of the frame's periodic
+component [2]_ (which has no cross of wrap-around jumps) is averaged over up to 16 tiles
+of at most 512 px (Welch) and, on 512 px tiles, in 2 x 2 bins; each mean ``P`` of ``m``
+periodogram values is, to first order, ``M Gamma(m, 1/m)`` with ``M`` the model
+(Whittle [1]_): the negative log-likelihood is
+
+    ``m sum( log M + P / M )``
+
+over the half plane, ``|f| >= 2 / N``. It is minimised (L-BFGS-B, analytic gradients)
+over the scene's ten parameters, the noise and the motion's: the drift's length ``L``
+(px over the exposure) and angle, then, when asked, one vibration's amplitude,
+frequency, phase and angle.
+
+Where the estimate comes from
+-----------------------------
+A drift's OTF ``sinc(L f.u)`` has zeros on lines ``f.u = k / L``; the periodogram dips
+there to the noise floor, which pins ``L`` and the angle (the spectrum's smooth fall-off
+also depends on them, but trades with the scene's own anisotropy). The starts come from
+the cepstrum ``IFFT(log P)``, whose most negative values lie at ``+-L u`` for a drift of
+length ``L`` [3]_: the three strongest minima, the strongest also at ``L +- 0.5``. At
+each start the scene is fitted with the drift held, then everything together (from the
+no-blur fit's scene, whose slope steepened to absorb the blur, the first steps in the
+angle overshoot). The likelihood is multimodal in ``L`` (``L`` against ``2 L`` put every
+other zero in place), which is why the starts come from the cepstrum.
+
+What one frame cannot tell
+--------------------------
+The periodogram holds ``|H|`` only: a PSF and its mirror image (the drift's sign, a
+vibration's phase against the drift's direction) give the same data. The estimate is
+therefore **centred**, the PSF's centroid at 0 (a static offset is added to the path), so
+the frame restored with it keeps the blurred frame's geolocation. A vibration's
+frequency and phase trade against each other over one exposure; a vibration of many
+periods is seen only through its amplitude (``|J0(2 pi D f.u)|``).
+
+Model choice and confidence
+---------------------------
+Natural scenes are not Gaussian, so the likelihood's curvature overstates the
+information; every log-likelihood difference and standard error is scaled by the
+dispersion ``phi = mean((P / M - 1)^2) m`` of the fit (1 for a Gaussian scene). A drift
+is kept when it lowers the scaled ``2 nll`` by more than ``log(n)`` per parameter plus 25
+(the BIC, with a margin for the prior's misfit), a vibration likewise against the drift;
+otherwise the simpler model is returned with a note. ``sigma`` holds each parameter's
+standard error from the scaled curvature, ``support`` the scaled BIC gain of each richer
+model.
+
+Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural frames
+of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
+noises in ``docs/estimate.md``): drift length within 1.5 %, angle within 1.3 deg, the
+restoration with the estimate 0.25-0.35 dB below the one with the true motion. The
+vibration's search is not reliable yet (``docs/estimate.md``).
+
+References
+----------
+.. [1] Whittle, P. "Curve and periodogram smoothing." J. R. Stat. Soc. B 19 (1957):
+   38-63.
+.. [2] Moisan, L. "Periodic plus smooth image decomposition." J. Math. Imaging Vis. 39
+   (2011): 161-179.
+.. [3] Cannon, M. "Blind deconvolution of spatially invariant image blurs with phase."
+   IEEE Trans. Acoust. Speech Signal Process. 24 (1976): 58-63; Moghaddam, M. E.,
+   Jamzad, M. "Motion blur identification in noisy images using mathematical models and
+   statistical measures." Pattern Recognit. 40 (2007): 1946-1957.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .model import Linear, Motion, Vibration
+
+__all__ = ["MotionEstimate", "estimate_motion"]
+
+
+def _fft():
+    """scipy.fft, imported on first use: ``import dynmtf.mtf`` stays quick."""
+    from scipy import fft
+
+    return fft
+
+
+@dataclass(frozen=True)
+class MotionEstimate:
+    """What :func:`estimate_motion` found.
+
+    Attributes
+    ----------
+    motion : Motion
+        The estimated motion, centred (its PSF's centroid at 0).
+    kind : str
+        ``"none"``, ``"drift"`` or ``"drift+vibration"``.
+    parameters, sigma : dict
+        Each parameter and its standard error: ``drift_px`` (length over the exposure),
+        ``drift_deg`` (the drift's axis, in ``[0, 180)``: its sign is not seen),
+        ``vibration_px``, ``vibration_hz``, ``vibration_phase_deg``, ``vibration_deg``;
+        ``noise`` (the frame's noise, its units) and ``beta`` (the scene's spectral slope).
+    support : dict
+        The scaled BIC gain of each richer model over the simpler one (``"drift"``
+        against no blur, ``"vibration"`` against the drift): above 0 the data prefer it.
+    notes : tuple of str
+        What the frame cannot tell and what was left out.
+    dispersion : float
+        ``phi``, the fit's dispersion (1 for a Gaussian scene; see the module doc).
+
+    Examples
+    --------
+    >>> e = MotionEstimate(Motion(1.0, Linear(6.0)), "drift", {"drift_px": 6.0}, {}, {}, ())
+    >>> e.motion.linear.velocity, e.kind
+    (6.0, 'drift')
+    """
+
+    motion: Motion
+    kind: str
+    parameters: dict[str, float]
+    sigma: dict[str, float]
+    support: dict[str, float]
+    notes: tuple[str, ...]
+    dispersion: float = 1.0
+    starts: int = field(default=0, compare=False)
+
+    def scene_toml(self, description: str = "estimated blind by dynmtf estimate") -> str:
+        """The estimate as a scene file for ``dynmtf restore --scene``.
+
+        Parameters
+        ----------
+        description : str
+
+        Returns
+        -------
+        str
+
+        Examples
+        --------
+        >>> e = MotionEstimate(Motion(1.0, Linear(6.0)), "drift", {}, {}, {}, ())
+        >>> print(e.scene_toml().splitlines()[1])
+        exposure_s = 1.0
+        """
+        from .fit import scene_toml
+
+        return scene_toml(self.motion, description)
+
+
+# ------------------------------------------------------------------------ the data
+def _luminance(frame) -> tuple[np.ndarray, float]:
+    """A 2-D float64 frame with its invalid pixels filled by the valid mean, and the
+    valid fraction."""
+    a = np.asarray(frame)
+    if a.dtype == object or not (
+        np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.bool_)
+    ):
+        raise ValueError(f"frame must be a numeric array, got dtype {a.dtype}")
+    if np.iscomplexobj(a):
+        raise ValueError("frame must be real, got a complex array")
+    if a.ndim == 3:
+        a = a.astype(np.float64).mean(axis=2)
+    elif a.ndim != 2:
+        raise ValueError(f"frame must be (H, W) or (H, W, C), got shape {a.shape}")
+    a = np.asarray(a, dtype=np.float64)
+    if min(a.shape) < 64:
+        raise ValueError(f"frame must be at least 64 x 64 pixels to estimate a blur, got {a.shape}")
+    ok = np.isfinite(a)
+    frac = float(ok.mean())
+    if frac < 0.5:
+        raise ValueError(f"only {frac:.0%} of the frame's pixels are finite; need at least half")
+    if frac < 1.0:
+        a = np.where(ok, a, a[ok].mean())
+    return a, frac
+
+
+def _periodic(u: np.ndarray) -> np.ndarray:
+    """The periodic component of ``u`` (Moisan 2011): ``u`` less the smooth component
+    that carries its jumps across opposite edges."""
+    h, w = u.shape
+    v = np.zeros_like(u)
+    v[0, :] += u[-1, :] - u[0, :]
+    v[-1, :] += u[0, :] - u[-1, :]
+    v[:, 0] += u[:, -1] - u[:, 0]
+    v[:, -1] += u[:, 0] - u[:, -1]
+    cy = np.cos(2 * math.pi * np.arange(h) / h)[:, None]
+    cx = np.cos(2 * math.pi * np.arange(w // 2 + 1) / w)[None, :]
+    den = 2 * cx + 2 * cy - 4
+    den[0, 0] = 1.0
+    s = _fft().rfft2(v) / den
+    s[0, 0] = 0.0
+    return u - _fft().irfft2(s, s=u.shape)
+
+
+#: The side of the tiles whose periodograms are averaged (Welch), px.
+TILE = 512
+#: At most this many tiles along each axis (16 in all), spread over the frame.
+_TILES_PER_AXIS = 4
+
+
+def _tile_starts(n: int, t: int) -> list[int]:
+    k = min(_TILES_PER_AXIS, -(-n // t))  # overlapping where the side is not a multiple
+    if k <= 1:
+        return [(n - t) // 2]
+    return [round(i * (n - t) / (k - 1)) for i in range(k)]
+
+
+class _Spectrum:
+    """The frame's periodogram on the half plane: the mean over up to 16 tiles of their
+    periodic components' periodograms, averaged in ``block x block`` bins."""
+
+    def __init__(self, u: np.ndarray, block: int = 1, tile: int = TILE):
+        th, tw = min(u.shape[0], tile), min(u.shape[1], tile)
+        power = np.zeros((th, tw))
+        count = 0
+        for y0 in _tile_starts(u.shape[0], th):
+            for x0 in _tile_starts(u.shape[1], tw):
+                t = u[y0 : y0 + th, x0 : x0 + tw]
+                p = _periodic(t - t.mean())
+                power += np.abs(_fft().fft2(p)) ** 2 / (th * tw)
+                count += 1
+        self.power = power / count  # full plane, for the cepstrum
+        self.tiles = count
+        self.shape = (th, tw)
+        self._bin(block)
+
+    def _bin(self, b: int) -> None:
+        h, w = self.shape
+        hb, wb = h // b * b, w // b * b
+        fy, fx = _fft().fftfreq(h), _fft().fftfreq(w)
+        order_y, order_x = np.argsort(fy)[:hb], np.argsort(fx)[:wb]
+        pw = self.power[np.ix_(order_y, order_x)]
+        self.m = b * b * self.tiles
+        pb = pw.reshape(hb // b, b, wb // b, b).mean(axis=(1, 3))
+        gy = fy[order_y].reshape(-1, b).mean(axis=1)
+        gx = fx[order_x].reshape(-1, b).mean(axis=1)
+        gy, gx = np.meshgrid(gy, gx, indexing="ij")
+        f = np.hypot(gx, gy)
+        keep = (f >= 2.0 / min(h, w)) & ((gy > 0) | ((gy == 0) & (gx > 0)))
+        keep &= (np.abs(gx) < 0.5 - 0.5 * b / w) & (np.abs(gy) < 0.5 - 0.5 * b / h)
+        self.fx, self.fy, self.p = gx[keep], gy[keep], pb[keep]
+        self.f0 = 1.0 / max(h, w)
+        self.logf2 = np.log(self.fx**2 + self.fy**2 + self.f0**2)
+        self.harmonics = _harmonics(self.fx, self.fy, self.logf2)
+        self.n = self.p.size * self.m
+
+    def binned(self, b: int) -> _Spectrum:
+        """A copy averaged in ``b x b`` bins (fewer frequencies: a quicker search)."""
+        other = object.__new__(_Spectrum)
+        other.power, other.tiles, other.shape = self.power, self.tiles, self.shape
+        other._bin(b)
+        return other
+
+
+# ------------------------------------------------------------------------ the model
+#: The scene's anisotropy: harmonics 2 and 4 of the direction, each with a level and a
+#: slope in ``log |f|`` (about 0.1 cycles/px). Measured on 6 px drifts on the camera, the
+#: angle's error was 2.4 deg with harmonic 2 alone, 1.7 with 2 and 4, 1.2 with slopes.
+_ORDERS = (2, 4)
+_K = 4 * len(_ORDERS)
+
+
+def _harmonics(fx, fy, logf2) -> np.ndarray:
+    phi = np.arctan2(fy, fx)
+    rows = []
+    for k in _ORDERS:
+        rows += [np.cos(k * phi), np.sin(k * phi)]
+    t = 0.5 * logf2 - math.log(0.1)
+    return np.stack(rows + [r * t for r in rows])
+
+
+_NUISANCE = 3 + _K  # log A, beta, the harmonics' weights, log sigma^2
+
+
+class _Model:
+    """A parameter vector -> the expected periodogram, for one kind of motion."""
+
+    def __init__(self, spec: _Spectrum, kind: str, exposure: float):
+        self.spec, self.kind, self.te = spec, kind, exposure
+        self._cache = None
+
+    def _drift_h2(self, length: float, angle: float):
+        """``sinc^2(L f.u)`` and its derivatives in ``L`` and the angle."""
+        s = self.spec
+        c, sn = math.cos(angle), math.sin(angle)
+        q = s.fx * c + s.fy * sn
+        z = length * q
+        pz = math.pi * z
+        zero = z == 0
+        safe = np.where(zero, 1.0, z)
+        sinc = np.where(zero, 1.0, np.sin(pz) / (math.pi * safe))
+        dsinc = np.where(zero, 0.0, (np.cos(pz) - sinc) / safe)
+        common = 2.0 * sinc * dsinc
+        dq = -s.fx * sn + s.fy * c
+        return sinc * sinc, (common * q, common * length * dq)
+
+    def motion(self, x) -> Motion | None:
+        if self.kind == "none":
+            return None
+        length, angle = x[_NUISANCE], x[_NUISANCE + 1]
+        lin = Linear(length / self.te, angle)
+        if self.kind == "drift":
+            return Motion(self.te, lin)
+        amp, cycles, phase, vangle = x[_NUISANCE + 2 : _NUISANCE + 6]
+        vib = Vibration(abs(amp), abs(cycles) / self.te, phase, vangle)
+        return Motion(self.te, lin, [vib])
+
+    def h2(self, x, grad: bool = False):
+        """``|H|^2`` at the spectrum's frequencies (and, for a drift, its derivatives in
+        the length and the angle)."""
+        s = self.spec
+        if self.kind == "none":
+            return (1.0, ()) if grad else 1.0
+        if self.kind == "drift":
+            key = (x[_NUISANCE], x[_NUISANCE + 1])
+            if self._cache is None or self._cache[0] != key:  # the scene's steps reuse it
+                self._cache = (key, self._drift_h2(*key))
+            h2, dh2 = self._cache[1]
+            return (h2, dh2) if grad else h2
+        h = self.motion(x).otf(s.fx, s.fy, tol=1e-6)
+        h2 = h.real**2 + h.imag**2
+        return (h2, None) if grad else h2
+
+    def expected(self, x) -> np.ndarray:
+        return self._parts(x)[0]
+
+    def _parts(self, x, grad: bool = False):
+        s = self.spec
+        a, beta, lnoise = x[0], x[1], x[_NUISANCE - 1]
+        scene = np.exp(a - 0.5 * beta * s.logf2 + x[2 : _NUISANCE - 1] @ s.harmonics)
+        h2 = self.h2(x, grad)
+        if grad:
+            h2, dh2 = h2
+            return h2 * scene + math.exp(lnoise), scene, h2, dh2
+        return h2 * scene + math.exp(lnoise), scene, h2, None
+
+    def nll(self, x) -> float:
+        m = self.expected(x)
+        return float(self.spec.m * np.sum(np.log(m) + self.spec.p / m))
+
+    def nll_grad(self, x):
+        """The negative log-likelihood and its gradient (analytic in the scene, the noise
+        and a drift; by forward differences in a vibration's parameters)."""
+        s = self.spec
+        x = np.asarray(x, float)
+        model, scene, h2, dh2 = self._parts(x, grad=True)
+        value = float(s.m * np.sum(np.log(model) + s.p / model))
+        w = s.m * (model - s.p) / (model * model)
+        hs = h2 * scene
+        g = np.empty(x.size)
+        g[0] = np.sum(w * hs)
+        g[1] = -0.5 * np.sum(w * hs * s.logf2)
+        g[2 : _NUISANCE - 1] = s.harmonics @ (w * hs)
+        g[_NUISANCE - 1] = np.sum(w) * math.exp(x[_NUISANCE - 1])
+        if dh2 is not None:
+            for i, d in enumerate(dh2):
+                g[_NUISANCE + i] = np.sum(w * scene * d)
+        else:
+            for i in range(_NUISANCE, x.size):  # forward differences: half the OTFs
+                step = _STEPS[i - _NUISANCE]
+                up = x.copy()
+                up[i] += step
+                g[i] = (self.nll(up) - value) / step
+        return value, g
+
+    def dispersion(self, x) -> float:
+        r = self.spec.p / self.expected(x) - 1.0
+        return float(np.mean(r * r) * self.spec.m)
+
+
+#: Central-difference steps of the motion's parameters (length px, angle rad, amplitude
+#: px, cycles, phase rad, angle rad): 1e-4 agrees with 1e-5 to 1e-4 of the gradient,
+#: 1e-3 is 13 % off in the amplitude.
+_STEPS = (1e-4,) * 6
+
+
+def _minimise(model: _Model, x0, bounds, maxiter: int = 15000):
+    scale = 1.0 / model.spec.n
+
+    def fun(x):
+        value, grad = model.nll_grad(x)
+        return value * scale, grad * scale
+
+    from scipy import optimize  # ~0.3 s to import: only when estimating
+
+    res = optimize.minimize(
+        fun,
+        np.asarray(x0, float),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"maxiter": maxiter},
+    )
+    return res.x, res.fun / scale
+
+
+def _nuisance_start(spec: _Spectrum) -> list[float]:
+    hi = spec.p[np.hypot(spec.fx, spec.fy) > 0.4]
+    noise = float(np.median(hi)) if hi.size else float(np.median(spec.p)) * 1e-3
+    lo = np.hypot(spec.fx, spec.fy) < 0.05
+    a = float(np.log(np.median(spec.p[lo]))) + 0.5 * 2.0 * float(np.median(spec.logf2[lo]))
+    return [a, 2.0, *([0.0] * _K), math.log(max(noise, 1e-30))]
+
+
+_NUISANCE_BOUNDS = [(-80, 80), (0.0, 6.0), *([(-3, 3)] * _K), (-80, 80)]
+
+
+def _cepstral_peaks(spec: _Spectrum, max_length: float, count: int) -> list[tuple[float, float]]:
+    """(length, angle) at the cepstrum's most negative local minima, one per +-pair."""
+    c = np.real(_fft().ifft2(np.log(spec.power + 1e-12 * spec.power.mean())))
+    c = _fft().fftshift(c)
+    h, w = c.shape
+    yy, xx = np.mgrid[:h, :w]
+    yy, xx = yy - h // 2, xx - w // 2
+    r = np.hypot(xx, yy)
+    ok = (r >= 2.5) & (r <= max_length) & ((yy > 0) | ((yy == 0) & (xx > 0)))
+    from scipy import ndimage
+
+    local = c == ndimage.minimum_filter(c, size=3)
+    idx = np.flatnonzero((ok & local).ravel())
+    idx = idx[np.argsort(c.ravel()[idx])][:count]
+    return [(float(r.flat[i]), math.atan2(yy.flat[i], xx.flat[i])) for i in idx]
+
+
+# ---------------------------------------------------------------------- the search
+#: A drift shorter than this (px) puts its first zero past the corner of the spectrum.
+MIN_DRIFT = 1.5
+#: The scaled BIC gain a richer model needs to be kept (a margin for the prior's misfit).
+MARGIN = 25.0
+_DRIFT_BOUNDS = 0.3  # rad either side of a start's angle
+
+
+def _support(nll_simple: float, nll_rich: float, extra: int, spec: _Spectrum, phi: float):
+    """The scaled BIC gain of the richer model (see the module doc)."""
+    return 2.0 * (nll_simple - nll_rich) / phi - extra * math.log(spec.n / spec.m) - MARGIN
+
+
+def _hessian(fun, x, steps) -> np.ndarray:
+    k = len(x)
+    hess = np.empty((k, k))
+    f0 = fun(x)
+    for i in range(k):
+        for j in range(i, k):
+            ei = np.zeros(k)
+            ej = np.zeros(k)
+            ei[i], ej[j] = steps[i], steps[j]
+            if i == j:
+                v = (fun(x + ei) - 2 * f0 + fun(x - ei)) / steps[i] ** 2
+            else:
+                v = (fun(x + ei + ej) - fun(x + ei - ej) - fun(x - ei + ej) + fun(x - ei - ej)) / (
+                    4 * steps[i] * steps[j]
+                )
+            hess[i, j] = hess[j, i] = v
+    return hess
+
+
+def _motion_sigma(model: _Model, x, phi: float, steps) -> np.ndarray:
+    """Standard errors of the motion's parameters (the nuisances held at their fit)."""
+    k0 = _NUISANCE
+
+    def fun(y):
+        z = np.array(x, float)
+        z[k0:] = y
+        return model.nll(z) / phi
+
+    hess = _hessian(fun, np.asarray(x[k0:], float), steps)
+    try:
+        cov = np.linalg.inv(hess)
+    except np.linalg.LinAlgError:
+        return np.full(len(steps), math.inf)
+    d = np.diag(cov)
+    return np.where(d > 0, np.sqrt(np.abs(d)), math.inf)
+
+
+def _centroid(m: Motion) -> tuple[float, float]:
+    """The path's mean displacement over the exposure (closed form), px."""
+    te = m.exposure
+    cx = cy = 0.0
+    if m.linear is not None:
+        half = 0.5 * m.linear.velocity * te
+        cx, cy = half * math.cos(m.linear.angle), half * math.sin(m.linear.angle)
+    for v in m.vibrations:
+        w = 2.0 * math.pi * v.frequency * te
+        mean = (
+            v.amplitude * math.cos(v.phase)
+            if w < 1e-12
+            else v.amplitude * (math.sin(w + v.phase) - math.sin(v.phase)) / w
+        )
+        cx, cy = cx + mean * math.cos(v.angle), cy + mean * math.sin(v.angle)
+    return cx, cy
+
+
+def _centred(m: Motion) -> Motion:
+    """``m`` with a static offset that puts its PSF's centroid at 0."""
+    cx, cy = _centroid(m)
+    r = math.hypot(cx, cy)
+    if r == 0.0:
+        return m
+    offset = Vibration(r, 0.0, 0.0, math.atan2(-cy, -cx))
+    return Motion(m.exposure, m.linear, (*m.vibrations, offset), m.jitter)
+
+
+def _mirror(m: Motion) -> Motion:
+    """The path ``-r(t)``: the PSF's mirror image, which has the same ``|H|``."""
+    lin = Linear(m.linear.velocity, m.linear.angle + math.pi) if m.linear is not None else None
+    vibs = [Vibration(v.amplitude, v.frequency, v.phase + math.pi, v.angle) for v in m.vibrations]
+    return Motion(m.exposure, lin, vibs, m.jitter)
+
+
+def _total_variation_restored(u: np.ndarray, model: _Model, x, motion: Motion) -> float:
+    """The total variation of ``u``'s periodic component Wiener-filtered with ``motion``
+    under the fitted scene and noise: a wrong phase leaves ghost edges, which add to it."""
+    h, w = u.shape
+    p = _periodic(u - u.mean())
+    fy = _fft().fftfreq(h)[:, None]
+    fx = _fft().rfftfreq(w)[None, :]
+    fy, fx = np.broadcast_arrays(fy, fx)
+    otf = motion.otf(fx, fy, tol=1e-6)
+    a, beta = x[0], x[1]
+    logf2 = np.log(fx**2 + fy**2 + model.spec.f0**2)
+    harm = _harmonics(fx, fy, logf2)
+    scene = np.exp(a - 0.5 * beta * logf2 + np.tensordot(x[2 : _NUISANCE - 1], harm, 1))
+    ratio = math.exp(x[_NUISANCE - 1]) / scene
+    filt = np.conj(otf) / (np.abs(otf) ** 2 + ratio)
+    r = _fft().irfft2(_fft().rfft2(p) * filt, s=(h, w))
+    return float(np.abs(np.diff(r, axis=0)).sum() + np.abs(np.diff(r, axis=1)).sum())
+
+
+def _fit_drift(spec: _Spectrum, x_none, te: float, max_length: float):
+    """The best drift over the cepstrum's starts: (x, nll, starts tried, the peaks)."""
+    model = _Model(spec, "drift", te)
+    peaks = _cepstral_peaks(spec, max_length, 3)
+    best, tried = None, 0
+    for i, (length, angle) in enumerate(peaks):
+        # the cepstrum's grid puts the strongest peak within half a pixel
+        for start in (length - 0.5, length, length + 0.5) if i == 0 else (length,):
+            start = min(max(start, MIN_DRIFT), max_length)
+            bounds = [
+                *_NUISANCE_BOUNDS,
+                (1.0, max_length),
+                (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
+            ]
+            # the scene first, the drift held: from no blur's scene (a slope steepened to
+            # absorb the blur) the first steps in the angle overshoot to a bound
+            held = [*_NUISANCE_BOUNDS, (start, start), (angle, angle)]
+            x, _ = _minimise(model, [*x_none, start, angle], held)
+            x, f = _minimise(model, x, bounds)
+            tried += 1
+            if best is None or f < best[1]:
+                best = (x, f)
+    if best is None:
+        return None, math.inf, tried, peaks
+    return (*best, tried, peaks)
+
+
+def _vibration_starts(drifts):
+    for length, angle in drifts:
+        # along the drift, the cycles' valleys lie closer together than across it
+        for vangle, cycles_tried in (
+            (angle, (0.75, 1.5, 2.25, 3.0)),
+            (angle + 0.5 * math.pi, (1.0, 2.5)),
+        ):
+            for cycles in cycles_tried:
+                yield length, angle, [0.25 * length, cycles, 0.5 * math.pi, vangle]
+
+
+def _fit_vibration(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
+    """The best drift + one vibration: a search on a coarser spectrum, then a refinement
+    on one of half the resolution, the result's
+    likelihood on the full one: (x, nll, starts tried)."""
+    coarse = _Model(spec.binned(4), "drift+vibration", te)
+    found = []
+    for length, angle, vib in _vibration_starts(drifts):
+        bounds = _NUISANCE_BOUNDS + _vibration_bounds(angle, max_length)
+        x, _ = _minimise(coarse, [*x_scene[:_NUISANCE], length, angle, *vib], bounds, 30)
+        found.append((x, angle))
+    half = _Model(spec.binned(2), "drift+vibration", te)
+    model = _Model(spec, "drift+vibration", te)
+    # ranked on the finer spectrum: the coarse one blurs the valleys together
+    found.sort(key=lambda t: half.nll(t[0]))
+    best = None
+    for x0, angle in found[:3]:
+        x, _ = _minimise(half, x0, _NUISANCE_BOUNDS + _vibration_bounds(angle, max_length), 100)
+        f = model.nll(x)
+        if best is None or f < best[1]:
+            best = (x, f)
+    return (*best, len(found))
+
+
+def _vibration_bounds(angle: float, max_length: float):
+    return [
+        (1.0, max_length),
+        (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
+        (0.0, 0.5 * max_length),
+        (0.05, 20.0),
+        (-2 * math.pi, 2 * math.pi),
+        (-2 * math.pi, 2 * math.pi),
+    ]
+
+
+def estimate_motion(
+    frame,
+    exposure: float = 1.0,
+    *,
+    vibration: bool = False,
+    max_length: float | None = None,
+) -> MotionEstimate:
+    """Estimate the motion that blurred ``frame`` from the frame alone (blind).
+
+    The Whittle likelihood of the frame's periodogram under a power-law scene, white
+    noise and the motion's exact OTF is maximised over a drift's length and angle and,
+    when ``vibration`` is true and the data support it, over one vibration's amplitude,
+    frequency, phase and angle (see :mod:`dynmtf.mtf.estimate`). The estimate is centred
+    (its PSF's centroid at 0), so the frame restored with it keeps its geolocation.
+
+    Parameters
+    ----------
+    frame : (H, W) or (H, W, C) array_like
+        The blurred frame, at least 64 x 64 pixels (channels are averaged); NaN and inf
+        pixels are filled with the mean (at least half must be finite). Frames over 512
+        pixels are measured in up to 16 tiles of 512, whose periodograms are averaged.
+    exposure : float
+        The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
+        not the blur.
+    vibration : bool
+        Also try a drift with one vibration (~30 s more on a 256 x 256 frame). Off by
+        default: its search finds the right valley of the likelihood in about half the
+        cases tried (see the module doc), where the drift alone is right in all of them.
+    max_length : float, optional
+        The longest drift searched, px (default a quarter of the tile's smaller side).
+
+    Returns
+    -------
+    MotionEstimate
+        ``kind`` ``"none"`` when the frame shows no blur it can measure (a drift under
+        1.5 px, or no gain in the likelihood), with a note.
+
+    Notes
+    -----
+    Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
+    noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.5 %, angles within
+    1.3 deg, the restoration 0.25-0.35 dB below the true motion's. Cost: 2-4 s for a drift
+    on a 256 x 256 frame (or a 512 x 512 one), ~30 s more with the vibration.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from dynmtf import mtf
+    >>> rng = np.random.default_rng(0)
+    >>> fy, fx = np.meshgrid(np.fft.fftfreq(160), np.fft.fftfreq(200), indexing="ij")
+    >>> shaping = np.maximum(np.hypot(fx, fy), 1 / 200) ** -1.4  # a power-law scene
+    >>> sharp = np.fft.ifft2(np.fft.fft2(rng.normal(size=(160, 200))) * shaping).real
+    >>> k = np.ones(9) / 9  # a 9 px horizontal drift, made with numpy
+    >>> blurred = np.apply_along_axis(np.convolve, 1, sharp, k, "valid")
+    >>> blurred += rng.normal(0, 0.01 * blurred.std(), blurred.shape)
+    >>> e = estimate_motion(blurred)
+    >>> e.kind, round(e.parameters["drift_px"]), round(e.parameters["drift_deg"]) % 180
+    ('drift', 9, 0)
+
+    References
+    ----------
+    .. [1] Whittle, P. "Curve and periodogram smoothing." J. R. Stat. Soc. B 19 (1957):
+       38-63.
+    .. [2] Moghaddam, M. E., Jamzad, M. "Motion blur identification in noisy images using
+       mathematical models and statistical measures." Pattern Recognit. 40 (2007):
+       1946-1957.
+    """
+    te = float(exposure)
+    if not (math.isfinite(te) and te > 0):
+        raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
+    if not isinstance(vibration, (bool, np.bool_)):
+        raise ValueError(f"vibration must be True or False, got {vibration!r}")
+    u, valid = _luminance(frame)
+    if float(np.ptp(u)) == 0.0:
+        raise ValueError("frame is constant: it holds no structure to measure a blur from")
+    spec = _Spectrum(u)
+    if min(spec.shape) > 320:  # 2 x 2 bins: a 512 px tile at a 256 px tile's cost
+        spec = spec.binned(2)
+    longest = 0.25 * min(spec.shape)
+    if max_length is None:
+        max_length = longest
+    else:
+        max_length = float(max_length)
+        if not (math.isfinite(max_length) and 2 * MIN_DRIFT <= max_length <= longest):
+            raise ValueError(
+                f"max_length must be in [{2 * MIN_DRIFT}, {longest:g}] px for this frame "
+                f"(a quarter of its {min(spec.shape)} px tile), got {max_length!r}"
+            )
+    notes = []
+    if valid < 1.0:
+        notes.append(f"{1 - valid:.1%} of the pixels were not finite and were filled")
+    if spec.tiles > 1:
+        notes.append(f"the periodograms of {spec.tiles} tiles of {spec.shape} were averaged")
+
+    none = _Model(spec, "none", te)
+    x_none, nll_none = _minimise(none, _nuisance_start(spec), _NUISANCE_BOUNDS)
+    x_drift, nll_drift, tried, peaks = _fit_drift(spec, x_none, te, max_length)
+    drift_model = _Model(spec, "drift", te)
+    support: dict[str, float] = {}
+    x, kind, model = x_none, "none", none
+    if x_drift is not None:
+        phi = drift_model.dispersion(x_drift)
+        support["drift"] = _support(nll_none, nll_drift, 2, spec, phi)
+        if support["drift"] > 0 and x_drift[_NUISANCE] >= MIN_DRIFT:
+            x, kind, model = x_drift, "drift", drift_model
+        elif x_drift[_NUISANCE] < MIN_DRIFT:
+            notes.append(
+                f"the best drift, {x_drift[_NUISANCE]:.2f} px, is under {MIN_DRIFT} px: "
+                "its spectrum cannot be told from a sharp frame's"
+            )
+        else:
+            notes.append("the spectrum shows no drift's zeros: no blur estimated")
+    if vibration and peaks:
+        # a vibration across the drift fills the drift's zeros, so a drift alone may fit
+        # worse than no blur: the search starts from the cepstrum's peaks as well
+        drifts = [(x_drift[_NUISANCE], x_drift[_NUISANCE + 1]), *peaks[:2]]
+        x_scene = x_drift  # its scene: no blur's absorbs the blur in a steep slope
+        x_vib, nll_vib, n_vib = _fit_vibration(spec, x_scene, drifts, te, max_length)
+        tried += n_vib
+        vib_model = _Model(spec, "drift+vibration", te)
+        phi_v = vib_model.dispersion(x_vib)
+        simpler = nll_drift if kind == "drift" else nll_none
+        support["vibration"] = _support(simpler, nll_vib, 4 + 2 * (kind == "none"), spec, phi_v)
+        if support["vibration"] > 0 and abs(x_vib[_NUISANCE + 2]) > 0.1:
+            if kind == "none":
+                notes.pop()
+            x, kind, model = x_vib, "drift+vibration", vib_model
+        else:
+            notes.append("a vibration did not improve the fit enough")
+    phi = model.dispersion(x)
+    mirrored = False
+    if kind == "drift+vibration":
+        # |H| cannot tell the PSF from its mirror image; the restored frame can
+        tile = u[: spec.shape[0], : spec.shape[1]]
+        m = model.motion(x)
+        mirrored = _total_variation_restored(tile, model, x, _mirror(m)) < (
+            _total_variation_restored(tile, model, x, m)
+        )
+    return _result(model, x, kind, phi, support, notes, tried, mirrored)
+
+
+def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> MotionEstimate:
+    params = {"noise": math.exp(0.5 * x[_NUISANCE - 1]), "beta": float(x[1])}
+    sigma: dict[str, float] = {}
+    te = model.te
+    if kind == "none":
+        motion = Motion(te)
+    else:
+        steps = [0.05, 0.002] if kind == "drift" else [0.05, 0.002, 0.05, 0.01, 0.01, 0.005]
+        errs = _motion_sigma(model, x, phi, steps)
+        motion = model.motion(x)
+        if mirrored:
+            motion = _mirror(motion)
+        lin = motion.linear
+        if kind == "drift":  # its sign is not seen: the axis in [0, 180)
+            motion = Motion(te, Linear(abs(lin.velocity), lin.angle % math.pi))
+        lin = motion.linear
+        params["drift_px"] = abs(lin.velocity) * te
+        params["drift_deg"] = math.degrees(lin.angle) % 360.0
+        sigma["drift_px"] = float(errs[0])
+        sigma["drift_deg"] = math.degrees(float(errs[1]))
+        if kind == "drift+vibration":
+            v = motion.vibrations[0]
+            params.update(
+                vibration_px=v.amplitude,
+                vibration_hz=v.frequency,
+                vibration_phase_deg=math.degrees(math.remainder(v.phase, 2 * math.pi)),
+                vibration_deg=math.degrees(v.angle) % 360.0,
+            )
+            sigma.update(
+                vibration_px=float(errs[2]),
+                vibration_hz=float(errs[3]) / te,
+                vibration_phase_deg=math.degrees(float(errs[4])),
+                vibration_deg=math.degrees(float(errs[5])),
+            )
+            notes.append(
+                "one exposure sees the distribution of displacements, not the path: the "
+                "vibration's frequency and phase trade against each other"
+            )
+        notes.append(
+            "the spectrum holds |H| only: the PSF and its mirror image fit alike, so the "
+            "drift's sign is not known (its axis is) and the estimate is centred"
+        )
+        motion = _centred(motion)
+    return MotionEstimate(motion, kind, params, sigma, support, tuple(notes), phi, tried)

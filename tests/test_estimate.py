@@ -1,0 +1,183 @@
+"""``estimate_motion``: the motion estimated blind from natural frames.
+
+The frames are natural images (scikit-image's bundled camera and astronaut) blurred by
+:func:`dynmtf.restore.simulate`, which averages the scene along the path on a 2x canvas
+and bins it (no OTF is used), with 1 % Gaussian noise. The references are the true
+motion, and the restoration with it: both restorations are scored by their PSNR against
+the sharp frame after sub-pixel registration (scikit-image's phase correlation), since
+the estimate is centred and the true path starts at 0.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import ndimage
+from skimage import data
+from skimage.registration import phase_cross_correlation
+
+from dynmtf import mtf, restore
+from dynmtf.mtf import estimate as E
+from dynmtf.mtf.estimate import MotionEstimate, estimate_motion
+from dynmtf.mtf.scene import load_scene
+
+
+def _scene(name: str) -> np.ndarray:
+    img = getattr(data, name)()
+    if img.ndim == 3:
+        img = img.mean(axis=2)
+    return img.astype(float) / 255.0
+
+
+def _frame(motion, name="camera", seed=1):
+    return restore.simulate(
+        _scene(name), motion, oversample=2, photons=None, read_noise=0.01, seed=seed
+    )
+
+
+def registered_psnr(ref, img, crop=16) -> float:
+    shift, _, _ = phase_cross_correlation(ref, img, upsample_factor=20, normalization=None)
+    moved = ndimage.shift(np.asarray(img, float), shift, order=3, mode="nearest")
+    a, b = ref[crop:-crop, crop:-crop], moved[crop:-crop, crop:-crop]
+    return 10 * math.log10(1.0 / np.mean((a - b) ** 2))
+
+
+def _axis_error_deg(estimated_deg: float, true_deg: float) -> float:
+    return abs((estimated_deg - true_deg + 90.0) % 180.0 - 90.0)
+
+
+# Measured on this code (length error %, angle error deg, PSNR loss dB):
+# 6@10: 0.4, 1.72, -; 6@-80: 1.5, 1.07; 12@33: 0.0, 0.41; 20@-60: 1.1, 0.08;
+# 30@95: 0.6, 0.23; restorations 0.25-0.35 dB below the true motion's.
+DRIFTS = [
+    (6.0, 10.0, "camera"),
+    (6.0, -80.0, "camera"),
+    (12.0, 33.0, "camera"),
+    (20.0, -60.0, "camera"),
+    (30.0, 95.0, "camera"),
+    (9.0, 150.0, "astronaut"),
+]
+
+
+@pytest.mark.parametrize("length,angle,name", DRIFTS)
+def test_a_drift_is_estimated_to_5_percent_and_2_degrees(length, angle, name):
+    m = mtf.Motion(1.0, mtf.Linear(length, math.radians(angle)))
+    sim = _frame(m, name)
+    est = estimate_motion(sim.blurred, 1.0)
+    assert est.kind == "drift"
+    assert abs(est.parameters["drift_px"] / length - 1) < 0.05
+    assert _axis_error_deg(est.parameters["drift_deg"], angle) < 2.0
+    assert est.support["drift"] > 0
+    assert 0 < est.sigma["drift_px"] < 0.5 and 0 < est.sigma["drift_deg"] < 1.0
+    true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
+    blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
+    assert blind > true - 1.0, (blind, true)
+
+
+def test_the_noise_is_the_frames():
+    m = mtf.Motion(1.0, mtf.Linear(12.0, 0.6))
+    est = estimate_motion(_frame(m).blurred)
+    assert est.parameters["noise"] == pytest.approx(0.01, rel=0.05)
+
+
+def test_the_estimate_is_centred_and_its_scene_file_reads_back():
+    m = mtf.Motion(2.0, mtf.Linear(7.0, math.radians(33)))  # 14 px over 2 s
+    est = estimate_motion(_frame(m).blurred, exposure=2.0)
+    assert est.parameters["drift_px"] == pytest.approx(14.0, rel=0.05)
+    assert est.motion.exposure == 2.0
+    t = np.linspace(0.0, 2.0, 200001)
+    x, y = est.motion.position(t)
+    assert abs(x.mean()) < 1e-4 and abs(y.mean()) < 1e-4  # the PSF's centroid at 0
+    fx, fy = np.meshgrid(np.linspace(-0.5, 0.5, 21), np.linspace(0.0, 0.5, 11))
+    text = est.scene_toml("a test")
+
+    import pathlib
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        p = pathlib.Path(d) / "e.toml"
+        p.write_text(text)
+        back = load_scene(p).for_frame(None).model
+    np.testing.assert_allclose(back.otf(fx, fy), est.motion.otf(fx, fy), atol=1e-12)
+
+
+def test_a_sharp_frame_gives_no_blur():
+    img = _scene("camera")[::2, ::2]
+    noisy = img + np.random.default_rng(0).normal(0, 0.01, img.shape)
+    est = estimate_motion(noisy)
+    assert est.kind == "none"
+    assert est.motion.linear is None and not est.motion.vibrations
+    assert est.support["drift"] < 0 and est.notes
+
+
+def test_a_vibration_along_the_drift_restores_within_1_db():
+    # measured: drift 11.5 px (the vibration trades with the drift's length along one
+    # axis), the restoration 0.69 dB below the true motion's; its mirror image 2.7 dB
+    m = mtf.Motion(
+        1.0, mtf.Linear(10, math.radians(60)), [mtf.Vibration(4, 2.0, 1.0, math.radians(60))]
+    )
+    sim = _frame(m)
+    est = estimate_motion(sim.blurred, vibration=True)
+    assert est.kind == "drift+vibration"
+    assert _axis_error_deg(est.parameters["drift_deg"], 60.0) < 2.0
+    assert _axis_error_deg(est.parameters["vibration_deg"], 60.0) < 2.0
+    true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
+    blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
+    assert blind > true - 1.0, (blind, true)
+
+
+def test_nan_pixels_are_filled_and_said():
+    m = mtf.Motion(1.0, mtf.Linear(12.0, 0.4))
+    g = _frame(m).blurred.copy()
+    g[np.random.default_rng(2).random(g.shape) < 0.01] = np.nan
+    est = estimate_motion(g)
+    assert est.parameters["drift_px"] == pytest.approx(12.0, rel=0.05)
+    assert any("not finite" in n for n in est.notes)
+
+
+def test_big_frames_are_measured_in_tiles():
+    img = np.tile(_scene("camera"), (1, 2))  # a 512 x 1024 scene: a 256 x 512 frame
+    m = mtf.Motion(1.0, mtf.Linear(10.0, 1.0))
+    sim = restore.simulate(img, m, oversample=1, photons=None, read_noise=0.01, seed=3)
+    est = estimate_motion(sim.blurred[:, :1000])
+    assert any("tiles" in n for n in est.notes)
+    assert est.parameters["drift_px"] == pytest.approx(10.0, rel=0.05)
+
+
+def test_the_gradient_is_the_likelihoods():
+    rng = np.random.default_rng(0)
+    spec = E._Spectrum(np.cumsum(np.cumsum(rng.normal(size=(96, 96)), 0), 1))
+    weights = rng.uniform(-0.3, 0.3, E._NUISANCE - 3)  # the scene's anisotropy
+    x = np.array([1.0, 2.5, *weights, -3.0, 7.3, 0.4])
+    model = E._Model(spec, "drift", 1.0)
+    _, g = model.nll_grad(x)
+    h = 1e-5
+    num = [(model.nll(x + h * e) - model.nll(x - h * e)) / (2 * h) for e in np.eye(x.size)]
+    np.testing.assert_allclose(g, num, rtol=1e-5, atol=1e-3)  # measured: 3e-6
+
+
+@pytest.mark.parametrize(
+    "frame,kwargs,match",
+    [
+        (np.zeros((32, 32)), {}, "at least 64"),
+        (np.full((80, 80), np.nan), {}, "finite"),
+        (np.full((80, 80), 3.0), {}, "constant"),
+        (np.zeros((80, 80), complex), {}, "real"),
+        (np.zeros((2, 80, 80, 3)), {}, "shape"),
+        (np.array([["a"] * 80] * 80), {}, "numeric"),
+        (np.random.default_rng(0).random((80, 80)), {"exposure": 0.0}, "exposure"),
+        (np.random.default_rng(0).random((80, 80)), {"exposure": math.nan}, "exposure"),
+        (np.random.default_rng(0).random((80, 80)), {"max_length": 500}, "max_length"),
+        (np.random.default_rng(0).random((80, 80)), {"vibration": "yes"}, "vibration"),
+    ],
+)
+def test_bad_input_is_refused_clearly(frame, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        estimate_motion(frame, **kwargs)
+
+
+def test_the_result_is_a_plain_record():
+    e = MotionEstimate(mtf.Motion(1.0), "none", {}, {}, {}, ())
+    assert "exposure_s = 1.0" in e.scene_toml()

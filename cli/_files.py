@@ -35,6 +35,18 @@ def atomic_text(path: Path, text: str) -> None:
     atomic_write(path, write)
 
 
+def unique_stem(f: Path, stems: dict[str, Path]) -> str:
+    """``f``'s stem for the outputs named after it, or ``stem-2``, ``stem-3``... when
+    another input of this run already has it (a/x.tif, b/x.tif): no input's outputs
+    replace another's. ``stems`` maps the stems given so far to their inputs."""
+    stem, n = f.stem, 1
+    while stems.get(stem, f) != f:
+        n += 1
+        stem = f"{f.stem}-{n}"
+    stems[stem] = f
+    return stem
+
+
 def save_figure(fig, path: Path, dpi: int = 110) -> None:
     """Save a matplotlib figure as PNG atomically and close it."""
     import matplotlib.pyplot as plt

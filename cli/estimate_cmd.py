@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from ._files import atomic_write
+from ._files import atomic_write, unique_stem
 
 COLUMNS = (
     "file",
@@ -45,16 +45,6 @@ def estimate_record(path: Path, est, exposure: float, scene_file: Path | None) -
         "notes": list(est.notes),
         "scene_file": None if scene_file is None else str(scene_file),
     }
-
-
-def unique_stem(f: Path, stems: dict[str, Path]) -> str:
-    """``f``'s stem, or ``stem-2``, ``stem-3`` when another frame already has it."""
-    stem, n = f.stem, 1
-    while stems.get(stem, f) != f:
-        n += 1
-        stem = f"{f.stem}-{n}"
-    stems[stem] = f
-    return stem
 
 
 @click.command()

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from ._files import atomic_write
+from ._files import atomic_write, unique_stem
 from .options import scene_options
 
 COLUMNS = (
@@ -314,13 +314,7 @@ def measure(
     stems: dict[str, Path] = {}
     for f in files:
         measured, drawn = [], []
-        # outputs are named by the frame's stem: two frames of one stem (a/x.tif, b/x.tif)
-        # get x and x-2, never each other's files
-        stem, n = f.stem, 1
-        while stems.get(stem, f) != f:
-            n += 1
-            stem = f"{f.stem}-{n}"
-        stems[stem] = f
+        stem = unique_stem(f, stems)  # a/x.tif, b/x.tif: x and x-2, never each other's
         try:
             frame = read_frame(f)
             plane = _plane(frame.pixels, channel, str(f))

@@ -393,8 +393,7 @@ def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, overw
     from ..io import read_frame
     from ..mtf.estimate import estimate_motion
     from ..mtf.scene import load_scene
-    from ._files import atomic_write
-    from .estimate_cmd import unique_stem
+    from ._files import atomic_write, unique_stem
 
     path = out_dir / f"{unique_stem(f, stems)}_estimate.toml"
     if path.exists() and not overwrite:

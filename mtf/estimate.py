@@ -480,27 +480,9 @@ def _motion_sigma(model: _Model, x, phi: float, steps) -> np.ndarray:
     return np.where(d > 0, np.sqrt(np.abs(d)), math.inf)
 
 
-def _centroid(m: Motion) -> tuple[float, float]:
-    """The path's mean displacement over the exposure (closed form), px."""
-    te = m.exposure
-    cx = cy = 0.0
-    if m.linear is not None:
-        half = 0.5 * m.linear.velocity * te
-        cx, cy = half * math.cos(m.linear.angle), half * math.sin(m.linear.angle)
-    for v in m.vibrations:
-        w = 2.0 * math.pi * v.frequency * te
-        mean = (
-            v.amplitude * math.cos(v.phase)
-            if w < 1e-12
-            else v.amplitude * (math.sin(w + v.phase) - math.sin(v.phase)) / w
-        )
-        cx, cy = cx + mean * math.cos(v.angle), cy + mean * math.sin(v.angle)
-    return cx, cy
-
-
 def _centred(m: Motion) -> Motion:
     """``m`` with a static offset that puts its PSF's centroid at 0."""
-    cx, cy = _centroid(m)
+    cx, cy = m.centroid()
     r = math.hypot(cx, cy)
     if r == 0.0:
         return m

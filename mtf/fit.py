@@ -250,18 +250,7 @@ class _Problem:
 
     def centroid(self, m: Motion) -> np.ndarray:
         """The model's mean displacement along each datum's normal (closed form)."""
-        cx = cy = 0.0
-        if m.linear is not None:
-            half = 0.5 * m.linear.velocity * self.te
-            cx, cy = half * math.cos(m.linear.angle), half * math.sin(m.linear.angle)
-        for v in m.vibrations:
-            w = 2.0 * math.pi * v.frequency * self.te
-            mean = (
-                v.amplitude * math.cos(v.phase)
-                if w < 1e-12
-                else v.amplitude * (math.sin(w + v.phase) - math.sin(v.phase)) / w
-            )
-            cx, cy = cx + mean * math.cos(v.angle), cy + mean * math.sin(v.angle)
+        cx, cy = m.centroid()
         return cx * self.nx + cy * self.ny
 
     def residual(self, p) -> np.ndarray:

@@ -306,6 +306,38 @@ class Motion:
             y = y + s * math.sin(vib.angle)
         return x, y
 
+    def centroid(self) -> tuple[float, float]:
+        """The path's mean displacement over the exposure, ``(x, y)`` in pixels: the PSF's
+        centroid (closed form; jitter has mean 0).
+
+        The drift contributes ``v te / 2`` along its direction, a vibration
+        ``D (sin(w + phi) - sin(phi)) / w`` with ``w = 2 pi nu te`` (``D cos(phi)`` for
+        a static offset, ``nu = 0``).
+
+        Returns
+        -------
+        (float, float)
+
+        Examples
+        --------
+        >>> m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0)])  # a whole period: 0
+        >>> [round(c, 12) for c in m.centroid()]
+        [6.0, 0.0]
+        """
+        te = self.exposure
+        cx = cy = 0.0
+        if self.linear is not None:
+            half = 0.5 * self.linear.velocity * te
+            cx, cy = half * math.cos(self.linear.angle), half * math.sin(self.linear.angle)
+        for v in self.vibrations:
+            w = 2.0 * math.pi * v.frequency * te
+            if w < 1e-12:
+                mean = v.amplitude * math.cos(v.phase)
+            else:
+                mean = v.amplitude * (math.sin(w + v.phase) - math.sin(v.phase)) / w
+            cx, cy = cx + mean * math.cos(v.angle), cy + mean * math.sin(v.angle)
+        return cx, cy
+
     def extent(self) -> tuple[float, float, float, float]:
         """A box ``(xmin, xmax, ymin, ymax)`` in pixels that contains the whole path."""
         te = self.exposure

@@ -175,3 +175,13 @@ def test_otf_of_angled_motion_matches_mpmath_on_a_grid():
         ref = otf_quad(fx, fy, 0.8, -7.0, 2.0, [(3.0, 1.3, 0.2, -0.7)])
         ref *= math.exp(-2 * math.pi**2 * 0.09 * (fx * fx + fy * fy))
         assert abs(m.otf(fx, fy) - ref) < 1e-12
+
+
+def test_centroid_is_the_paths_mean_displacement():
+    # the reference: the trapezoid mean of Motion.position over a fine grid of instants
+    m = Motion(0.7, Linear(9.0, 0.4), [Vibration(3, 2.3, 0.5, 1.1), Vibration(1.0, 0.0, 0.3, 2.0)])
+    t = np.linspace(0.0, 0.7, 400001)
+    x, y = m.position(t)
+    cx, cy = m.centroid()
+    assert abs(cx - np.trapezoid(x, t) / 0.7) < 1e-9 and abs(cy - np.trapezoid(y, t) / 0.7) < 1e-9
+    assert Motion(1.0).centroid() == (0.0, 0.0)

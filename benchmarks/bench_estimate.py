@@ -68,8 +68,8 @@ def _axis_err(est_deg, true_deg):
 
 
 def _cepstrum(g):
-    u, _ = E._luminance(g)
-    spec = E._Spectrum(u)
+    tiles, _, _ = E._tiles(g)
+    spec = E._Spectrum(tiles)
     length, angle = E._cepstral_peaks(spec, 0.25 * min(spec.shape), 1)[0]
     return length, math.degrees(angle)
 

@@ -47,6 +47,21 @@ def estimate_record(path: Path, est, exposure: float, scene_file: Path | None) -
     }
 
 
+def frame_for_estimate(path: Path):
+    """The frame's pixels with a GeoTIFF's nodata value as NaN (missing, as restore has
+    it; the estimate also leaves out an integer frame's saturated pixels itself)."""
+    import numpy as np
+
+    from ..io import read_frame
+
+    frame = read_frame(path)
+    pixels = frame.pixels
+    if frame.nodata is not None:
+        nodata = frame.nodata
+        pixels = np.where(pixels == nodata, np.nan, pixels.astype(np.float32))
+    return pixels
+
+
 @click.command()
 @click.argument("frames", nargs=-1, required=True)
 @click.option(
@@ -109,7 +124,7 @@ def estimate(
     """
     import time
 
-    from ..io import FrameIOError, read_frame
+    from ..io import FrameIOError
     from ..mtf.estimate import estimate_motion
     from . import batch
 
@@ -129,7 +144,7 @@ def estimate(
         try:
             if scene_file.exists() and not overwrite:
                 raise ValueError(f"{scene_file} exists; pass --overwrite to replace it")
-            pixels = read_frame(f).pixels
+            pixels = frame_for_estimate(f)
             if channel is not None:
                 if pixels.ndim != 3 or not 0 <= channel < pixels.shape[-1]:
                     n = pixels.shape[-1] if pixels.ndim == 3 else 1
@@ -181,8 +196,8 @@ def estimate(
             what = "no measurable blur"
         else:
             what = (
-                f"drift {r['drift_px']:.2f} ± {r['drift_sigma_px']:.2g} px at "
-                f"{r['drift_deg']:.1f} ± {r['drift_sigma_deg']:.2g} deg"
+                f"drift {r['drift_px']:.2f} px at {r['drift_deg']:.1f} deg (statistical "
+                f"error {r['drift_sigma_px']:.2g} px, {r['drift_sigma_deg']:.2g} deg)"
             )
             if r["vibration_px"] is not None:
                 what += (

@@ -64,6 +64,8 @@ def _plane(pixels, channel: int | None, name: str):
         if not 0 <= channel < a.shape[-1]:
             raise ValueError(f"{name} has {a.shape[-1]} channels; --channel {channel} is none")
         return a[..., channel]
+    if channel not in (None, 0):
+        raise ValueError(f"{name} has one channel; --channel {channel} is none")
     return a
 
 
@@ -301,6 +303,10 @@ def measure(
     from . import batch
 
     boxes = [_roi(r) for r in rois]
+    src = click.get_current_context().get_parameter_source
+    for name, flag in (("n_edges", "--edges"), ("size", "--size")):
+        if boxes and src(name) == click.core.ParameterSource.COMMANDLINE:
+            raise click.UsageError(f"{flag} chooses regions to find: give it without --roi")
     table, doc = output / "measure.csv", output / "measure.json"
     for p in (table, doc):
         if p.exists() and not overwrite:

@@ -384,24 +384,55 @@ def _estimate_exposure(scene_source) -> float:
     return float(scene_source.options.get("exposure", 1.0))
 
 
-def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, overwrite: bool):
-    """The motion estimated from ``f``, written as ``<stem>_estimate.toml`` (or read back
-    from it on a rerun without --overwrite, so that resume skips the frame): ``(motion,
-    provenance, notes)``; raises ValueError (naming the file) when it cannot be."""
+def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, template):
+    """The motion estimated from ``f``, written as ``<stem>_estimate.toml`` with a record
+    of what it was estimated from (``<stem>_estimate.json``: the input's identity and
+    the exposure), or read back on a rerun when that record matches (so that resume
+    skips the frame): ``(motion, provenance, notes)``, or ``None`` for a file the batch
+    will pass over (a restored output). Raises ValueError, naming the file, when the
+    motion cannot be estimated or an earlier estimate there is another input's."""
+    import json
+    import math
     import tomllib
 
-    from ..io import read_frame
+    from ..io import FrameIOError, read_header
     from ..mtf.estimate import estimate_motion
     from ..mtf.scene import load_scene
+    from . import batch
     from ._files import atomic_write, unique_stem
+    from .estimate_cmd import estimate_record, frame_for_estimate
 
-    path = out_dir / f"{unique_stem(f, stems)}_estimate.toml"
-    if path.exists() and not overwrite:
+    try:
+        head = read_header(f)
+    except (FrameIOError, OSError):
+        return None  # the batch reports the unreadable file
+    if (head.provenance or {}).get("tool") == "dynmtf restore":
+        return None  # the batch passes over the tool's own outputs
+    npix = math.prod(head.info.shape[:2])
+    if template.max_pixels is not None and npix > template.max_pixels:
+        return None  # the batch refuses it, before any pixel is read
+    stem = unique_stem(f, stems)
+    path = out_dir / f"{stem}_estimate.toml"
+    record_path = out_dir / f"{stem}_estimate.json"
+    identity = batch.input_identity(f)
+    if path.exists() and not template.overwrite:
+        try:
+            record = json.loads(record_path.read_text())
+        except (OSError, ValueError):
+            record = {}
+        if record.get("input_identity") != identity or record.get("exposure_s") != exposure:
+            raise ValueError(
+                f"{path} exists but was not estimated from {f} at --exposure {exposure:g} "
+                f"(its record {record_path.name} says otherwise or is missing); pass "
+                "--overwrite to estimate again, or use another -o"
+            )
+        click.echo(f"reading the motion estimated by an earlier run from {path}", err=True)
         model = load_scene(path).for_frame(None).model
         notes = [f"the motion estimated by an earlier run, read from {path}"]
     else:
+        click.echo(f"estimating the motion of {f} ...", err=True)
         try:
-            est = estimate_motion(read_frame(f).pixels, exposure)
+            est = estimate_motion(frame_for_estimate(f), exposure)
         except ValueError as exc:
             raise ValueError(f"{f}: cannot estimate the motion: {exc}") from None
         if est.kind == "none":
@@ -409,14 +440,18 @@ def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, overw
             raise ValueError(f"{f}: the estimate finds no measurable blur ({why}): not restored")
         desc = f"estimated blind by dynmtf restore --estimate from {f.name} ({est.kind})"
         atomic_write(path, lambda tmp: tmp.write_text(est.scene_toml(desc)))
+        record = {**estimate_record(f, est, exposure, path), "input_identity": identity}
+        atomic_write(record_path, lambda tmp: tmp.write_text(json.dumps(record, indent=1)))
         model = est.motion
         p, s = est.parameters, est.sigma
         notes = [
-            f"motion estimated blind ({est.kind}): drift {p['drift_px']:.2f} +- "
-            f"{s['drift_px']:.2g} px at {p['drift_deg']:.1f} +- {s['drift_deg']:.2g} deg, "
-            f"noise {p['noise']:.3g}; written to {path}",
+            f"motion estimated blind ({est.kind}): drift {p['drift_px']:.2f} px at "
+            f"{p['drift_deg']:.1f} deg (statistical error {s['drift_px']:.2g} px, "
+            f"{s['drift_deg']:.2g} deg), noise {p['noise']:.3g}; written to {path}",
             *est.notes,
         ]
+    if model.linear is None and not model.vibrations:
+        raise ValueError(f"{path} holds no motion: {f} not restored")
     table = tomllib.loads(path.read_text())
     provenance = {"scene": str(path), "frame": None, "random_phase": False, "scene_table": table}
     return model, {**provenance, "estimated": True}, notes
@@ -460,14 +495,12 @@ def _jobs(
         if pvp is not None:
             taken[pvp] = str(f)
         if estimate_exposure is not None:
-            click.echo(f"estimating the motion of {f} ...", err=True)
             try:
-                model, provenance, notes = _estimated_scene(
-                    f, out_dir, estimate_exposure, stems, template.overwrite
-                )
+                found = _estimated_scene(f, out_dir, estimate_exposure, stems, template)
             except (ValueError, OSError) as exc:
                 errors.append(batch._failed(str(f), str(out), str(exc)))
                 continue
+            model, provenance, notes = found if found is not None else (None, {}, [])
             random_phase = False
         else:
             scene = scene_source.for_frame(str(f))

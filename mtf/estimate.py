@@ -59,8 +59,8 @@ model.
 
 Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural frames
 of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
-noises in ``docs/estimate.md``): drift length within 1.5 %, angle within 1.3 deg, the
-restoration with the estimate 0.25-0.35 dB below the one with the true motion. The
+noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg, the
+restoration with the estimate 0.21-0.33 dB below the one with the true motion. The
 vibration's search is not reliable yet (``docs/estimate.md``).
 
 References
@@ -105,10 +105,13 @@ class MotionEstimate:
     kind : str
         ``"none"``, ``"drift"`` or ``"drift+vibration"``.
     parameters, sigma : dict
-        Each parameter and its standard error: ``drift_px`` (length over the exposure),
-        ``drift_deg`` (the drift's axis, in ``[0, 180)``: its sign is not seen),
+        Each parameter and its statistical standard error: ``drift_px`` (length over the
+        exposure), ``drift_deg`` (the drift's axis, in ``[0, 180)``: its sign is not seen),
         ``vibration_px``, ``vibration_hz``, ``vibration_phase_deg``, ``vibration_deg``;
         ``noise`` (the frame's noise, its units) and ``beta`` (the scene's spectral slope).
+        ``sigma`` is the likelihood's own error and leaves out the bias of the scene's
+        model: on natural frames the angle's error was up to 10 sigma (1.2 deg at 6 px),
+        the length's up to 3 sigma (``docs/estimate.md``).
     support : dict
         The scaled BIC gain of each richer model over the simpler one (``"drift"``
         against no blur, ``"vibration"`` against the drift): above 0 the data prefer it.
@@ -116,6 +119,8 @@ class MotionEstimate:
         What the frame cannot tell and what was left out.
     dispersion : float
         ``phi``, the fit's dispersion (1 for a Gaussian scene; see the module doc).
+    starts : int
+        The local fits the search ran.
 
     Examples
     --------
@@ -156,9 +161,22 @@ class MotionEstimate:
 
 
 # ------------------------------------------------------------------------ the data
-def _luminance(frame) -> tuple[np.ndarray, float]:
-    """A 2-D float64 frame with its invalid pixels filled by the valid mean, and the
-    valid fraction."""
+#: The side of the tiles whose periodograms are averaged (Welch), px.
+TILE = 512
+#: At most this many tiles along each axis (16 in all), spread over the frame.
+_TILES_PER_AXIS = 4
+
+
+def _tile_starts(n: int, t: int) -> list[int]:
+    k = min(_TILES_PER_AXIS, -(-n // t))  # overlapping where the side is not a multiple
+    if k <= 1:
+        return [(n - t) // 2]
+    return [round(i * (n - t) / (k - 1)) for i in range(k)]
+
+
+def _plane(frame) -> tuple[np.ndarray, int]:
+    """The checked frame (not converted) and the number of its colour channels averaged
+    (an alpha channel is left out)."""
     a = np.asarray(frame)
     if a.dtype == object or not (
         np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.bool_)
@@ -166,20 +184,123 @@ def _luminance(frame) -> tuple[np.ndarray, float]:
         raise ValueError(f"frame must be a numeric array, got dtype {a.dtype}")
     if np.iscomplexobj(a):
         raise ValueError("frame must be real, got a complex array")
+    colour = 0
     if a.ndim == 3:
-        a = a.astype(np.float64).mean(axis=2)
+        c = a.shape[-1]
+        if not 1 <= c <= 4:
+            raise ValueError(
+                f"frame must be (H, W) or (H, W, C) with 1-4 channels last, got shape "
+                f"{a.shape} (channels first? move them last)"
+            )
+        colour = {1: 1, 2: 1, 3: 3, 4: 3}[c]  # grey + alpha, RGB + alpha: alpha left out
     elif a.ndim != 2:
         raise ValueError(f"frame must be (H, W) or (H, W, C), got shape {a.shape}")
-    a = np.asarray(a, dtype=np.float64)
-    if min(a.shape) < 64:
-        raise ValueError(f"frame must be at least 64 x 64 pixels to estimate a blur, got {a.shape}")
-    ok = np.isfinite(a)
-    frac = float(ok.mean())
+    if min(a.shape[:2]) < 64:
+        raise ValueError(
+            f"frame must be at least 64 x 64 pixels to estimate a blur, got {a.shape[:2]}"
+        )
+    return a, colour
+
+
+def _valid_mask(a: np.ndarray, colour: int) -> np.ndarray:
+    """Finite and, in an integer frame, below the type's maximum (saturated)."""
+    planes = a[..., :colour] if colour else a[..., None]
+    if np.issubdtype(a.dtype, np.integer):
+        return np.all(planes < np.iinfo(a.dtype).max, axis=-1)
+    if np.issubdtype(a.dtype, np.bool_):
+        return np.ones(a.shape[:2], bool)
+    return np.all(np.isfinite(planes), axis=-1)
+
+
+def _trimmed(valid: np.ndarray, plane: np.ndarray) -> tuple[slice, slice]:
+    """The rows and columns left after trimming, from each side, those less than half
+    valid (a nodata border, a strip of saturated sky) or constant (a black frame)."""
+
+    def varies(axis):  # fmax/fmin pass over NaN
+        return np.fmax.reduce(plane, axis=axis) > np.fmin.reduce(plane, axis=axis)
+
+    rows = (valid.mean(axis=1) >= 0.5) & varies(1)
+    cols = (valid.mean(axis=0) >= 0.5) & varies(0)
+    if not rows.any() or not cols.any():
+        return slice(0, 0), slice(0, 0)
+    r = np.flatnonzero(rows)
+    c = np.flatnonzero(cols)
+    return slice(r[0], r[-1] + 1), slice(c[0], c[-1] + 1)
+
+
+def _filled(t: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """``t`` with its invalid pixels filled by their neighbours' weighted mean (normalised
+    Gaussian convolution, 2 px), the rest by the tile's mean: a hole filled with a
+    constant would add white power to the periodogram."""
+    if ok.all():
+        return t
+    from scipy import ndimage
+
+    base = np.where(ok, t, 0.0)
+    w = ndimage.gaussian_filter(ok.astype(np.float64), 2.0)
+    num = ndimage.gaussian_filter(base, 2.0)
+    fill = np.where(w > 1e-3, num / np.maximum(w, 1e-3), t[ok].mean())
+    return np.where(ok, t, fill)
+
+
+def _tiles(frame, tile: int = TILE):
+    """The frame's tiles (at most 16 of ``tile`` px) as float64 luminance scaled to unit
+    standard deviation, with invalid pixels filled: ``(tiles, scale, notes)``. Only the
+    tiles are converted, never the whole frame."""
+    a, colour = _plane(frame)
+    valid = _valid_mask(a, colour)
+    rs, cs = _trimmed(valid, a[..., 0] if colour else a)
+    notes = []
+    h, w = rs.stop - rs.start, cs.stop - cs.start
+    if min(h, w) < 64:
+        if valid.mean() >= 0.5:
+            raise ValueError(
+                "frame is constant, or varies over less than 64 x 64 pixels: it holds no "
+                "structure to measure a blur from"
+            )
+        raise ValueError(
+            f"only {valid.mean():.0%} of the frame's pixels are valid (finite, not "
+            f"saturated), and they leave no 64 x 64 region; need at least half"
+        )
+    if (h, w) != valid.shape:
+        notes.append(
+            f"rows {rs.start}-{rs.stop - 1} and columns {cs.start}-{cs.stop - 1} used: "
+            "the border beyond them is mostly invalid or constant"
+        )
+    inner = valid[rs, cs]
+    frac = float(inner.mean())
     if frac < 0.5:
-        raise ValueError(f"only {frac:.0%} of the frame's pixels are finite; need at least half")
+        raise ValueError(
+            f"only {frac:.0%} of the frame's pixels are valid (finite, not saturated); "
+            "need at least half"
+        )
     if frac < 1.0:
-        a = np.where(ok, a, a[ok].mean())
-    return a, frac
+        notes.append(
+            f"{1 - frac:.1%} of the pixels were invalid (not finite or saturated) and were "
+            "filled from their neighbours"
+            + ("; with more than 5 % filled the estimate is less sure" if frac < 0.95 else "")
+        )
+    th, tw = min(h, tile), min(w, tile)
+    tiles = []
+    for y0 in _tile_starts(h, th):
+        for x0 in _tile_starts(w, tw):
+            ys = slice(rs.start + y0, rs.start + y0 + th)
+            xs = slice(cs.start + x0, cs.start + x0 + tw)
+            t = np.asarray(a[ys, xs], dtype=np.float64)
+            if colour:
+                t = t[..., :colour].mean(axis=-1)
+            tiles.append(_filled(t, valid[ys, xs]))
+    # scaled by the largest value first: the deviation of values near 1e300 (or 1e-300)
+    # would overflow (underflow) in float64
+    big = max(float(np.max(np.abs(t))) for t in tiles)
+    if big > 0:
+        tiles = [t / big for t in tiles]
+    dev = float(np.std(np.concatenate([t.ravel() for t in tiles])))
+    if not dev > 0:
+        raise ValueError("frame is constant: it holds no structure to measure a blur from")
+    tiles = [t / dev for t in tiles]
+    scale = big * dev
+    return tiles, scale, notes
 
 
 def _periodic(u: np.ndarray) -> np.ndarray:
@@ -200,35 +321,18 @@ def _periodic(u: np.ndarray) -> np.ndarray:
     return u - _fft().irfft2(s, s=u.shape)
 
 
-#: The side of the tiles whose periodograms are averaged (Welch), px.
-TILE = 512
-#: At most this many tiles along each axis (16 in all), spread over the frame.
-_TILES_PER_AXIS = 4
-
-
-def _tile_starts(n: int, t: int) -> list[int]:
-    k = min(_TILES_PER_AXIS, -(-n // t))  # overlapping where the side is not a multiple
-    if k <= 1:
-        return [(n - t) // 2]
-    return [round(i * (n - t) / (k - 1)) for i in range(k)]
-
-
 class _Spectrum:
     """The frame's periodogram on the half plane: the mean over up to 16 tiles of their
     periodic components' periodograms, averaged in ``block x block`` bins."""
 
-    def __init__(self, u: np.ndarray, block: int = 1, tile: int = TILE):
-        th, tw = min(u.shape[0], tile), min(u.shape[1], tile)
+    def __init__(self, tiles, block: int = 1):
+        th, tw = tiles[0].shape
         power = np.zeros((th, tw))
-        count = 0
-        for y0 in _tile_starts(u.shape[0], th):
-            for x0 in _tile_starts(u.shape[1], tw):
-                t = u[y0 : y0 + th, x0 : x0 + tw]
-                p = _periodic(t - t.mean())
-                power += np.abs(_fft().fft2(p)) ** 2 / (th * tw)
-                count += 1
-        self.power = power / count  # full plane, for the cepstrum
-        self.tiles = count
+        for t in tiles:
+            p = _periodic(t - t.mean())
+            power += np.abs(_fft().fft2(p)) ** 2 / (th * tw)
+        self.power = power / len(tiles)  # full plane, for the cepstrum
+        self.tiles = len(tiles)
         self.shape = (th, tw)
         self._bin(block)
 
@@ -376,10 +480,17 @@ class _Model:
         return float(np.mean(r * r) * self.spec.m)
 
 
-#: Central-difference steps of the motion's parameters (length px, angle rad, amplitude
-#: px, cycles, phase rad, angle rad): 1e-4 agrees with 1e-5 to 1e-4 of the gradient,
-#: 1e-3 is 13 % off in the amplitude.
+#: Finite-difference steps of a vibration model's motion parameters (length px, angle
+#: rad, amplitude px, cycles, phase rad, angle rad): with central differences 1e-4
+#: agreed with 1e-5 to 1e-4 of the gradient, where 1e-3 was 13 % off in the amplitude.
 _STEPS = (1e-4,) * 6
+
+
+#: L-BFGS-B's relative stop on the mean negative log-likelihood per datum. Its default,
+#: 2.2e-9, is relative to a value that depends on the frame's scale; on unit-scaled tiles
+#: it doubled the iterations. 1e-8 is a change of ~1e-8 n in the likelihood (n ~ 3e4
+#: data: far below its 0.5 per parameter's standard error).
+_FTOL = 1e-8
 
 
 def _minimise(model: _Model, x0, bounds, maxiter: int = 15000):
@@ -397,7 +508,7 @@ def _minimise(model: _Model, x0, bounds, maxiter: int = 15000):
         jac=True,
         method="L-BFGS-B",
         bounds=bounds,
-        options={"maxiter": maxiter},
+        options={"maxiter": maxiter, "ftol": _FTOL},
     )
     return res.x, res.fun / scale
 
@@ -555,9 +666,9 @@ def _vibration_starts(drifts):
 
 
 def _fit_vibration(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
-    """The best drift + one vibration: a search on a coarser spectrum, then a refinement
-    on one of half the resolution, the result's
-    likelihood on the full one: (x, nll, starts tried)."""
+    """The best drift + one vibration: (x, nll, starts tried). Each start is fitted on
+    the spectrum binned 4 x 4; the best three (ranked on the 2 x 2 binning) are refined
+    on the 2 x 2 binning; the likelihood returned is the full spectrum's."""
     coarse = _Model(spec.binned(4), "drift+vibration", te)
     found = []
     for length, angle, vib in _vibration_starts(drifts):
@@ -606,16 +717,20 @@ def estimate_motion(
     Parameters
     ----------
     frame : (H, W) or (H, W, C) array_like
-        The blurred frame, at least 64 x 64 pixels (channels are averaged); NaN and inf
-        pixels are filled with the mean (at least half must be finite). Frames over 512
-        pixels are measured in up to 16 tiles of 512, whose periodograms are averaged.
+        The blurred frame, at least 64 x 64 pixels, any real dtype and scale; 1-4
+        channels last are averaged (an alpha channel left out). NaN and inf pixels, and
+        an integer frame's saturated ones (its type's maximum), are invalid: rows and
+        columns less than half valid are trimmed from the borders, the rest filled from
+        their neighbours (at least half must be valid). Frames over 512 pixels are
+        measured in up to 16 tiles of 512 (only those are converted to float64), whose
+        periodograms are averaged.
     exposure : float
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
     vibration : bool
         Also try a drift with one vibration (~30 s more on a 256 x 256 frame). Off by
-        default: its search finds the right valley of the likelihood in about half the
-        cases tried (see the module doc), where the drift alone is right in all of them.
+        default: its search found the right valley of the likelihood in 1 of the 4 cases
+        tried (``docs/estimate.md``).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -628,9 +743,9 @@ def estimate_motion(
     Notes
     -----
     Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
-    noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.5 %, angles within
-    1.3 deg, the restoration 0.25-0.35 dB below the true motion's. Cost: 2-4 s for a drift
-    on a 256 x 256 frame (or a 512 x 512 one), ~30 s more with the vibration.
+    noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.2 %, angles within
+    1.3 deg, the restoration 0.21-0.33 dB below the true motion's. Cost: 3-4 s for a drift
+    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~30 s more with the vibration.
 
     Examples
     --------
@@ -655,30 +770,25 @@ def estimate_motion(
        mathematical models and statistical measures." Pattern Recognit. 40 (2007):
        1946-1957.
     """
-    te = float(exposure)
+    te = _number("exposure", exposure)
     if not (math.isfinite(te) and te > 0):
         raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
     if not isinstance(vibration, (bool, np.bool_)):
         raise ValueError(f"vibration must be True or False, got {vibration!r}")
-    u, valid = _luminance(frame)
-    if float(np.ptp(u)) == 0.0:
-        raise ValueError("frame is constant: it holds no structure to measure a blur from")
-    spec = _Spectrum(u)
+    tiles, scale, notes = _tiles(frame)
+    spec = _Spectrum(tiles)
     if min(spec.shape) > 320:  # 2 x 2 bins: a 512 px tile at a 256 px tile's cost
         spec = spec.binned(2)
     longest = 0.25 * min(spec.shape)
     if max_length is None:
         max_length = longest
     else:
-        max_length = float(max_length)
+        max_length = _number("max_length", max_length)
         if not (math.isfinite(max_length) and 2 * MIN_DRIFT <= max_length <= longest):
             raise ValueError(
                 f"max_length must be in [{2 * MIN_DRIFT}, {longest:g}] px for this frame "
                 f"(a quarter of its {min(spec.shape)} px tile), got {max_length!r}"
             )
-    notes = []
-    if valid < 1.0:
-        notes.append(f"{1 - valid:.1%} of the pixels were not finite and were filled")
     if spec.tiles > 1:
         notes.append(f"the periodograms of {spec.tiles} tiles of {spec.shape} were averaged")
 
@@ -688,19 +798,22 @@ def estimate_motion(
     drift_model = _Model(spec, "drift", te)
     support: dict[str, float] = {}
     x, kind, model = x_none, "none", none
-    if x_drift is not None:
+    why_none = None
+    if x_drift is None:
+        why_none = f"the cepstrum shows no drift between {MIN_DRIFT} and {max_length:g} px"
+    else:
         phi = drift_model.dispersion(x_drift)
         support["drift"] = _support(nll_none, nll_drift, 2, spec, phi)
         if support["drift"] > 0 and x_drift[_NUISANCE] >= MIN_DRIFT:
             x, kind, model = x_drift, "drift", drift_model
         elif x_drift[_NUISANCE] < MIN_DRIFT:
-            notes.append(
+            why_none = (
                 f"the best drift, {x_drift[_NUISANCE]:.2f} px, is under {MIN_DRIFT} px: "
                 "its spectrum cannot be told from a sharp frame's"
             )
         else:
-            notes.append("the spectrum shows no drift's zeros: no blur estimated")
-    if vibration and peaks:
+            why_none = "the spectrum shows no drift's zeros: no blur estimated"
+    if vibration and peaks and x_drift is not None:
         # a vibration across the drift fills the drift's zeros, so a drift alone may fit
         # worse than no blur: the search starts from the cepstrum's peaks as well
         drifts = [(x_drift[_NUISANCE], x_drift[_NUISANCE + 1]), *peaks[:2]]
@@ -712,21 +825,30 @@ def estimate_motion(
         simpler = nll_drift if kind == "drift" else nll_none
         support["vibration"] = _support(simpler, nll_vib, 4 + 2 * (kind == "none"), spec, phi_v)
         if support["vibration"] > 0 and abs(x_vib[_NUISANCE + 2]) > 0.1:
-            if kind == "none":
-                notes.pop()
-            x, kind, model = x_vib, "drift+vibration", vib_model
+            x, kind, model, why_none = x_vib, "drift+vibration", vib_model, None
         else:
             notes.append("a vibration did not improve the fit enough")
+    if why_none is not None:
+        notes.append(why_none)
     phi = model.dispersion(x)
     mirrored = False
     if kind == "drift+vibration":
         # |H| cannot tell the PSF from its mirror image; the restored frame can
-        tile = u[: spec.shape[0], : spec.shape[1]]
+        tile = tiles[0]
         m = model.motion(x)
         mirrored = _total_variation_restored(tile, model, x, _mirror(m)) < (
             _total_variation_restored(tile, model, x, m)
         )
-    return _result(model, x, kind, phi, support, notes, tried, mirrored)
+    est = _result(model, x, kind, phi, support, notes, tried, mirrored)
+    est.parameters["noise"] *= scale  # the tiles were scaled to unit deviation
+    return est
+
+
+def _number(name: str, value) -> float:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
 
 
 def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> MotionEstimate:
@@ -741,9 +863,8 @@ def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> Mot
         motion = model.motion(x)
         if mirrored:
             motion = _mirror(motion)
-        lin = motion.linear
         if kind == "drift":  # its sign is not seen: the axis in [0, 180)
-            motion = Motion(te, Linear(abs(lin.velocity), lin.angle % math.pi))
+            motion = Motion(te, Linear(abs(motion.linear.velocity), motion.linear.angle % math.pi))
         lin = motion.linear
         params["drift_px"] = abs(lin.velocity) * te
         params["drift_deg"] = math.degrees(lin.angle) % 360.0

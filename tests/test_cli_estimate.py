@@ -86,6 +86,24 @@ def test_restore_estimate_restores_reports_and_resumes(frames, tmp_path):
     assert report["files"][0]["status"] == "skipped"  # the estimate read back: same scene
 
 
+def test_restore_estimate_never_reuses_another_inputs_estimate(frames, tmp_path):
+    out = tmp_path / "r"
+    assert run(["restore", frames / "blur.tif", "--estimate", "-o", out]).exit_code == 0
+    (out / "blur_restored.tif").unlink()
+    other = tmp_path / "o" / "blur.tif"  # another frame of the same name
+    other.parent.mkdir()
+    other.write_bytes((frames / "sharp.tif").read_bytes())
+    res = run(["restore", other, "--estimate", "-o", out])
+    assert res.exit_code == 1 and "was not estimated from" in res.output
+    res = run(["restore", frames / "blur.tif", "--estimate", "--exposure", "2", "-o", out])
+    assert res.exit_code == 1 and "--exposure 2" in res.output
+    res = run(
+        ["restore", frames / "blur.tif", "--estimate", "--max-pixels", "1000", "-o", tmp_path / "m"]
+    )
+    assert res.exit_code == 1 and "--max-pixels" in res.output
+    assert not (tmp_path / "m" / "blur_estimate.toml").exists()  # refused before estimating
+
+
 def test_restore_estimate_excludes_a_scene(frames, tmp_path):
     (tmp_path / "s.toml").write_text("exposure_s = 1.0\n[drift]\nvelocity_px_s = 5.0\n")
     res = run(

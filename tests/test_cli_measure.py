@@ -180,3 +180,22 @@ def test_the_fitted_motion_s_esf_lies_on_the_measured_one():
     m = measure_edge(frame, (0, 0, 128, 128))
     esf = _model_esf(fit_motion(m, 1.0).motion, m)
     assert np.abs(esf - m.esf).max() < 0.01
+
+
+def test_options_that_would_be_ignored_are_refused(tmp_path):
+    _edge_file(tmp_path / "edge.tif")
+    res = run(
+        [
+            "measure",
+            tmp_path / "edge.tif",
+            "--roi",
+            "150,40,278,168",
+            "--edges",
+            "2",
+            "-o",
+            tmp_path / "a",
+        ]
+    )
+    assert res.exit_code == 2 and "without --roi" in res.output
+    res = run(["measure", tmp_path / "edge.tif", "--channel", "1", "-o", tmp_path / "b"])
+    assert res.exit_code == 1 and "one channel; --channel 1 is none" in res.output

@@ -20,7 +20,7 @@ from skimage.registration import phase_cross_correlation
 
 from dynmtf import mtf, restore
 from dynmtf.mtf import estimate as E
-from dynmtf.mtf.estimate import MotionEstimate, estimate_motion
+from dynmtf.mtf.estimate import estimate_motion
 from dynmtf.mtf.scene import load_scene
 
 
@@ -48,9 +48,10 @@ def _axis_error_deg(estimated_deg: float, true_deg: float) -> float:
     return abs((estimated_deg - true_deg + 90.0) % 180.0 - 90.0)
 
 
-# Measured on this code (length error %, angle error deg, PSNR loss dB):
-# 6@10: 0.4, 1.72, -; 6@-80: 1.5, 1.07; 12@33: 0.0, 0.41; 20@-60: 1.1, 0.08;
-# 30@95: 0.6, 0.23; restorations 0.25-0.35 dB below the true motion's.
+# Measured on this code (length error %, angle error deg, PSNR loss dB; docs/estimate.md):
+# 6@10: 0.34, 1.24, 0.21; 6@-80: 0.97, 1.17, 0.31; 12@33: 0.03, 0.35, 0.25;
+# 20@-60: 1.19, 0.13, 0.32; 30@95: 0.55, 0.20, 0.25; 9@150 (astronaut): 0.62, 0.47, 0.28.
+# The bounds: the 2 deg for the angle; 2.5 % and 0.6 dB, about twice the worst.
 DRIFTS = [
     (6.0, 10.0, "camera"),
     (6.0, -80.0, "camera"),
@@ -62,18 +63,20 @@ DRIFTS = [
 
 
 @pytest.mark.parametrize("length,angle,name", DRIFTS)
-def test_a_drift_is_estimated_to_5_percent_and_2_degrees(length, angle, name):
+def test_a_drift_is_estimated_to_2_5_percent_and_2_degrees(length, angle, name):
     m = mtf.Motion(1.0, mtf.Linear(length, math.radians(angle)))
     sim = _frame(m, name)
     est = estimate_motion(sim.blurred, 1.0)
     assert est.kind == "drift"
-    assert abs(est.parameters["drift_px"] / length - 1) < 0.05
+    assert abs(est.parameters["drift_px"] / length - 1) < 0.025
     assert _axis_error_deg(est.parameters["drift_deg"], angle) < 2.0
     assert est.support["drift"] > 0
-    assert 0 < est.sigma["drift_px"] < 0.5 and 0 < est.sigma["drift_deg"] < 1.0
+    # the statistical errors (measured 0.02-0.05 px, 0.03-0.13 deg) are no bound on the
+    # bias: the angle's error reaches 10 of them (see MotionEstimate)
+    assert 0 < est.sigma["drift_px"] < 0.2 and 0 < est.sigma["drift_deg"] < 0.3
     true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
     blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
-    assert blind > true - 1.0, (blind, true)
+    assert blind > true - 0.6, (blind, true)
 
 
 def test_the_noise_is_the_frames():
@@ -112,6 +115,12 @@ def test_a_sharp_frame_gives_no_blur():
     assert est.support["drift"] < 0 and est.notes
 
 
+def test_no_drift_within_max_length_is_said():
+    m = mtf.Motion(1.0, mtf.Linear(12.0, 0.6))
+    est = estimate_motion(_frame(m).blurred, max_length=3)
+    assert est.kind == "none" and any("between 1.5 and 3 px" in n for n in est.notes)
+
+
 def test_a_vibration_along_the_drift_restores_within_1_db():
     # measured: drift 11.5 px (the vibration trades with the drift's length along one
     # axis), the restoration 0.69 dB below the true motion's; its mirror image 2.7 dB
@@ -131,10 +140,11 @@ def test_a_vibration_along_the_drift_restores_within_1_db():
 def test_nan_pixels_are_filled_and_said():
     m = mtf.Motion(1.0, mtf.Linear(12.0, 0.4))
     g = _frame(m).blurred.copy()
-    g[np.random.default_rng(2).random(g.shape) < 0.01] = np.nan
+    g[np.random.default_rng(2).random(g.shape) < 0.05] = np.nan
     est = estimate_motion(g)
     assert est.parameters["drift_px"] == pytest.approx(12.0, rel=0.05)
-    assert any("not finite" in n for n in est.notes)
+    assert any("filled from their neighbours" in n for n in est.notes)
+    assert est.parameters["noise"] == pytest.approx(0.01, rel=0.1)  # measured 0.0106 at 5 %
 
 
 def test_big_frames_are_measured_in_tiles():
@@ -148,7 +158,7 @@ def test_big_frames_are_measured_in_tiles():
 
 def test_the_gradient_is_the_likelihoods():
     rng = np.random.default_rng(0)
-    spec = E._Spectrum(np.cumsum(np.cumsum(rng.normal(size=(96, 96)), 0), 1))
+    spec = E._Spectrum([np.cumsum(np.cumsum(rng.normal(size=(96, 96)), 0), 1)])
     weights = rng.uniform(-0.3, 0.3, E._NUISANCE - 3)  # the scene's anisotropy
     x = np.array([1.0, 2.5, *weights, -3.0, 7.3, 0.4])
     model = E._Model(spec, "drift", 1.0)
@@ -171,6 +181,16 @@ def test_the_gradient_is_the_likelihoods():
         (np.random.default_rng(0).random((80, 80)), {"exposure": math.nan}, "exposure"),
         (np.random.default_rng(0).random((80, 80)), {"max_length": 500}, "max_length"),
         (np.random.default_rng(0).random((80, 80)), {"vibration": "yes"}, "vibration"),
+        (
+            np.random.default_rng(0).random((80, 80)),
+            {"exposure": "abc"},
+            "exposure must be a number",
+        ),
+        (
+            np.random.default_rng(0).random((80, 80)),
+            {"max_length": "x"},
+            "max_length must be a number",
+        ),
     ],
 )
 def test_bad_input_is_refused_clearly(frame, kwargs, match):
@@ -178,6 +198,38 @@ def test_bad_input_is_refused_clearly(frame, kwargs, match):
         estimate_motion(frame, **kwargs)
 
 
-def test_the_result_is_a_plain_record():
-    e = MotionEstimate(mtf.Motion(1.0), "none", {}, {}, {}, ())
-    assert "exposure_s = 1.0" in e.scene_toml()
+@pytest.mark.parametrize("scale", [1e-300, 1e-20, 1e20, 1e300])
+def test_the_frames_scale_does_not_matter(scale):
+    m = mtf.Motion(1.0, mtf.Linear(12.0, math.radians(33)))
+    g = _frame(m).blurred
+    base = estimate_motion(g)
+    with np.errstate(all="raise"):  # no overflow or underflow on the way
+        est = estimate_motion(g * scale)
+    # equal to the optimiser's stopping tolerance (measured 2e-5): rounding differs by scale
+    assert est.parameters["drift_px"] == pytest.approx(base.parameters["drift_px"], rel=1e-4)
+    assert est.parameters["noise"] == pytest.approx(base.parameters["noise"] * scale, rel=1e-4)
+
+
+@pytest.mark.parametrize("border", ["nan", "zero", "saturated"])
+def test_an_invalid_or_constant_border_is_trimmed(border):
+    m = mtf.Motion(1.0, mtf.Linear(12.0, math.radians(33)))
+    g = np.clip(_frame(m).blurred * 60000, 0, 65000)
+    if border == "saturated":
+        g = g.astype(np.uint16)
+        g[:, :10] = 65535  # the type's maximum: saturated
+    else:
+        g[:8, :] = np.nan if border == "nan" else 0.0
+        g[:, -6:] = np.nan if border == "nan" else 0.0
+    est = estimate_motion(g)
+    assert est.kind == "drift" and abs(est.parameters["drift_px"] / 12 - 1) < 0.025
+    assert any("rows" in n and "columns" in n for n in est.notes)
+
+
+def test_channels_are_averaged_and_alpha_left_out():
+    m = mtf.Motion(1.0, mtf.Linear(12.0, math.radians(33)))
+    g = _frame(m).blurred
+    rgba = np.dstack([g, g, g, np.full_like(g, 7.0)])
+    est, grey = estimate_motion(rgba), estimate_motion(g)
+    assert est.parameters["noise"] == pytest.approx(grey.parameters["noise"], rel=1e-4)
+    with pytest.raises(ValueError, match="channels last"):
+        estimate_motion(np.stack([g, g, g]))

@@ -22,7 +22,7 @@ COMMANDS = {
 # command name -> its one-line help, for ``dynmtf --help`` without importing the commands
 SHORT_HELP = {
     "bench": "Speed against error of the exact OTF and of the restorations",
-    "estimate": "The motion estimated blind from FRAMES' spectra, written as scene files",
+    "estimate": "The motion estimated blind from each of FRAMES (no scene file, no edges)",
     "evaluate": "Quality of restored frames: PSNR, SSIM, ISNR against references",
     "measure": "The MTF measured from straight edges in FRAMES (ISO 12233 slanted-edge method)",
     "mtf": "MTF and PTF curves of a scene, with the paper's baselines, and a PNG plot.",

@@ -106,7 +106,8 @@ class MotionEstimate:
         ``"none"``, ``"drift"`` or ``"drift+vibration"``.
     parameters, sigma : dict
         Each parameter and its statistical standard error: ``drift_px`` (length over the
-        exposure), ``drift_deg`` (the drift's axis, in ``[0, 180)``: its sign is not seen),
+        exposure), ``drift_deg`` (a drift alone: its axis, in ``[0, 180)``, its sign is not
+        seen; with a vibration: its direction in ``[0, 360)``, as the mirror test chose),
         ``vibration_px``, ``vibration_hz``, ``vibration_phase_deg``, ``vibration_deg``;
         ``noise`` (the frame's noise, its units) and ``beta`` (the scene's spectral slope).
         ``sigma`` is the likelihood's own error and leaves out the bias of the scene's

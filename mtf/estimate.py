@@ -385,6 +385,13 @@ def _harmonics(fx, fy, logf2) -> np.ndarray:
 _NUISANCE = 3 + _K  # log A, beta, the harmonics' weights, log sigma^2
 
 
+def _scene_power(x, logf2, harmonics) -> np.ndarray:
+    """``S(f)``, the scene's power spectrum of the parameters ``x`` (see the module doc),
+    from ``log(|f|^2 + f0^2)`` and the direction's harmonics at the same frequencies."""
+    weights = np.asarray(x[2 : _NUISANCE - 1])
+    return np.exp(x[0] - 0.5 * x[1] * logf2 + np.tensordot(weights, harmonics, 1))
+
+
 class _Model:
     """A parameter vector -> the expected periodogram, for one kind of motion."""
 
@@ -439,8 +446,8 @@ class _Model:
 
     def _parts(self, x, grad: bool = False):
         s = self.spec
-        a, beta, lnoise = x[0], x[1], x[_NUISANCE - 1]
-        scene = np.exp(a - 0.5 * beta * s.logf2 + x[2 : _NUISANCE - 1] @ s.harmonics)
+        lnoise = x[_NUISANCE - 1]
+        scene = _scene_power(x, s.logf2, s.harmonics)
         h2 = self.h2(x, grad)
         if grad:
             h2, dh2 = h2
@@ -609,23 +616,23 @@ def _mirror(m: Motion) -> Motion:
     return Motion(m.exposure, lin, vibs, m.jitter)
 
 
-def _total_variation_restored(u: np.ndarray, model: _Model, x, motion: Motion) -> float:
-    """The total variation of ``u``'s periodic component Wiener-filtered with ``motion``
-    under the fitted scene and noise: a wrong phase leaves ghost edges, which add to it."""
+def _mirror_restores_better(u: np.ndarray, model: _Model, x, motion: Motion) -> bool:
+    """Whether ``motion``'s mirror image restores ``u`` with less total variation than
+    ``motion`` itself: each Wiener-filters ``u``'s periodic component under the fitted
+    scene and noise, and a wrong phase leaves ghost edges, which add to the variation.
+    The spectrum and the prior are computed once for both."""
     h, w = u.shape
-    p = _periodic(u - u.mean())
-    fy = _fft().fftfreq(h)[:, None]
-    fx = _fft().rfftfreq(w)[None, :]
-    fy, fx = np.broadcast_arrays(fy, fx)
-    otf = motion.otf(fx, fy, tol=1e-6)
-    a, beta = x[0], x[1]
+    spectrum = _fft().rfft2(_periodic(u - u.mean()))
+    fy, fx = np.broadcast_arrays(_fft().fftfreq(h)[:, None], _fft().rfftfreq(w)[None, :])
     logf2 = np.log(fx**2 + fy**2 + model.spec.f0**2)
-    harm = _harmonics(fx, fy, logf2)
-    scene = np.exp(a - 0.5 * beta * logf2 + np.tensordot(x[2 : _NUISANCE - 1], harm, 1))
-    ratio = math.exp(x[_NUISANCE - 1]) / scene
-    filt = np.conj(otf) / (np.abs(otf) ** 2 + ratio)
-    r = _fft().irfft2(_fft().rfft2(p) * filt, s=(h, w))
-    return float(np.abs(np.diff(r, axis=0)).sum() + np.abs(np.diff(r, axis=1)).sum())
+    ratio = math.exp(x[_NUISANCE - 1]) / _scene_power(x, logf2, _harmonics(fx, fy, logf2))
+
+    def variation(m: Motion) -> float:
+        otf = m.otf(fx, fy, tol=1e-6)
+        r = _fft().irfft2(spectrum * np.conj(otf) / (np.abs(otf) ** 2 + ratio), s=(h, w))
+        return float(np.abs(np.diff(r, axis=0)).sum() + np.abs(np.diff(r, axis=1)).sum())
+
+    return variation(_mirror(motion)) < variation(motion)
 
 
 def _fit_drift(spec: _Spectrum, x_none, te: float, max_length: float):
@@ -837,9 +844,7 @@ def estimate_motion(
         # |H| cannot tell the PSF from its mirror image; the restored frame can
         tile = tiles[0]
         m = model.motion(x)
-        mirrored = _total_variation_restored(tile, model, x, _mirror(m)) < (
-            _total_variation_restored(tile, model, x, m)
-        )
+        mirrored = _mirror_restores_better(tile, model, x, m)
     est = _result(model, x, kind, phi, support, notes, tried, mirrored)
     est.parameters["noise"] *= scale  # the tiles were scaled to unit deviation
     return est

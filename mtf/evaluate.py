@@ -53,7 +53,8 @@ def drift_otf(d: np.ndarray) -> np.ndarray:
 
 
 def _components(motion: Motion, fx: np.ndarray, fy: np.ndarray):
-    """Projected quantities: d (drift cycles), offsets phase, active vibrations."""
+    """Projected quantities: d (drift cycles), the static offsets' displacement along f
+    (None without any) and the active vibrations."""
     te = motion.exposure
     if motion.linear is not None and motion.linear.velocity != 0.0:
         a = motion.linear.angle
@@ -62,21 +63,40 @@ def _components(motion: Motion, fx: np.ndarray, fy: np.ndarray):
     else:
         fpar = np.zeros_like(fx)
         v = 0.0
-    static = np.zeros_like(fx)  # static offsets: phase -2 pi f.u D cos(phi)
+    static = None  # static offsets: phase -2 pi f.u D cos(phi)
     active = []
     for vib in motion.vibrations:
         if vib.amplitude == 0.0:
             continue
         q = fx if vib.angle == 0.0 else fx * math.cos(vib.angle) + fy * math.sin(vib.angle)
         if vib.frequency == 0.0:
-            static = static + q * (vib.amplitude * math.cos(vib.phase))
+            shift = q * (vib.amplitude * math.cos(vib.phase))
+            static = shift if static is None else static + shift
             continue
         active.append((vib, q))
     return fpar, v, te, static, active
 
 
-def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, method: str):
-    """OTF of the deterministic motion (no jitter) on broadcast arrays fx, fy."""
+def _split(rest, use_series: np.ndarray):
+    """The selections (a slice, an index array or None for none) of the frequencies
+    ``rest`` (a slice of all, or an index array) that go to the series and to quadrature."""
+    if use_series.all():
+        return rest, None
+    if not use_series.any():
+        return None, rest
+    idx = np.flatnonzero(use_series) if isinstance(rest, slice) else rest[use_series]
+    other = np.flatnonzero(~use_series) if isinstance(rest, slice) else rest[~use_series]
+    return idx, other
+
+
+_CODES = np.array(["closed", "series", "quadrature"])
+
+
+def motion_otf(
+    motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, method: str, info: bool = True
+):
+    """OTF of the deterministic motion (no jitter) on broadcast arrays fx, fy, and its
+    :class:`OTFInfo` (None with ``info=False``: no bound is then computed)."""
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     check_tol(tol)
@@ -87,7 +107,7 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
     n_f = fx.size
     K = len(active)
     out = np.empty(n_f, dtype=complex)
-    meth = np.full(n_f, "closed", dtype="<U10")
+    code = np.zeros(n_f, dtype=np.int8)  # _CODES: 0 closed, 1 series, 2 quadrature
     orders = np.zeros((max(K, 1), n_f), dtype=np.int64)
     bounds = np.zeros(n_f)
 
@@ -99,34 +119,40 @@ def motion_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, me
         nu = np.array([vib.frequency for vib, _ in active])
         phi = np.array([vib.phase for vib, _ in active])
         zero = np.all(z == 0.0, axis=0)  # frequencies where every vibration vanishes
-        out[zero] = drift_otf(d[zero])
-        rest = np.nonzero(~zero)[0]
-        if rest.size:
+        rest = slice(None)
+        if zero.any():
+            out[zero] = drift_otf(d[zero])
+            rest = np.flatnonzero(~zero)
+        if n_f and (isinstance(rest, slice) or rest.size):
             use_series, plan = _choose(method, d[rest], z[:, rest], nu * te, tol)
-            s_idx = rest[use_series]
-            q_idx = rest[~use_series]
-            if s_idx.size:
+            s_sel, q_sel = _split(rest, use_series)
+            if s_sel is not None:
                 from . import series  # numba: loaded on the first call that needs it
 
                 vals, ords, bnd = series.otf_series(
-                    fpar[s_idx], v, te, z[:, s_idx], nu, phi, tol=tol
+                    fpar[s_sel], v, te, z[:, s_sel], nu, phi, tol=tol, bound=info
                 )
-                out[s_idx] = vals
-                orders[:K, s_idx] = ords
-                bounds[s_idx] = bnd
-                meth[s_idx] = "series"
-            if q_idx.size:
+                out[s_sel] = vals
+                orders[:K, s_sel] = ords
+                if info:
+                    bounds[s_sel] = bnd
+                code[s_sel] = 1
+            if q_sel is not None:
                 vals, bnd = quadrature.gauss_legendre_otf(
-                    d[q_idx], z[:, q_idx], nu * te, phi, tol=tol, plan=plan
+                    d[q_sel], z[:, q_sel], nu * te, phi, tol=tol, plan=plan
                 )
-                out[q_idx] = vals
-                bounds[q_idx] = bnd
-                meth[q_idx] = "quadrature"
-    if np.any(static != 0.0):
+                out[q_sel] = vals
+                bounds[q_sel] = bnd
+                code[q_sel] = 2
+    if static is not None:
         r = static - np.round(static)
         out *= np.exp(-2j * math.pi * r)
+    if not info:
+        return out.reshape(shape), None
     return out.reshape(shape), OTFInfo(
-        meth.reshape(shape), orders.reshape((orders.shape[0], *shape)), bounds.reshape(shape)
+        _CODES[code].reshape(shape),
+        orders.reshape((orders.shape[0], *shape)),
+        bounds.reshape(shape),
     )
 
 
@@ -159,17 +185,37 @@ def _choose(method: str, d: np.ndarray, z: np.ndarray, c: np.ndarray, tol: float
     if method == "quadrature":
         return np.zeros(d.shape, dtype=bool), None
     az = np.abs(z)
-    n_est = az + 3.0 * np.cbrt(az) * (math.log10(1.0 / tol)) ** (2.0 / 3.0) + 4.0
-    series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
-    nodes = math.pi * (np.abs(d) + np.sum(az * np.abs(c)[:, None], axis=0))
-    nodes = nodes + 0.5 * math.log(1.0 / tol) + 4.0
-    small = float(nodes.sum()) <= _SMALL_NODES
+    spread = (math.log10(1.0 / tol)) ** (2.0 / 3.0)  # N ~ |z| + 3 |z|^(1/3) spread
+    margin = 0.5 * math.log(1.0 / tol) + 4.0  # quadrature's nodes beyond the phase rate
+    n_nodes = math.pi * (float(np.abs(d).sum()) + float(np.abs(c) @ az.sum(axis=1)))
+    small = n_nodes + d.size * margin <= _SMALL_NODES
     if small and not _series_ready(z.shape[0]):  # maybe cheaper than loading the series:
         panels, per_panel, bound = quadrature.quadrature_plan(d, z, c, tol)  # real counts
         planned = np.all(bound <= tol) and np.all(per_panel > 0)
         if planned and float(np.sum(panels * per_panel.astype(float))) <= _SMALL_NODES:
             return np.zeros(d.shape, dtype=bool), (panels, per_panel, bound)
+    if z.shape[0] == 1 and _series_everywhere(float(abs(c[0])), spread, margin):
+        return np.ones(d.shape, dtype=bool), None
+    n_est = az + 3.0 * np.cbrt(az) * spread + 4.0
+    series_cost = np.prod(2.0 * n_est + 1.0, axis=0) + np.sum(n_est + 10.0, axis=0)
+    nodes = math.pi * (np.abs(d) + np.sum(az * np.abs(c)[:, None], axis=0)) + margin
     return series_cost <= _QUAD_NODE_COST * nodes, None
+
+
+def _series_everywhere(c: float, spread: float, margin: float) -> bool:
+    """Whether, for one vibration of ``c`` cycles, the series' cost model is below
+    quadrature's at every ``|z|`` and ``d`` (then no frequency needs the per-frequency test).
+
+    With ``a = |z|`` the series costs ``3 a + 9 spread a^(1/3) + 23`` terms and quadrature
+    ``Q (pi (|d| + a c) + margin)`` (``Q = _QUAD_NODE_COST``); the series wins everywhere
+    when ``max_a [9 spread a^(1/3) - k a] = 6 spread sqrt(3 spread / k) <= Q margin - 23``,
+    ``k = Q pi c - 3 > 0`` (the maximum is at ``a^(2/3) = 3 spread / k``; ``d = 0`` is the
+    worst case).
+    """
+    k = _QUAD_NODE_COST * math.pi * c - 3.0
+    if k <= 0.0:
+        return False
+    return 6.0 * spread * math.sqrt(3.0 * spread / k) <= _QUAD_NODE_COST * margin - 23.0
 
 
 def expected_otf(motion: Motion, fx: np.ndarray, fy: np.ndarray) -> np.ndarray:

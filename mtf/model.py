@@ -390,7 +390,7 @@ class Motion:
         from . import evaluate
 
         fx, fy = _broadcast(fx, fy)
-        values, meta = evaluate.motion_otf(self, fx, fy, tol=tol, method=method)
+        values, meta = evaluate.motion_otf(self, fx, fy, tol=tol, method=method, info=info)
         if self.jitter is not None:
             values = values * self.jitter.otf(fx, fy)
         return (values, meta) if info else values

@@ -39,11 +39,16 @@ about 1400 and its fixed order 40 fails once ``|z| > ~40``.
 Evaluation
 ----------
 ``J_0..J_M`` come from Miller's backward recurrence normalised by
-``J_0 + 2 sum J_2k = 1`` (M from the same bound at 1e-20), one pass per
+``J_0 + 2 sum J_2k = 1`` (M from the same bound at ``tol * 1e-3``), one pass per
 frequency, no calls to ``scipy.special.jv``. Phases ``n c - d`` are carried in
 double-double arithmetic so the exponential and the resonance denominator
 stay accurate when the exposure spans 1e4 vibration cycles; ``E`` near
 ``b = 0`` uses ``sin b / b`` and ``2 sin^2(b/2) / b`` (no cancellation).
+One vibration is summed for 32 frequencies at a time, ordered by their truncation order,
+with the loops over those lanes innermost so that they compile to vector instructions:
+``e^{ib}`` is the product of a table ``e^{2 pi i n c}`` and the lane's ``e^{-2 pi i d}``
+(from a polynomial ``sin(pi r)``, ``cos(pi r)``), the two terms ``+-n`` share one
+division, and the few terms near resonance (``|b| < 0.5``) are summed apart, per lane.
 Accuracy: absolute error <= tol + ~1e-15 * (number of terms)^(1/2) on every
 test case (mpmath reference, ``tests/test_series.py``).
 """
@@ -388,21 +393,250 @@ def _E(b, cr, ci):
 
 
 # ----------------------------------------------------- one-vibration kernel
+# One vibration is summed for LANES frequencies at once, the loops over the lanes innermost
+# so that they compile to vector instructions. The frequencies of a chunk are ordered by
+# their truncation order first (a counting sort), so that the lanes of a block share it.
+LANES = 32
+_CHUNK = 2048
+#: Past this ``|z|`` the one-vibration sum runs in the general kernel, whose Bessel buffer
+#: holds one frequency's orders, not 32 (25 MiB a thread at this |z|).
+_LANES_MAX_Z = 1e5
+#: ``|n c - d|`` below this (``|b| < 0.5``): the term near resonance, where ``E`` needs its
+#: small-``b`` form; summed apart, per lane, after the vector pass.
+_NEAR = 0.25 / math.pi
+_INDEX_STEP = 0.25  # spacing of the index tables that start the order lookups
+
+
+@nb.njit(cache=True, inline="always")
+def _sincospi(r):
+    """``(sin(pi r), cos(pi r))`` for ``|r| <= 1/2``, both to ~1 ulp: their Taylor series to
+    the 21st and 22nd powers (the first term left out is below 1.3e-18 there). A polynomial,
+    unlike ``math.sin``, compiles to vector instructions."""
+    u = r * r
+    s = -1.0518471716932065e-11
+    s = s * u + 5.392664662608129e-10
+    s = s * u - 2.2948428997269873e-08
+    s = s * u + 7.952054001475513e-07
+    s = s * u - 2.1915353447830217e-05
+    s = s * u + 0.00046630280576761255
+    s = s * u - 0.0073704309457143504
+    s = s * u + 0.08214588661112823
+    s = s * u - 0.5992645293207921
+    s = s * u + 2.5501640398773455
+    s = s * u - 5.16771278004997
+    s = (s * u + 3.141592653589793) * r
+    c = 1.3768647280377414e-12
+    c = c * u - 7.700707130601354e-11
+    c = c * u + 3.604730797462501e-09
+    c = c * u - 1.3878952462213771e-07
+    c = c * u + 4.303069587032947e-06
+    c = c * u - 0.0001046381049248457
+    c = c * u + 0.0019295743094039231
+    c = c * u - 0.02580689139001406
+    c = c * u + 0.2353306303588932
+    c = c * u - 1.3352627688545895
+    c = c * u + 4.0587121264167685
+    c = c * u - 4.934802200544679
+    c = c * u + 1.0
+    return s, c
+
+
+def _sincospi_numpy(r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_sincospi` on an array (the same polynomial, for its test)."""
+    return _sincospi.py_func(np.asarray(r, dtype=float))
+
+
 @nb.njit(cache=True)
-def _unit_phasors(c_hi, c_lo, nmax):
-    """e^{2 pi i n c} for n = 0..nmax with n*c reduced exactly (double-double)."""
-    ur = np.empty(nmax + 1)
-    ui = np.empty(nmax + 1)
+def _order_index(table, step):
+    """``idx[j]``: the first N with ``table[N] >= j step``, where :func:`_find` starts."""
+    out = np.empty(int(table[-1] / step) + 2, dtype=np.int64)
+    for j in range(out.shape[0]):
+        out[j] = _lookup(table, j * step)
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _find(table, index, x):
+    """:func:`_lookup` ``(table, x)``, a step or two on from ``index``'s start."""
+    j = int(x / _INDEX_STEP)
+    if j >= index.shape[0]:
+        return table.shape[0]
+    N = index[j]
+    while N < table.shape[0] and table[N] < x:
+        N += 1
+    return N
+
+
+@nb.njit(cache=True, inline="always")
+def _miller_lanes(x, start, top, J, norm):
+    """``J[n, b] = J_n(x[b])`` for ``n <= top``: Miller's backward recurrence, each lane
+    started at its own order ``start[b]`` (zero above it), so that a lane grows by about
+    ``1/J_start(x)`` at most and cannot overflow; ``norm[b] = 1/(J_0 + 2 sum_k J_2k)``, the
+    normalisation, applied to the lane's sum at the end. ``x < 1e-8``: the series' first
+    terms."""
+    two_over_x = np.empty(LANES)
+    j = np.zeros(LANES)
+    jp = np.zeros(LANES)
+    for b in range(LANES):
+        two_over_x[b] = 2.0 / max(x[b], 1e-8)
+    for n in range(top, -1, -1):
+        row = J[n]
+        for b in range(LANES):
+            jm = ((n + 1.0) * two_over_x[b]) * j[b] - jp[b]
+            jm = 1e-30 if n == start[b] else jm
+            jp[b] = j[b]
+            j[b] = jm
+            row[b] = jm
+    for b in range(LANES):
+        norm[b] = J[0, b]
+    for k in range(2, top + 1, 2):
+        row = J[k]
+        for b in range(LANES):
+            norm[b] += 2.0 * row[b]
+    for b in range(LANES):
+        norm[b] = 1.0 / norm[b]
+        if x[b] < 1e-8:
+            for k in range(top + 1):
+                J[k, b] = 0.0
+            J[0, b] = 1.0 - 0.25 * x[b] * x[b]
+            if top >= 1:
+                J[1, b] = 0.5 * x[b]
+            if top >= 2:
+                J[2, b] = 0.125 * x[b] * x[b]
+            norm[b] = 1.0
+
+
+# the rows of a block's per-lane array: the drift phase d (double-double), e^{-2 pi i d},
+# the orders near resonance of the terms n c - d and -n c - d, the lane's order and the
+# sign of its z
+_DH, _DL, _EDR, _EDI, _NEAR1, _NEAR1_END, _NEAR2, _NEAR2_END, _ORDER, _ZSIGN = range(10)
+
+
+@nb.njit(cache=True, inline="always")
+def _lanes_zero_order(fpar, v, te, c, lane, sr, si):
+    """Per lane: ``d = f v te`` (double-double), ``e^{-2 pi i d}``, the n = 0 term
+    ``E(-2 pi d) = e^{i pi r} sin(pi r)/(pi P)`` (``P = -d``, ``r = frac(P)``: accurate for
+    any d) and the ranges of orders whose terms fall near resonance."""
+    for b in range(LANES):
+        d_hi, d_lo = _dd_prod3(fpar[b], v, te)
+        lane[_DH, b] = d_hi
+        lane[_DL, b] = d_lo
+        r = -((d_hi - np.floor(d_hi + 0.5)) + d_lo)
+        s, co = _sincospi(r)
+        lane[_EDR, b] = co * co - s * s
+        lane[_EDI, b] = 2.0 * s * co
+        p = -(d_hi + d_lo)
+        q = s / (math.pi * p) if p != 0.0 else 1.0
+        sr[b] = co * q
+        si[b] = s * q
+        N = lane[_ORDER, b]
+        lane[_NEAR1, b] = max(np.ceil((-p - _NEAR) / c), 1.0)
+        lane[_NEAR1_END, b] = min(np.floor((-p + _NEAR) / c), N)
+        lane[_NEAR2, b] = max(np.ceil((p - _NEAR) / c), 1.0)
+        lane[_NEAR2_END, b] = min(np.floor((p + _NEAR) / c), N)
+
+
+@nb.njit(cache=True, inline="always")
+def _lanes_order(lane, jrow, n, nc, tables, sums):
+    """Add the terms of orders +n and -n away from resonance to each lane's two sums.
+
+    With ``e^{ib} = u e_d`` (``u = e^{+-2 pi i n c}``, ``e_d = e^{-2 pi i d}``) a term is
+    ``J w E(b) = -i (J/b) w (u e_d - 1)``, so the lane's terms add up to
+    ``-i (e_d S1 - S2)`` with ``S1 = sum (J/b) w u`` and ``S2 = sum (J/b) w``: per term a
+    real ``J/b`` (one division for both signs of n) times the tables' ``w u`` and ``w``.
+    ``b`` needs no double-double here: its parts' difference is rounded once, to a
+    relative 1e-16, and ``|b| >= 0.5``.
+    """
+    fn = float(n)
+    odd = n % 2 == 1
+    t_hi, t_lo = nc
+    a1r, a1i, a2r, a2i, w1r, w1i, w2r, w2i = tables
+    s1r, s1i, s2r, s2i = sums
+    for b in range(LANES):
+        d_hi = lane[_DH, b]
+        d_lo = lane[_DL, b]
+        near1 = (fn >= lane[_NEAR1, b]) & (fn <= lane[_NEAR1_END, b])
+        near2 = (fn >= lane[_NEAR2, b]) & (fn <= lane[_NEAR2_END, b])
+        b1 = 1.0 if near1 else _TWO_PI * ((t_hi - d_hi) + (t_lo - d_lo))
+        b2 = 1.0 if near2 else _TWO_PI * ((-t_hi - d_hi) - (t_lo + d_lo))
+        jn = jrow[b] * (lane[_ZSIGN, b] if odd else 1.0)  # J_n(-x) = (-1)^n J_n(x)
+        jn = jn if fn <= lane[_ORDER, b] else 0.0
+        q = jn / (b1 * b2)
+        g1 = 0.0 if near1 else b2 * q
+        g2 = 0.0 if near2 else b1 * q
+        s1r[b] += g1 * a1r + g2 * a2r
+        s1i[b] += g1 * a1i + g2 * a2i
+        s2r[b] += g1 * w1r + g2 * w2r
+        s2i[b] += g1 * w1i + g2 * w2i
+
+
+@nb.njit(cache=True, inline="always")
+def _lanes_near(lane, J, c, ur, ui, wr, wi, sr, si):
+    """Add the terms :func:`_lanes_order` left out, near resonance, with the phase
+    ``+-n c - d`` in double-double and ``E`` by :func:`_E` (its small-b form there)."""
+    c_hi, c_lo = c
+    for b in range(LANES):
+        d_hi = lane[_DH, b]
+        d_lo = lane[_DL, b]
+        edr = lane[_EDR, b]
+        edi = lane[_EDI, b]
+        for branch in range(2):
+            sgn = 1.0 if branch == 0 else -1.0
+            first = lane[_NEAR1, b] if branch == 0 else lane[_NEAR2, b]
+            last = lane[_NEAR1_END, b] if branch == 0 else lane[_NEAR2_END, b]
+            for n in range(int(first), int(last) + 1):
+                jn = J[n, b] * (lane[_ZSIGN, b] if n % 2 == 1 else 1.0)
+                p, e = _two_prod(sgn * n, c_hi)
+                ph, t = _two_sum(p, -d_hi)
+                pl = t + e + sgn * n * c_lo - d_lo
+                cr = ur[n] * edr - sgn * ui[n] * edi
+                ci = ur[n] * edi + sgn * ui[n] * edr
+                er, ei = _E(_TWO_PI * (ph + pl), cr, ci)
+                w_r = wr[branch, n]
+                w_i = wi[branch, n]
+                sr[b] += jn * (w_r * er - w_i * ei)
+                si[b] += jn * (w_r * ei + w_i * er)
+
+
+@nb.njit(cache=True)
+def _order_tables(c_hi, c_lo, phi, nmax):
+    """Per order n: ``n c`` (double-double, ``nc[:, n]``), ``u_n = e^{2 pi i n c}`` (reduced
+    exactly, ``u[:, n]``), the weights ``w_+ = (-i)^n e^{i n phi}`` and ``w_- = (-i)^n
+    e^{-i n phi}`` (``wr, wi[0 or 1, n]``) and :func:`_lanes_order`'s products ``w_+ u_n``,
+    ``w_- conj(u_n)``, ``w_+``, ``w_-`` (``prod[:, n]``, real and imaginary parts)."""
+    nc = np.empty((2, nmax + 1))
+    u = np.empty((2, nmax + 1))
+    wr = np.empty((2, nmax + 1))
+    wi = np.empty((2, nmax + 1))
+    prod = np.empty((8, nmax + 1))
     for n in range(nmax + 1):
         p, e = _two_prod(float(n), c_hi)
+        nc[0, n], nc[1, n] = _two_sum(p, e + n * c_lo)
         r = _frac(p, e + n * c_lo)
-        ur[n] = math.cos(_TWO_PI * r)
-        ui[n] = math.sin(_TWO_PI * r)
-    return ur, ui
+        ur = math.cos(_TWO_PI * r)
+        ui = math.sin(_TWO_PI * r)
+        u[0, n] = ur
+        u[1, n] = ui
+        for branch in range(2):
+            a = n * ((phi if branch == 0 else -phi) - 0.5 * math.pi)
+            wr[branch, n] = math.cos(a)
+            wi[branch, n] = math.sin(a)
+        prod[0, n] = wr[0, n] * ur - wi[0, n] * ui
+        prod[1, n] = wr[0, n] * ui + wi[0, n] * ur
+        prod[2, n] = wr[1, n] * ur + wi[1, n] * ui
+        prod[3, n] = wi[1, n] * ur - wr[1, n] * ui
+        prod[4, n] = wr[0, n]
+        prod[5, n] = wi[0, n]
+        prod[6, n] = wr[1, n]
+        prod[7, n] = wi[1, n]
+    return nc, u, wr, wi, prod
 
 
 @kernel()
 def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
+    """One vibration: the sum of ``(-i)^n J_n(z) e^{i n phi} E(2 pi (n c - d))`` over
+    ``|n| <= N`` for each frequency, N the smallest order meeting ``tol``; ``bounds`` the
+    truncation bound (an empty array: not wanted)."""
     n_f = fpar.shape[0]
     zabs_max = 0.0
     for i in range(n_f):
@@ -413,65 +647,95 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
     mneed = max(_order(zabs_max, mtol) + 1, nmax)
     ztab = _zmax_table(nmax, tol)
     mtab = _zmax_table(mneed, mtol)
-    mmax = mneed + 3  # largest M below: max(lookup <= mneed + 1, N <= nmax) + 2
+    zindex = _order_index(ztab, _INDEX_STEP)
+    mindex = _order_index(mtab, _INDEX_STEP)
+    mmax = mneed + 3  # largest start: max(lookup <= mneed + 1, N <= nmax) + 2
     c_hi, c_lo = _two_prod(nu, te)
-    ur, ui = _unit_phasors(c_hi, c_lo, nmax)
-    # w_pos[n] = (-i)^n e^{i n phi}, w_neg[n] = (-i)^n e^{-i n phi}
-    wpr = np.empty(nmax + 1)
-    wpi = np.empty(nmax + 1)
-    wnr = np.empty(nmax + 1)
-    wni = np.empty(nmax + 1)
-    for n in range(nmax + 1):
-        a = n * (phi - 0.5 * math.pi)
-        b = n * (-phi - 0.5 * math.pi)
-        wpr[n] = math.cos(a)
-        wpi[n] = math.sin(a)
-        wnr[n] = math.cos(b)
-        wni[n] = math.sin(b)
-    chunk = 256
-    n_chunks = (n_f + chunk - 1) // chunk
+    c = c_hi + c_lo
+    nc, u, wr, wi, prod = _order_tables(c_hi, c_lo, phi, nmax)
+    want_bounds = bounds.shape[0] == n_f
+    n_chunks = (n_f + _CHUNK - 1) // _CHUNK
     for ch in nb.prange(n_chunks):
-        J = np.empty(mmax + 1)
-        for i in range(ch * chunk, min(n_f, (ch + 1) * chunk)):
-            z = zarr[i]
-            x = abs(z)
-            neg = z < 0.0
-            N = min(_lookup(ztab, x), nmax)
-            M = max(_lookup(mtab, x), N) + 2
-            _miller(x, M, J)
-            d_hi, d_lo = _dd_prod3(fpar[i], v, te)
-            r = _frac(d_hi, d_lo)
-            edr = math.cos(_TWO_PI * r)
-            edi = -math.sin(_TWO_PI * r)
-            # n = 0
-            b = -_TWO_PI * (d_hi + d_lo)
-            er, ei = _E(b, edr, edi)
-            sr = J[0] * er
-            si = J[0] * ei
-            pp_hi, pp_lo = -d_hi, -d_lo  # n c - d, n >= 0
-            pm_hi, pm_lo = -d_hi, -d_lo  # -n c - d
-            sgn = 1.0
-            for n in range(1, N + 1):
-                pp_hi, t = _two_sum(pp_hi, c_hi)
-                pp_lo += t + c_lo
-                pm_hi, t = _two_sum(pm_hi, -c_hi)
-                pm_lo += t - c_lo
-                if neg:
-                    sgn = -sgn
-                jn = sgn * J[n]
-                # e^{2 pi i (n c - d)} = u_n e_d ; e^{2 pi i (-n c - d)} = conj(u_n) e_d
-                cr = ur[n] * edr - ui[n] * edi
-                ci = ur[n] * edi + ui[n] * edr
-                e1r, e1i = _E(_TWO_PI * (pp_hi + pp_lo), cr, ci)
-                cr = ur[n] * edr + ui[n] * edi
-                ci = ur[n] * edi - ui[n] * edr
-                e2r, e2i = _E(_TWO_PI * (pm_hi + pm_lo), cr, ci)
-                sr += jn * (wpr[n] * e1r - wpi[n] * e1i + wnr[n] * e2r - wni[n] * e2i)
-                si += jn * (wpr[n] * e1i + wpi[n] * e1r + wnr[n] * e2i + wni[n] * e2r)
-            out_re[i] = sr
-            out_im[i] = si
-            orders[0, i] = N
-            bounds[i] = _tail(N, x)
+        i0 = ch * _CHUNK
+        m = min(n_f, i0 + _CHUNK) - i0
+        # the chunk's frequencies in the order of their truncation order (counting sort)
+        order = np.empty(m, dtype=np.int64)
+        counts = np.zeros(nmax + 2, dtype=np.int64)
+        for k in range(m):
+            order[k] = min(_find(ztab, zindex, abs(zarr[i0 + k])), nmax)
+            counts[order[k] + 1] += 1
+        for N in range(1, nmax + 2):
+            counts[N] += counts[N - 1]
+        by_order = np.empty(m, dtype=np.int64)
+        for k in range(m):
+            by_order[counts[order[k]]] = k
+            counts[order[k]] += 1
+        J = np.empty((mmax + 1, LANES))
+        lane = np.empty((10, LANES))
+        sr = np.empty(LANES)
+        si = np.empty(LANES)
+        s1r = np.empty(LANES)
+        s1i = np.empty(LANES)
+        s2r = np.empty(LANES)
+        s2i = np.empty(LANES)
+        idx = np.empty(LANES, dtype=np.int64)
+        x = np.empty(LANES)
+        f = np.empty(LANES)
+        norm = np.empty(LANES)
+        start = np.empty(LANES, dtype=np.int64)
+        for blk in range((m + LANES - 1) // LANES):
+            top_order = 0
+            top_start = 0
+            for b in range(LANES):  # a short last block repeats its last frequency
+                k = by_order[min(blk * LANES + b, m - 1)]
+                idx[b] = i0 + k
+                z = zarr[i0 + k]
+                x[b] = abs(z)
+                f[b] = fpar[i0 + k]
+                lane[_ORDER, b] = order[k]
+                lane[_ZSIGN, b] = -1.0 if z < 0.0 else 1.0
+                start[b] = max(_find(mtab, mindex, x[b]), order[k]) + 2
+                top_order = max(top_order, order[k])
+                top_start = max(top_start, start[b])
+            _miller_lanes(x, start, top_start, J, norm)
+            _lanes_zero_order(f, v, te, c, lane, sr, si)
+            for b in range(LANES):
+                sr[b] *= J[0, b]
+                si[b] *= J[0, b]
+                s1r[b] = 0.0
+                s1i[b] = 0.0
+                s2r[b] = 0.0
+                s2i[b] = 0.0
+            for n in range(1, top_order + 1):
+                _lanes_order(
+                    lane,
+                    J[n],
+                    n,
+                    (nc[0, n], nc[1, n]),
+                    (
+                        prod[0, n],
+                        prod[1, n],
+                        prod[2, n],
+                        prod[3, n],
+                        prod[4, n],
+                        prod[5, n],
+                        prod[6, n],
+                        prod[7, n],
+                    ),
+                    (s1r, s1i, s2r, s2i),
+                )
+            _lanes_near(lane, J, (c_hi, c_lo), u[0], u[1], wr, wi, sr, si)
+            for b in range(min(LANES, m - blk * LANES)):
+                i = idx[b]
+                N = int(lane[_ORDER, b])
+                # the terms away from resonance: -i (e_d S1 - S2)
+                xr = lane[_EDR, b] * s1r[b] - lane[_EDI, b] * s1i[b] - s2r[b]
+                xi = lane[_EDR, b] * s1i[b] + lane[_EDI, b] * s1r[b] - s2i[b]
+                out_re[i] = (sr[b] + xi) * norm[b]
+                out_im[i] = (si[b] - xr) * norm[b]
+                orders[0, i] = N
+                if want_bounds:
+                    bounds[i] = _tail(N, x[b])
 
 
 # --------------------------------------------------- several vibrations
@@ -610,7 +874,9 @@ def otf_series(
     nu: np.ndarray,
     phi: np.ndarray,
     tol: float = 1e-12,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    *,
+    bound: bool = True,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Evaluate the series for flat arrays of frequencies.
 
     Parameters
@@ -620,10 +886,13 @@ def otf_series(
     z : (K, n) ``2 pi (f.u_k) D_k`` for each vibration (K >= 1).
     nu, phi : (K,) vibration frequencies (Hz) and phases (rad).
     tol : absolute truncation tolerance.
+    bound : bool
+        Also compute each frequency's truncation bound (``False``: ``bounds`` is None;
+        one vibration's sum is then ~10 % quicker).
 
     Returns
     -------
-    values : (n,) complex128; orders : (K, n) int; bounds : (n,) error bounds.
+    values : (n,) complex128; orders : (K, n) int; bounds : (n,) error bounds, or None.
 
     Examples
     --------
@@ -648,18 +917,21 @@ def otf_series(
     """
     _check_tol(tol)
     fpar, v, te, z, nu, phi = _prepare(fpar, v, te, z, nu, phi)
+    if not (np.isfinite(fpar).all() and np.isfinite(z).all()):
+        raise ValueError("otf_series: fpar and z must be finite")
     K, n_f = z.shape
-    re = np.empty(n_f)
-    im = np.empty(n_f)
+    values = np.empty(n_f, dtype=np.complex128)
     orders = np.zeros((K, n_f), dtype=np.int64)
     bounds = np.empty(n_f)
     if n_f == 0:
-        return re + 1j * im, orders, bounds
-    if K == 1:
-        _series1(fpar, v, te, z[0], nu[0], phi[0], tol, re, im, orders, bounds)
+        return values, orders, bounds if bound else None
+    re, im = values.real, values.imag  # views: the kernels write the complex array
+    if K == 1 and float(np.abs(z).max()) <= _LANES_MAX_Z:
+        wanted = bounds if bound else np.empty(0)
+        _series1(fpar, v, te, z[0], nu[0], phi[0], tol, re, im, orders, wanted)
     else:
         _series_multi(fpar, v, te, z, nu, phi, tol, False, re, im, orders, bounds)
-    return re + 1j * im, orders, bounds
+    return values, orders, bounds if bound else None
 
 
 def second_moment_series(

@@ -238,6 +238,29 @@ def test_auto_picks_series_for_many_cycles_and_quadrature_for_several_slow_vibra
     assert abs(h - ref) <= TOL
 
 
+@pytest.mark.parametrize("c", [0.01, 0.05, 0.1, 0.3, 1.0, 50.0])
+@pytest.mark.parametrize("tol", [1e-4, 1e-12])
+def test_the_series_everywhere_shortcut_agrees_with_the_per_frequency_choice(c, tol, monkeypatch):
+    """Where one vibration's cost model is said to favour the series at every |z| and d,
+    the per-frequency decision on a wide grid never picks quadrature; where it is not, the
+    grid has frequencies that go to quadrature (the shortcut is not simply always on)."""
+    from dynmtf.mtf import evaluate
+
+    a, d = np.meshgrid(
+        np.geomspace(1e-3, 1e4, 300), np.concatenate([[0.0], np.geomspace(1e-3, 1e3, 40)])
+    )
+    z = a.ravel()[None, :]
+    d = d.ravel()
+    spread = math.log10(1.0 / tol) ** (2.0 / 3.0)
+    margin = 0.5 * math.log(1.0 / tol) + 4.0
+    everywhere = evaluate._series_everywhere(c, spread, margin)
+    monkeypatch.setattr(evaluate, "_series_everywhere", lambda *args: False)
+    monkeypatch.setattr(evaluate, "_series_ready", lambda k: True)
+    per_frequency, _ = evaluate._choose("auto", d, z, np.array([c]), tol)
+    assert per_frequency.all() == everywhere
+    assert everywhere == (c >= 0.3)  # the paper's scene (c = 1) takes the shortcut
+
+
 def test_a_fresh_process_integrates_small_inputs_rather_than_load_the_series():
     """Before the series' kernels are loaded (about a second), a small input goes to
     quadrature; once they are, the cost model decides, and the two agree to 1e-12."""

@@ -151,7 +151,7 @@ def run(quick: bool = False) -> list[dict]:
             }
         )
     t_gl = rows[-1]["seconds"]
-    t, h = median_time(lambda: gauss_legendre_128(f), 1)
+    t, h = median_time(lambda: gauss_legendre_128(f), 3)
     rows.append(
         {
             "method": "numpy Gauss-Legendre, 128 fixed nodes",
@@ -188,14 +188,18 @@ def run(quick: bool = False) -> list[dict]:
         f"nodes (target >= 20x), {t_gl / t_series:.1f}x vs the adaptive one, "
         f"{t_jv / t_series:.0f}x vs scipy jv series (target >= 100x)"
     )
-    # the floor: per frequency ~2.5 flops per Miller step (M ~ N + 8 steps, plus the
-    # normalisation's half), ~28 per term (24 flops and a division counted as 4), 2 N terms
-    flops = 2.5 * (orders + 8) * 1.5 + 2 * orders * 28
+    # the floor, counted from the kernel's vector loops (mtf/series.py): per frequency a
+    # Miller step of 4 flops for each of ~N + 8 orders plus the normalisation's half, 32
+    # flops per order n (both signs: the two phases, one shared division counted as 4, the
+    # four real sums) and ~120 for the lane's set-up (d, e^{-2 pi i d}, the n = 0 term)
+    flops = 4.5 * (orders + 8) + 32 * orders + 120
+    peak = 2 * 3.0e9 * 4 * 2  # 2 cores, 3 GHz, 4 doubles a vector, 2 vector ops a cycle
+    floor_ns = 1e9 * flops / peak
     print(
         f"series at 1e-12: {1e9 * t_series / n:.0f} ns per frequency on this machine's cores, "
         f"mean order N = {orders:.1f}; ~{flops:.0f} flops per frequency, a floor of "
-        f"~{flops / 12.0:.0f} ns at 12 Gflop/s (2 cores, 2 scalar FMA per cycle at "
-        "3 GHz)"
+        f"~{floor_ns:.0f} ns at {peak / 1e9:.0f} Gflop/s (2 cores, AVX2: 4 doubles, 2 vector "
+        f"ops a cycle at 3 GHz): {t_series / n * 1e9 / floor_ns:.1f}x the floor"
     )
 
     side = 1024 if quick else 4096
@@ -241,7 +245,7 @@ def run(quick: bool = False) -> list[dict]:
             "n": 1,
             "seconds": warm,
             "max_error": float("nan"),
-            "note": "target < 1.5 s",
+            "note": "target <= 1.0 s",
         }
     )
     rows.append(
@@ -254,7 +258,7 @@ def run(quick: bool = False) -> list[dict]:
         }
     )
     print(
-        f"first call in a fresh process: {warm:.2f} s with the numba cache (target < 1.5 s), "
+        f"first call in a fresh process: {warm:.2f} s with the numba cache (target <= 1.0 s), "
         f"{cold:.2f} s when compiling"
     )
     return rows

@@ -1,0 +1,126 @@
+"""The one-vibration series kernel sums 32 frequencies at a time (lanes ordered by their
+truncation order, the terms near resonance summed apart): arrays that mix what a lane
+block may hold, against the independent mpmath series of ``tests/reference.py``."""
+
+from __future__ import annotations
+
+import math
+
+import mpmath as mp
+import numpy as np
+import pytest
+
+from dynmtf.mtf import series
+
+from .reference import otf_series_mp
+
+TOL = 1e-12
+
+
+def _series(f, te, v, D, nu, phi, tol=TOL, bound=True):
+    f = np.asarray(f, dtype=float)
+    z = (2 * math.pi * D * f)[None, :]
+    return series.otf_series(f, v, te, z, np.array([nu]), np.array([phi]), tol, bound=bound)
+
+
+def _check(f, te, v, D, nu, phi, sample, tol=TOL):
+    h, orders, bounds = _series(f, te, v, D, nu, phi, tol)
+    assert np.all(np.isfinite(h))
+    assert np.all(bounds <= tol)
+    for i in sample:
+        ref = otf_series_mp(f[i], te, v, D, nu, phi)
+        # within the frequency's own truncation bound, plus rounding of ~1e-15 per
+        # sqrt(term) (measured: never above the bound on these arrays)
+        rounding = 1e-15 * math.sqrt(2 * orders[0, i] + 1)
+        assert abs(h[i] - ref) <= bounds[i] + rounding, (i, f[i], h[i], ref)
+    return h, orders
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_a_block_mixing_orders_signs_and_tiny_arguments():
+    # |z| from 0 and 1e-12 (the small-argument series) to 500 in one array, both signs,
+    # shuffled so that a chunk's counting sort and the lanes' own Miller starts matter
+    rng = np.random.default_rng(3)
+    f = np.concatenate([[0.0, 1e-12, -1e-12, 3e-10, 0.5, -0.5], rng.uniform(-0.5, 0.5, 91)])
+    rng.shuffle(f)
+    D = 500 / math.pi  # |z| <= 500
+    sample = [int(i) for i in np.argsort(np.abs(f))[[0, 1, 2, 3, 15, 30, 45, 60, 75, 95, 96]]]
+    _h, orders = _check(f, 1.0, 12.0, D, 1.3, 0.4, sample)
+    assert orders.min() == 0 and orders.max() > 500
+
+
+@pytest.mark.usefixtures("both_versions")
+@pytest.mark.parametrize(
+    ("label", "c", "v"),
+    [("a cycle", 1.0, 20.0), ("0.013 cycles", 0.013, 20.0), ("1e4 cycles", 1e4, 1e5)],
+)
+def test_terms_at_and_around_resonance(label, c, v):
+    # d = f v te at n c exactly, 1e-12 off it, and either side of the |b| = 0.5 switch
+    # between the vector pass and the terms summed apart (|n c - d| = 0.25 / pi)
+    near = 0.25 / math.pi
+    ds = []
+    for n in (1, 2, 3):
+        for off in (0.0, 1e-12, -1e-12, near * (1 - 1e-9), near * (1 + 1e-9), -near, 0.3):
+            ds.append(n * c + off)
+    f = np.array(ds) / v
+    _check(f, 1.0, v, 3.0, c, 0.9, range(f.size))
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_every_lane_of_a_short_block_and_across_chunks():
+    # 1, 31, 33 frequencies (a short last block repeats its last lane) and 2049 (a second
+    # chunk): each value equals the same frequency evaluated alone
+    for n in (1, 31, 33, 2049):
+        f = np.linspace(-0.47, 0.43, n)
+        h, orders, _ = _series(f, 1.0, 12.0, 8.0, 1.0, 0.3)
+        for i in sorted({0, n // 2, n - 1}):
+            alone, o1, _ = _series(f[i : i + 1], 1.0, 12.0, 8.0, 1.0, 0.3)
+            # the same terms, summed in another order of lanes: rounding only
+            assert abs(h[i] - alone[0]) <= 2e-15
+            assert orders[0, i] == o1[0, 0]
+        ref = otf_series_mp(f[-1], 1.0, 12.0, 8.0, 1.0, 0.3)
+        assert abs(h[-1] - ref) <= TOL
+
+
+def test_no_bound_asked_gives_the_same_values():
+    f = np.random.default_rng(0).uniform(-0.5, 0.5, 3000)
+    h, orders, bounds = _series(f, 1.0, 12.0, 8.0, 1.0, 0.0)
+    h2, orders2, none = _series(f, 1.0, 12.0, 8.0, 1.0, 0.0, bound=False)
+    assert none is None
+    assert np.array_equal(h, h2) and np.array_equal(orders, orders2)
+    assert np.all(bounds <= TOL)
+
+
+def test_sincospi_polynomial_against_mpmath():
+    mp.mp.dps = 30
+    r = np.concatenate([np.linspace(-0.5, 0.5, 201), [1e-300, -1e-17, 1e-9, 0.4999999999]])
+    s, c = series._sincospi_numpy(r)
+    ref_s = np.array([float(mp.sin(mp.pi * mp.mpf(float(x)))) for x in r])
+    ref_c = np.array([float(mp.cos(mp.pi * mp.mpf(float(x)))) for x in r])
+    # relative for sin (its small values feed sin(pi r)/(pi P) near resonance)
+    with np.errstate(invalid="ignore"):
+        rel = np.where(ref_s != 0, np.abs(s - ref_s) / np.abs(ref_s), np.abs(s))
+    assert rel.max() <= 4e-16  # measured 2.5e-16
+    assert np.abs(c - ref_c).max() <= 3e-16  # measured 1.9e-16
+
+
+def test_non_finite_input_is_refused():
+    with pytest.raises(ValueError, match="finite"):
+        _series(np.array([0.1, np.nan]), 1.0, 12.0, 8.0, 1.0, 0.0)
+
+
+@pytest.mark.parametrize("case", ["2 pi f D = 1000", "te/T = 1e4 at resonance"])
+def test_huge_arguments_go_to_the_general_kernel(case, monkeypatch):
+    # past _LANES_MAX_Z (1e5: 32 lanes of orders would need 25 MiB a thread) one vibration
+    # is summed by the general kernel; here the threshold is lowered to reach it with the
+    # mpmath cases of test_series
+    from .test_series import EXTREME_1D
+
+    _, f, te, v, D, nu, phi = next(c for c in EXTREME_1D if c[0] == case)
+    called = []
+    multi = series._series_multi
+    monkeypatch.setattr(series, "_LANES_MAX_Z", 1.0)
+    monkeypatch.setattr(series, "_series_multi", lambda *a: called.append(1) or multi(*a))
+    h, _orders, bounds = _series([f], te, v, D, nu, phi)
+    assert called and bounds[0] <= TOL
+    assert abs(h[0] - otf_series_mp(f, te, v, D, nu, phi)) <= TOL

@@ -825,6 +825,52 @@ def measure_edge(
     )
 
 
+def _filled_rows(a: np.ndarray, r0: int, r1: int, sat: float) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``r0:r1`` of the frame in float64, missing pixels (not finite, or at or above
+    ``sat``) given the mean of their valid neighbours in 5 x 5 (read with two rows of
+    margin, so the values are those of the whole frame filled at once), and the mask of
+    the missing ones."""
+    from scipy.ndimage import uniform_filter
+
+    h = a.shape[0]
+    m0, m1 = max(r0 - 2, 0), min(r1 + 2, h)
+    v = a[m0:m1].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        bad = ~np.isfinite(v) | (v >= sat)
+    if bad.any():
+        good = (~bad).astype(np.float64)
+        v = np.where(bad, 0.0, v)
+        mean = uniform_filter(v, 5) / np.maximum(uniform_filter(good, 5), 1e-12)
+        v = np.where(bad, mean, v)
+    return v[r0 - m0 : r1 - m0], bad[r0 - m0 : r1 - m0]
+
+
+#: The noise estimate's most detail coefficients (a 4096^2 frame's all; larger frames a
+#: regular subsample of whole rows).
+_NOISE_COEFFICIENTS = 1 << 22
+
+
+def _detail_noise(a: np.ndarray, sat: float) -> float:
+    """The frame's noise: the median absolute diagonal Haar detail over 2 (Donoho's
+    estimator), read in bands of rows (past :data:`_NOISE_COEFFICIENTS` coefficients,
+    from every k-th pair of rows)."""
+    h, w = a.shape
+    hh, ww = (h // 2) * 2, (w // 2) * 2
+    pairs = hh // 2
+    every = max(1, math.ceil(pairs * (ww // 2) / _NOISE_COEFFICIENTS))
+    band = max(1, (1 << 18) // max(w, 1))  # pairs of rows read at once (~4 MiB of float64)
+    starts = range(0, pairs, band) if every == 1 else range(0, pairs, every)
+    details, lo, hi = [], math.inf, -math.inf
+    for p in starts:
+        n = min(band, pairs - p) if every == 1 else 1
+        v, _ = _filled_rows(a, 2 * p, 2 * (p + n), sat)
+        det = v[0::2, 0:ww:2] - v[0::2, 1:ww:2] - v[1::2, 0:ww:2] + v[1::2, 1:ww:2]
+        details.append(np.abs(det).ravel())
+        lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+    med = float(np.median(np.concatenate(details))) if details else 0.0
+    return max(med / 2.0 / 0.6745, 1e-12 * ((hi - lo) + 1e-300))
+
+
 def find_edges(
     image: np.ndarray,
     *,
@@ -865,7 +911,7 @@ def find_edges(
     >>> round(float(np.degrees(best.normal)), 0), best.coherence > 0.9
     (6.0, True)
     """
-    a = _as_plane(image).astype(np.float64)
+    a = _as_plane(image)
     size, count = int(size), int(count)
     if size < 16:
         raise ValueError(f"size must be at least 16 px, got {size}")
@@ -874,49 +920,48 @@ def find_edges(
     h, w = a.shape
     if h < size or w < size:
         return []
-    sat = _saturation_of(np.asarray(image), saturation)
-    with np.errstate(invalid="ignore"):
-        bad = ~np.isfinite(a) | (a >= sat)
-    if bad.any():  # missing pixels take the mean of their valid neighbours (5 x 5)
-        from scipy.ndimage import uniform_filter
-
-        good = (~bad).astype(np.float64)
-        a = np.where(bad, 0.0, a)
-        mean = uniform_filter(a, 5) / np.maximum(uniform_filter(good, 5), 1e-12)
-        a = np.where(bad, mean, a)
-    gy, gx = np.gradient(a)
-    # the frame's noise: the median absolute diagonal detail (Donoho's estimator)
-    hh, ww = (h // 2) * 2, (w // 2) * 2
-    det = a[0:hh:2, 0:ww:2] - a[0:hh:2, 1:ww:2] - a[1:hh:2, 0:ww:2] + a[1:hh:2, 1:ww:2]
-    noise = max(float(np.median(np.abs(det))) / 2.0 / 0.6745, 1e-12 * (np.ptp(a) + 1e-300))
-
-    def box_sums(q):
-        s = np.zeros((h + 1, w + 1))
-        s[1:, 1:] = np.cumsum(np.cumsum(q, 0), 1)
-        return s
-
-    sums = {
-        "xx": box_sums(gx * gx),
-        "yy": box_sums(gy * gy),
-        "xy": box_sums(gx * gy),
-        "gx": box_sums(gx),
-        "gy": box_sums(gy),
-        "bad": box_sums(bad.astype(np.float64)),
-    }
-    g2 = gx * gx + gy * gy  # weights for where the edge lies (noise is spread evenly)
-    sums["g2"] = box_sums(g2)
-    sx, sy = box_sums(g2 * np.arange(w)[None, :]), box_sums(g2 * np.arange(h)[:, None])
+    sat = _saturation_of(a, saturation)
+    # the frame is read in bands of rows, each converted and filled on its own (a 16k^2
+    # frame in float64 would be 2 GiB, its nine integral images 18 GiB): every figure
+    # below is the one the whole frame would give
+    noise = _detail_noise(a, sat)
     half = size // 2
     out = []
+    xs = np.arange(w)[None, :]
     for y0 in range(0, h - size + 1, half):
+        # the strip's filled values with a row of margin each side for the gradients
+        r0, r1 = max(y0 - 1, 0), min(y0 + size + 1, h)
+        v, bad = _filled_rows(a, r0, r1, sat)
+        gy, gx = np.gradient(v)
+        inner = slice(y0 - r0, y0 - r0 + size)
+        gx, gy, bad = gx[inner], gy[inner], bad[inner]
+        g2 = gx * gx + gy * gy  # weights for where the edge lies (noise is spread evenly)
+        ys = np.arange(y0, y0 + size)[:, None]
+        # per column of the strip, the sums over its rows; a region's sum is then a
+        # difference of the running sums along the row
+        sums = {
+            key: np.concatenate([[0.0], np.cumsum(q.sum(axis=0))])
+            for key, q in (
+                ("xx", gx * gx),
+                ("yy", gy * gy),
+                ("xy", gx * gy),
+                ("gx", gx),
+                ("gy", gy),
+                ("bad", bad.astype(np.float64)),
+                ("g2", g2),
+                ("sx", g2 * xs),
+                ("sy", g2 * ys),
+            )
+        }
         for x0 in range(0, w - size + 1, half):
 
-            def box(s, y0=y0, x0=x0):
-                return s[y0 + size, x0 + size] - s[y0, x0 + size] - s[y0 + size, x0] + s[y0, x0]
+            def box(key, x0=x0, sums=sums):
+                s = sums[key]
+                return s[x0 + size] - s[x0]
 
-            if box(sums["bad"]) > 0.1 * size * size:
+            if box("bad") > 0.1 * size * size:
                 continue
-            jxx, jyy, jxy = box(sums["xx"]), box(sums["yy"]), box(sums["xy"])
+            jxx, jyy, jxy = box("xx"), box("yy"), box("xy")
             tr = jxx + jyy
             if tr <= 0:
                 continue
@@ -925,13 +970,13 @@ def find_edges(
             off_axis = min(abs(math.degrees(theta) - k * 45.0) for k in range(-4, 5))
             if off_axis < 1.5 or coh < 0.5:  # within 1.5 deg of the grid or its diagonal
                 continue
-            g = box(sums["g2"])
-            cx, cy = box(sx) / g, box(sy) / g  # where the gradients are, on average
+            g = box("g2")
+            cx, cy = box("sx") / g, box("sy") / g  # where the gradients are, on average
             if math.hypot(cx - (x0 + half - 0.5), cy - (y0 + half - 0.5)) > size / 4:
                 continue
             # the step's height: the summed gradient (noise averages out) over the edge's
             # length across the region
-            gsx, gsy = box(sums["gx"]), box(sums["gy"])
+            gsx, gsy = box("gx"), box("gy")
             contrast = math.hypot(gsx, gsy) / size
             if contrast < 5 * noise:
                 continue

@@ -194,6 +194,30 @@ def test_find_edges_picks_the_straight_edge_among_texture():
     assert m.roi == found[0].roi and abs(math.degrees(m.normal) - 20) < 0.5
 
 
+def test_find_edges_reads_a_large_frame_in_bands():
+    """A 2048^2 uint16 frame with one edge and saturated, NaN-free holes: the edge is found,
+    and the search's peak memory is a few strips of rows, not the frame's float64 copy and
+    its nine integral images (524 MiB measured before on such a frame; 35 MiB now, most of
+    it the noise estimate's detail coefficients)."""
+    import tracemalloc
+
+    h = w = 2048
+    rng = np.random.default_rng(2)
+    frame = rng.normal(1000.0, 10.0, (h, w))
+    edge = _frame("drift 15 px", 20)
+    frame[1200 : 1200 + edge.shape[0], 700 : 700 + edge.shape[1]] += 3000.0 * edge
+    frame = frame.astype(np.uint16)
+    frame[rng.random(frame.shape) < 0.001] = 65535  # saturated: left out and filled
+    tracemalloc.start()
+    found = find_edges(frame, count=3)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 48 * 2**20
+    x0, y0, x1, _y1 = found[0].roi
+    assert 700 - 32 <= x0 and x1 <= 700 + edge.shape[1] + 32 and 1200 - 32 <= y0
+    assert abs(math.degrees(found[0].normal) - 20) < 3
+
+
 @pytest.mark.parametrize(
     ("make", "message"),
     [

@@ -164,6 +164,9 @@ class MotionEstimate:
 # ------------------------------------------------------------------------ the data
 #: The side of the tiles whose periodograms are averaged (Welch), px.
 TILE = 512
+#: Frames with a side shorter than this get a note: the estimate is weak across it (a
+#: 2552 x 68 strip blurred by 12 px at 33 degrees gave no blur).
+_SHORT_SIDE = 128
 #: At most this many tiles along each axis (16 in all), spread over the frame.
 _TILES_PER_AXIS = 4
 
@@ -799,6 +802,13 @@ def estimate_motion(
             )
     if spec.tiles > 1:
         notes.append(f"the periodograms of {spec.tiles} tiles of {spec.shape} were averaged")
+    if min(spec.shape) < _SHORT_SIDE:
+        notes.append(
+            f"the frame's shorter side is {min(spec.shape)} px: across it the spectrum has "
+            f"only {min(spec.shape) // 2} frequencies, and a blur's zeros there are hard to "
+            f"resolve (drifts up to {longest:g} px are searched; a side of {_SHORT_SIDE} px "
+            "or more is advised)"
+        )
 
     none = _Model(spec, "none", te)
     x_none, nll_none = _minimise(none, _nuisance_start(spec), _NUISANCE_BOUNDS)

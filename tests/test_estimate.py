@@ -121,6 +121,15 @@ def test_no_drift_within_max_length_is_said():
     assert est.kind == "none" and any("between 1.5 and 3 px" in n for n in est.notes)
 
 
+def test_a_narrow_strip_is_said_to_be_short():
+    m = mtf.Motion(1.0, mtf.Linear(6.0, 0.3))
+    g = _frame(m).blurred[:80, :]  # an 80 px strip of the 256 px frame
+    est = estimate_motion(g)
+    assert any("shorter side is 80 px" in n and "40 frequencies" in n for n in est.notes)
+    wide = estimate_motion(_frame(m).blurred)
+    assert not any("shorter side" in n for n in wide.notes)
+
+
 def test_a_vibration_along_the_drift_restores_within_1_db():
     # measured: drift 11.5 px (the vibration trades with the drift's length along one
     # axis), the restoration 0.69 dB below the true motion's; its mirror image 2.7 dB

@@ -188,6 +188,9 @@ class Job:
     threads: int | None = None  # this job's share of the cores (run_batch; None: all)
     simplify: bool = True  # restore with what the frame can see (restore.visible); --exact
     reference: str | None = None  # a sharp frame of the same scene (the demos'): PSNR
+    edges: bool = False  # also the edge figures before and after (restore.quality)
+    gsd: float | None = None  # with edges: the ground sample distance, m, for the NIIRS
+    elevation: float = 90.0  # with gsd: degrees
     notes: list[str] = field(default_factory=list)  # found while planning (e.g. pages)
 
 
@@ -525,6 +528,22 @@ def _visible(pixels: np.ndarray, job: Job, opts: dict[str, Any]):
     return visible_for_options(pixels, job.model, opts)
 
 
+def _edge_figures(job: Job, before, after, notes: list[str], where: str = "") -> dict:
+    """The edge figures of ``--edges`` (:func:`dynmtf.restore.quality.edge_quality`; a
+    multi-channel frame on its channels' mean), with a note when the frame holds no usable
+    edge."""
+    from ..restore.quality import edge_quality
+
+    place = f" ({where})" if where else ""
+    q = edge_quality(before, after, gsd=job.gsd, elevation=math.radians(job.elevation))
+    if not q["edges"]:
+        notes.append(
+            f"edge figures: no straight, slanted edge above the noise in the frame{place} "
+            "(find_edges); the report's edge columns are empty"
+        )
+    return q
+
+
 def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
     from .. import restore
     from ..io import StreamingWriter, header_frame, read_frame, write_frame
@@ -554,6 +573,8 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         quality = no_reference(pixels, out, model, job.method, info)
         if job.reference is not None:
             quality.update(_against_reference(job.reference, pixels, out))
+        if job.edges:
+            quality.update(_edge_figures(job, pixels, out, notes))
         if job.preview:
             from ..restore.visible import describe
             from .preview import before_after
@@ -652,6 +673,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         bad = degenerate_output(crop, rcrop)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad} (on the central crop); nothing was written")
+        edge_q = _edge_figures(job, crop, rcrop, notes, "its central crop") if job.edges else {}
         if rcrop.ndim != 2:
             rcrop = None
         like = header_frame(job.input, raw_mode=job.raw_mode)
@@ -681,6 +703,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
             if rcrop is not None
             else {}
         )
+        quality.update(edge_q)
         shape = src.shape
         extra = {
             "tile": tile,
@@ -972,6 +995,18 @@ CSV_FIELDS = (
     "mtf_nyquist_x_after",
     "mtf_nyquist_y_before",
     "mtf_nyquist_y_after",
+    "edges",
+    "edge_mtf_nyquist_before",
+    "edge_mtf_nyquist_after",
+    "rer_before",
+    "rer_after",
+    "edge_overshoot_before",
+    "edge_overshoot_after",
+    "edge_snr_before",
+    "edge_snr_after",
+    "edge_noise_gain",
+    "niirs_before",
+    "niirs_after",
     "preview",
     "notes",
 )

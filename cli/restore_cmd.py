@@ -107,6 +107,25 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
     "the report. Velocities are per --exposure (default 1 s).",
 )
 @click.option(
+    "--edges",
+    "edges",
+    is_flag=True,
+    help="Also measure straight edges found in each input, before and after restoration: "
+    "MTF at Nyquist, RER, overshoot, SNR and noise gain, in the report (slanted-edge "
+    "method; tiled frames: on the central crop the parameters are fitted on).",
+)
+@click.option(
+    "--gsd",
+    type=click.FloatRange(min=0, min_open=True),
+    help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
+)
+@click.option(
+    "--elevation",
+    type=click.FloatRange(0, 90, min_open=True),
+    help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
+    "(default 90, nadir).",
+)
+@click.option(
     "--format",
     "fmt",
     metavar="EXT",
@@ -202,6 +221,9 @@ def restore(
     exact: bool,
     max_pixels: int,
     do_estimate: bool = False,
+    edges: bool = False,
+    gsd: float | None = None,
+    elevation: float | None = None,
 ) -> None:
     """Restore motion-blurred frames: files, folders and glob patterns.
 
@@ -224,6 +246,7 @@ def restore(
       dynmtf restore big.tif --scene scene.toml --tile 2048 --scheduler local -j 4
       dynmtf restore a.tif --velocity 12 --vibration 8,1 --option prior=laplacian
       dynmtf restore frames/ --estimate -o out/        # no scene: the blur estimated
+      dynmtf restore scene.tif --scene s.toml --edges --gsd 0.5  # + edge figures, NIIRS
 
     The tool's own outputs and previews are never inputs; one run at a time
     writes into an output folder. Pixels equal to a GeoTIFF's nodata value,
@@ -240,6 +263,10 @@ def restore(
 
     if demo_name is not None and inputs:
         raise click.UsageError("--demo restores a bundled frame: give it without INPUTS")
+    if gsd is not None and not edges:
+        raise click.UsageError("--gsd needs --edges (the NIIRS comes from edges' RER)")
+    if elevation is not None and gsd is None:
+        raise click.UsageError("--elevation needs --gsd (it enters the GIQE-5 NIIRS)")
     demo = not inputs
     if demo:
         demo_in, demo_scene = demo_files(demo_name or "moon")
@@ -318,6 +345,9 @@ def restore(
                 max_pixels=max_pixels,
                 simplify=not exact,
                 reference=str(demo_reference(demo_name or "moon")) if demo else None,
+                edges=edges,
+                gsd=gsd,
+                elevation=90.0 if elevation is None else elevation,
             ),
             fmt=fmt,
             preview=preview,

@@ -199,3 +199,49 @@ def test_options_that_would_be_ignored_are_refused(tmp_path):
     assert res.exit_code == 2 and "without --roi" in res.output
     res = run(["measure", tmp_path / "edge.tif", "--channel", "1", "-o", tmp_path / "b"])
     assert res.exit_code == 1 and "one channel; --channel 1 is none" in res.output
+
+
+def test_restore_reports_edge_figures_before_and_after(tmp_path):
+    """``dynmtf restore --edges --gsd``: the report holds the edge figures of each frame,
+    whole or tiled (then on the central crop), and a frame without an edge says so."""
+    _edge_file(tmp_path / "b.tif")
+    (tmp_path / "s.toml").write_text(SCENE)
+    write_frame(
+        tmp_path / "flat.tif",
+        (np.random.default_rng(0).normal(0.3, 0.01, (128, 128)) * 60000).astype(np.uint16),
+    )
+    for extra, out in (([], "whole"), (["--tile", "192"], "tiled")):
+        args = [
+            "restore",
+            tmp_path / "b.tif",
+            tmp_path / "flat.tif",
+            "--scene",
+            tmp_path / "s.toml",
+        ]
+        res = run([*args, "--edges", "--gsd", "0.5", "--no-preview", "-o", tmp_path / out, *extra])
+        assert res.exit_code == 0, res.output
+        recs = {
+            r["input"].rsplit("/", 1)[-1]: r
+            for r in json.loads((tmp_path / out / "report.json").read_text())["files"]
+        }
+        row = recs["b.tif"]
+        assert row["status"] == "ok" and row["edges"] >= 1
+        assert row["rer_after"] > row["rer_before"] and row["niirs_after"] > row["niirs_before"]
+        assert row["edge_mtf_nyquist_after"] > row["edge_mtf_nyquist_before"]
+        assert row["edge_noise_gain"] > 1  # restoration amplifies the noise
+        flat = recs["flat.tif"]
+        assert flat["edges"] == 0 and any("no straight, slanted edge" in n for n in flat["notes"])
+        with open(tmp_path / out / "report.csv", newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        assert "niirs_after" in rows[0] and any(r["niirs_after"] for r in rows)
+    assert "central crop" in " ".join(recs["flat.tif"]["notes"])
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [(["--gsd", "0.5"], "--gsd needs --edges"), (["--edges", "--elevation", "60"], "needs --gsd")],
+)
+def test_restore_edge_options_that_would_be_ignored_are_refused(tmp_path, args, message):
+    _edge_file(tmp_path / "b.tif")
+    res = CliRunner().invoke(main, ["restore", str(tmp_path / "b.tif"), *args])
+    assert res.exit_code == 2 and message in res.output

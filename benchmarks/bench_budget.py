@@ -11,6 +11,10 @@ its parameters fitted once) runs three ways on the same frame, in this process:
 * one worker per core, each with all cores (what the code did before the budget:
   ``workers x cores`` threads on ``cores`` cores).
 
+With ``--cluster`` also on a ``distributed.LocalCluster`` of ``cores`` single-threaded
+worker processes, with each worker's budget (:func:`dynmtf.restore.tiles.worker_budgets`)
+and with the workers' defaults (every worker's FFTs and numba kernels on all cores).
+
 It prints the median of ``--repeat`` runs of each and the ratios to one worker. The
 batch side (``--jobs 1`` against ``--jobs 2`` on many small frames, through the command
 line) is in ``benchmarks/bench_cli.py``.
@@ -38,6 +42,7 @@ def main(argv=None) -> None:
     ap.add_argument("--size", type=int, default=4096)
     ap.add_argument("--tile", type=int, default=1024)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--cluster", action="store_true", help="also on a LocalCluster")
     args = ap.parse_args(argv)
     cores = os.cpu_count() or 1
     demo = read_frame(ROOT / "cli/data/moon_blurred.tif").pixels
@@ -76,6 +81,31 @@ def main(argv=None) -> None:
         med = statistics.median(times)
         base = base or med
         print(f"  {name:<34} {med:7.2f} s   {med / base:5.2f}x one worker")
+    if args.cluster:
+        from distributed import Client, LocalCluster
+
+        budgets = tiles.worker_budgets
+        with (
+            LocalCluster(
+                n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None
+            ) as cluster,
+            Client(cluster) as client,
+        ):
+            for name, fn in (
+                (f"LocalCluster {cores} x 1 (budget)", budgets),
+                (f"LocalCluster {cores} x 1 (no budget)", lambda client: {}),
+            ):
+                tiles.worker_budgets = fn
+                times = []
+                for _ in range(args.repeat):
+                    t0 = time.perf_counter()
+                    tiles.restore_tiled(
+                        src, model, per_channel=per, tile=args.tile, halo=halo, scheduler=client
+                    )
+                    times.append(time.perf_counter() - t0)
+                med = statistics.median(times)
+                print(f"  {name:<34} {med:7.2f} s   {med / base:5.2f}x one worker")
+        tiles.worker_budgets = budgets
 
 
 if __name__ == "__main__":

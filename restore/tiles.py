@@ -572,12 +572,52 @@ def restore_tile(
     return core, time.perf_counter() - t0, fft_seconds() - f0
 
 
-def _read_and_restore(source, box: TileBox, model, method, per_channel):
-    """A distributed worker's task: read the tile itself (it sees the same filesystem)."""
+def _read_and_restore(source, box: TileBox, model, method, per_channel, budgets=None):
+    """A distributed worker's task: read the tile itself (it sees the same filesystem) and
+    restore it on the threads its worker's budget allows (``budgets``: per worker address,
+    from :func:`worker_budgets`)."""
     t0 = time.perf_counter()
     data = source.read(*box.read)
-    core, sec, fsec = restore_tile(data, box, model, method, per_channel)
+    threads = None
+    if budgets:
+        from distributed import get_worker
+
+        try:
+            threads = budgets.get(get_worker().address)
+        except ValueError:  # not in a worker (a synchronous client)
+            threads = None
+    core, sec, fsec = restore_tile(data, box, model, method, per_channel, threads=threads)
     return core, sec, fsec, time.perf_counter() - t0 - sec
+
+
+def _host_cores() -> int:
+    return max(1, os.cpu_count() or 1)
+
+
+def worker_budgets(client) -> dict[str, int]:
+    """Per worker of a ``distributed`` cluster, the threads each of its tasks may use: its
+    host's cores over the threads that all the workers on that host run at once (two
+    single-threaded workers on two cores: 1 thread each, not 2 FFT workers and 2 numba
+    threads each, the oversubscription a worker's defaults give).
+
+    Parameters
+    ----------
+    client : distributed.Client
+
+    Returns
+    -------
+    dict
+        Worker address to threads (>= 1).
+    """
+    workers = client.scheduler_info()["workers"]
+    cores = client.run(_host_cores)
+    on_host: dict[str, int] = {}
+    for w in workers.values():
+        on_host[w["host"]] = on_host.get(w["host"], 0) + int(w.get("nthreads", 1))
+    return {
+        addr: max(1, int(cores.get(addr, 1)) // max(1, on_host[w["host"]]))
+        for addr, w in workers.items()
+    }
 
 
 def _is_client(scheduler) -> bool:
@@ -752,10 +792,13 @@ def restore_tiled(
         client = scheduler
         src = client.scatter(source, broadcast=True) if isinstance(source, ArraySource) else source
         shared = client.scatter(transfer, broadcast=True)
+        budgets = worker_budgets(client)
 
         def submit(band):
             return [
-                client.submit(_read_and_restore, src, b, shared, method, per_channel, pure=False)
+                client.submit(
+                    _read_and_restore, src, b, shared, method, per_channel, budgets, pure=False
+                )
                 for b in band
             ]
 
@@ -773,7 +816,7 @@ def restore_tiled(
             timing["write"] += time.perf_counter() - t0
             if progress is not None:
                 progress(len(band))
-        threads = None
+        threads = min(budgets.values(), default=None)
     else:
         kw: dict[str, Any] = {"scheduler": scheduler}
         total = cores()

@@ -185,3 +185,47 @@ def test_local_cluster_batch_equals_local_run(tmp_path, three):
         np.testing.assert_allclose(c, d, atol=1.0)  # tiles on the cluster = tiles locally
     rep = json.loads((tmp_path / "b" / "report.json").read_text())
     assert rep["scheduler"] == "local" and rep["counts"]["ok"] == 3
+
+
+def test_cluster_workers_share_their_hosts_cores():
+    """Each worker's tasks get its host's cores over the threads all the host's workers
+    run (the oversubscription of every worker using all cores made two slower than one)."""
+    from dynmtf.restore.tiles import worker_budgets
+
+    class Client:  # the two calls worker_budgets makes, for two hosts
+        def scheduler_info(self):
+            return {
+                "workers": {
+                    "a1": {"host": "a", "nthreads": 1},
+                    "a2": {"host": "a", "nthreads": 1},
+                    "b1": {"host": "b", "nthreads": 2},
+                    "c1": {"host": "c", "nthreads": 8},
+                }
+            }
+
+        def run(self, fn):
+            return {"a1": 2, "a2": 2, "b1": 16, "c1": 4}
+
+    assert worker_budgets(Client()) == {"a1": 1, "a2": 1, "b1": 8, "c1": 1}
+
+
+def test_tiles_on_a_cluster_run_within_the_budget():
+    import os
+
+    from distributed import Client, LocalCluster
+
+    from dynmtf import mtf
+    from dynmtf.restore import tiles
+
+    g = np.random.default_rng(0).random((96, 130)).astype(np.float32)
+    m = mtf.Motion(1.0, mtf.Linear(5.0))
+    with (
+        LocalCluster(
+            n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+        ) as cluster,
+        Client(cluster) as client,
+    ):
+        out, info = tiles.restore_tiled(g, m, tile=64, scheduler=client)
+    ref, _ = tiles.restore_tiled(g, m, tile=64, scheduler="synchronous")
+    np.testing.assert_allclose(out, ref, atol=1e-5)
+    assert info["timing"]["threads"] == max(1, (os.cpu_count() or 1) // 2)

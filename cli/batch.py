@@ -37,6 +37,7 @@ import numpy as np
 from ..io import RAW_EXTENSIONS
 from ._files import atomic_text
 from .limits import MAX_PIXELS
+from .options import EDGE_COLUMNS
 from .screen import degenerate_output, outlier_limits, screen_input
 
 __all__ = [
@@ -995,18 +996,7 @@ CSV_FIELDS = (
     "mtf_nyquist_x_after",
     "mtf_nyquist_y_before",
     "mtf_nyquist_y_after",
-    "edges",
-    "edge_mtf_nyquist_before",
-    "edge_mtf_nyquist_after",
-    "rer_before",
-    "rer_after",
-    "edge_overshoot_before",
-    "edge_overshoot_after",
-    "edge_snr_before",
-    "edge_snr_after",
-    "edge_noise_gain",
-    "niirs_before",
-    "niirs_after",
+    *EDGE_COLUMNS,
     "preview",
     "notes",
 )

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import click
 
-from .options import scene_options
+from .options import EDGE_COLUMNS, gsd_options, scene_options
 
 COLUMNS = (
     "file",
@@ -26,18 +26,7 @@ COLUMNS = (
     "overshoot",
     "mtf_nyquist_x_before",
     "mtf_nyquist_x_after",
-    "edges",
-    "edge_mtf_nyquist_before",
-    "edge_mtf_nyquist_after",
-    "rer_before",
-    "rer_after",
-    "edge_overshoot_before",
-    "edge_overshoot_after",
-    "edge_snr_before",
-    "edge_snr_after",
-    "edge_noise_gain",
-    "niirs_before",
-    "niirs_after",
+    *EDGE_COLUMNS,
     "reference",
     "blurred",
     "error",
@@ -110,17 +99,7 @@ def _model_of(scene_source, prov: dict, path: Path):
     help="Also measure straight edges found in the blurred input, before and after: MTF "
     "at Nyquist, RER, overshoot, SNR and noise gain (slanted-edge method).",
 )
-@click.option(
-    "--gsd",
-    type=click.FloatRange(min=0, min_open=True),
-    help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
-)
-@click.option(
-    "--elevation",
-    type=click.FloatRange(0, 90, min_open=True),
-    help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
-    "(default 90, nadir).",
-)
+@gsd_options
 @click.option("--overwrite", is_flag=True, help="Replace an existing output.")
 def evaluate(
     restored,

@@ -1,4 +1,5 @@
-"""Scene options shared by the commands: a scene file, one-off options, or the default."""
+"""Options shared by the commands: the scene (a file, one-off options, or the default) and
+the edge figures' ground sample distance and elevation."""
 
 from __future__ import annotations
 
@@ -112,3 +113,36 @@ class SceneSource:
             return default_scene()
         except SceneError as exc:
             raise click.UsageError(str(exc)) from None
+
+
+#: The report columns of the edge figures (the keys of
+#: :func:`dynmtf.restore.quality.edge_quality`), in the reports' order.
+EDGE_COLUMNS = (
+    "edges",
+    "edge_mtf_nyquist_before",
+    "edge_mtf_nyquist_after",
+    "rer_before",
+    "rer_after",
+    "edge_overshoot_before",
+    "edge_overshoot_after",
+    "edge_snr_before",
+    "edge_snr_after",
+    "edge_noise_gain",
+    "niirs_before",
+    "niirs_after",
+)
+
+
+def gsd_options(func):
+    """Add ``--gsd`` and ``--elevation`` (the GIQE-5 NIIRS of the edge figures)."""
+    func = click.option(
+        "--elevation",
+        type=click.FloatRange(0, 90, min_open=True),
+        help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
+        "(default 90, nadir).",
+    )(func)
+    return click.option(
+        "--gsd",
+        type=click.FloatRange(min=0, min_open=True),
+        help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
+    )(func)

@@ -58,3 +58,10 @@ def test_edge_figures_before_and_after_against_the_truth():
     assert q["edge_noise_gain"] == pytest.approx(2.0, rel=0.2)  # SNR 300 -> 150
     empty = edge_quality(np.zeros((64, 64)), np.zeros((64, 64)))
     assert empty["edges"] == 0 and empty["rer_before"] is None
+
+
+def test_the_reports_edge_columns_are_edge_qualitys_figures():
+    from dynmtf.cli.options import EDGE_COLUMNS
+
+    q = edge_quality(np.zeros((64, 64)), np.zeros((64, 64)))
+    assert set(EDGE_COLUMNS) == set(q) and len(EDGE_COLUMNS) == len(q)

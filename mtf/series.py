@@ -419,7 +419,7 @@ _COS_PI = tuple((-1) ** k * math.pi ** (2 * k) / math.factorial(2 * k) for k in 
 @nb.njit(cache=True, inline="always")
 def _sincospi(r):
     """``(sin(pi r), cos(pi r))`` for ``|r| <= 1/2``, to about an ulp (measured against
-    mpmath: 2.5e-16 relative for the sine, 1.9e-16 absolute for the cosine), by Horner's
+    mpmath: 2.5e-16 relative for the sine, 2.3e-16 absolute for the cosine), by Horner's
     rule on :data:`_SIN_PI` and :data:`_COS_PI`. A polynomial, unlike ``math.sin``,
     compiles to vector instructions."""
     u = r * r

@@ -101,7 +101,7 @@ def test_sincospi_polynomial_against_mpmath():
     with np.errstate(invalid="ignore"):
         rel = np.where(ref_s != 0, np.abs(s - ref_s) / np.abs(ref_s), np.abs(s))
     assert rel.max() <= 4e-16  # measured 2.5e-16
-    assert np.abs(c - ref_c).max() <= 3e-16  # measured 1.9e-16
+    assert np.abs(c - ref_c).max() <= 3e-16  # measured 2.3e-16 (on 20001 points)
 
 
 def test_non_finite_input_is_refused():

@@ -96,7 +96,8 @@ def motion_otf(
     motion: Motion, fx: np.ndarray, fy: np.ndarray, *, tol: float, method: str, info: bool = True
 ):
     """OTF of the deterministic motion (no jitter) on broadcast arrays fx, fy, and its
-    :class:`OTFInfo` (None with ``info=False``: no bound is then computed)."""
+    :class:`OTFInfo` (None with ``info=False``: one vibration's series then skips its
+    per-frequency bound)."""
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     check_tol(tol)

@@ -39,10 +39,10 @@ about 1400 and its fixed order 40 fails once ``|z| > ~40``.
 Evaluation
 ----------
 ``J_0..J_M`` come from Miller's backward recurrence normalised by
-``J_0 + 2 sum J_2k = 1`` (M from the same bound at ``tol * 1e-3``), one pass per
-frequency, no calls to ``scipy.special.jv``. Phases ``n c - d`` are carried in
-double-double arithmetic so the exponential and the resonance denominator
-stay accurate when the exposure spans 1e4 vibration cycles; ``E`` near
+``J_0 + 2 sum J_2k = 1`` (M from the same bound at ``tol * 1e-3``), one pass for each
+frequency (for 32 at once with one vibration), no calls to ``scipy.special.jv``.
+Phases ``n c - d`` are carried in double-double arithmetic so the exponential and the
+resonance denominator stay accurate when the exposure spans 1e4 vibration cycles; ``E`` near
 ``b = 0`` uses ``sin b / b`` and ``2 sin^2(b/2) / b`` (no cancellation).
 One vibration is summed for 32 frequencies at a time, ordered by their truncation order,
 with the loops over those lanes innermost so that they compile to vector instructions:
@@ -460,41 +460,41 @@ def _find(table, index, x):
 
 @nb.njit(cache=True, inline="always")
 def _miller_lanes(x, start, top, J, norm):
-    """``J[n, b] = J_n(x[b])`` for ``n <= top``: Miller's backward recurrence, each lane
-    started at its own order ``start[b]`` (zero above it), so that a lane grows by about
-    ``1/J_start(x)`` at most and cannot overflow; ``norm[b] = 1/(J_0 + 2 sum_k J_2k)``, the
+    """``J[n, j] = J_n(x[j])`` for ``n <= top``: Miller's backward recurrence, each lane
+    started at its own order ``start[j]`` (zero above it), so that a lane grows by about
+    ``1/J_start(x)`` at most and cannot overflow; ``norm[j] = 1/(J_0 + 2 sum_k J_2k)``, the
     normalisation, applied to the lane's sum at the end. ``x < 1e-8``: the series' first
     terms."""
     two_over_x = np.empty(LANES)
-    j = np.zeros(LANES)
-    jp = np.zeros(LANES)
-    for b in range(LANES):
-        two_over_x[b] = 2.0 / max(x[b], 1e-8)
+    above = np.zeros(LANES)  # J_{n+1}, unnormalised
+    above2 = np.zeros(LANES)  # J_{n+2}
+    for j in range(LANES):
+        two_over_x[j] = 2.0 / max(x[j], 1e-8)
     for n in range(top, -1, -1):
         row = J[n]
-        for b in range(LANES):
-            jm = ((n + 1.0) * two_over_x[b]) * j[b] - jp[b]
-            jm = 1e-30 if n == start[b] else jm
-            jp[b] = j[b]
-            j[b] = jm
-            row[b] = jm
-    for b in range(LANES):
-        norm[b] = J[0, b]
+        for j in range(LANES):
+            jn = ((n + 1.0) * two_over_x[j]) * above[j] - above2[j]
+            jn = 1e-30 if n == start[j] else jn
+            above2[j] = above[j]
+            above[j] = jn
+            row[j] = jn
+    for j in range(LANES):
+        norm[j] = J[0, j]
     for k in range(2, top + 1, 2):
         row = J[k]
-        for b in range(LANES):
-            norm[b] += 2.0 * row[b]
-    for b in range(LANES):
-        norm[b] = 1.0 / norm[b]
-        if x[b] < 1e-8:
+        for j in range(LANES):
+            norm[j] += 2.0 * row[j]
+    for j in range(LANES):
+        norm[j] = 1.0 / norm[j]
+        if x[j] < 1e-8:
             for k in range(top + 1):
-                J[k, b] = 0.0
-            J[0, b] = 1.0 - 0.25 * x[b] * x[b]
+                J[k, j] = 0.0
+            J[0, j] = 1.0 - 0.25 * x[j] * x[j]
             if top >= 1:
-                J[1, b] = 0.5 * x[b]
+                J[1, j] = 0.5 * x[j]
             if top >= 2:
-                J[2, b] = 0.125 * x[b] * x[b]
-            norm[b] = 1.0
+                J[2, j] = 0.125 * x[j] * x[j]
+            norm[j] = 1.0
 
 
 # the rows of a block's per-lane array: the drift phase d (double-double), e^{-2 pi i d},
@@ -508,23 +508,23 @@ def _lanes_zero_order(fpar, v, te, c, lane, sr, si):
     """Per lane: ``d = f v te`` (double-double), ``e^{-2 pi i d}``, the n = 0 term
     ``E(-2 pi d) = e^{i pi r} sin(pi r)/(pi P)`` (``P = -d``, ``r = frac(P)``: accurate for
     any d) and the ranges of orders whose terms fall near resonance."""
-    for b in range(LANES):
-        d_hi, d_lo = _dd_prod3(fpar[b], v, te)
-        lane[_DH, b] = d_hi
-        lane[_DL, b] = d_lo
+    for j in range(LANES):
+        d_hi, d_lo = _dd_prod3(fpar[j], v, te)
+        lane[_DH, j] = d_hi
+        lane[_DL, j] = d_lo
         r = -((d_hi - np.floor(d_hi + 0.5)) + d_lo)
         s, co = _sincospi(r)
-        lane[_EDR, b] = co * co - s * s
-        lane[_EDI, b] = 2.0 * s * co
+        lane[_EDR, j] = co * co - s * s
+        lane[_EDI, j] = 2.0 * s * co
         p = -(d_hi + d_lo)
         q = s / (math.pi * p) if p != 0.0 else 1.0
-        sr[b] = co * q
-        si[b] = s * q
-        N = lane[_ORDER, b]
-        lane[_NEAR1, b] = max(np.ceil((-p - _NEAR) / c), 1.0)
-        lane[_NEAR1_END, b] = min(np.floor((-p + _NEAR) / c), N)
-        lane[_NEAR2, b] = max(np.ceil((p - _NEAR) / c), 1.0)
-        lane[_NEAR2_END, b] = min(np.floor((p + _NEAR) / c), N)
+        sr[j] = co * q
+        si[j] = s * q
+        N = lane[_ORDER, j]  # c > 0; the ranges clamped to [1, N + 1] (empty past N)
+        lane[_NEAR1, j] = min(max(np.ceil((-p - _NEAR) / c), 1.0), N + 1.0)
+        lane[_NEAR1_END, j] = min(np.floor((-p + _NEAR) / c), N)
+        lane[_NEAR2, j] = min(max(np.ceil((p - _NEAR) / c), 1.0), N + 1.0)
+        lane[_NEAR2_END, j] = min(np.floor((p + _NEAR) / c), N)
 
 
 @nb.njit(cache=True, inline="always")
@@ -543,22 +543,25 @@ def _lanes_order(lane, jrow, n, nc, tables, sums):
     t_hi, t_lo = nc
     a1r, a1i, a2r, a2i, w1r, w1i, w2r, w2i = tables
     s1r, s1i, s2r, s2i = sums
-    for b in range(LANES):
-        d_hi = lane[_DH, b]
-        d_lo = lane[_DL, b]
-        near1 = (fn >= lane[_NEAR1, b]) & (fn <= lane[_NEAR1_END, b])
-        near2 = (fn >= lane[_NEAR2, b]) & (fn <= lane[_NEAR2_END, b])
+    for j in range(LANES):
+        d_hi = lane[_DH, j]
+        d_lo = lane[_DL, j]
+        # past the lane's own order the term is left out: b may be 0 there (a resonance
+        # the near ranges, clipped to the order, do not cover), so it is masked like a
+        # term near resonance
+        done = fn > lane[_ORDER, j]
+        near1 = ((fn >= lane[_NEAR1, j]) & (fn <= lane[_NEAR1_END, j])) | done
+        near2 = ((fn >= lane[_NEAR2, j]) & (fn <= lane[_NEAR2_END, j])) | done
         b1 = 1.0 if near1 else _TWO_PI * ((t_hi - d_hi) + (t_lo - d_lo))
         b2 = 1.0 if near2 else _TWO_PI * ((-t_hi - d_hi) - (t_lo + d_lo))
-        jn = jrow[b] * (lane[_ZSIGN, b] if odd else 1.0)  # J_n(-x) = (-1)^n J_n(x)
-        jn = jn if fn <= lane[_ORDER, b] else 0.0
+        jn = jrow[j] * (lane[_ZSIGN, j] if odd else 1.0)  # J_n(-x) = (-1)^n J_n(x)
         q = jn / (b1 * b2)
         g1 = 0.0 if near1 else b2 * q
         g2 = 0.0 if near2 else b1 * q
-        s1r[b] += g1 * a1r + g2 * a2r
-        s1i[b] += g1 * a1i + g2 * a2i
-        s2r[b] += g1 * w1r + g2 * w2r
-        s2i[b] += g1 * w1i + g2 * w2i
+        s1r[j] += g1 * a1r + g2 * a2r
+        s1i[j] += g1 * a1i + g2 * a2i
+        s2r[j] += g1 * w1r + g2 * w2r
+        s2i[j] += g1 * w1i + g2 * w2i
 
 
 @nb.njit(cache=True, inline="always")
@@ -566,17 +569,17 @@ def _lanes_near(lane, J, c, ur, ui, wr, wi, sr, si):
     """Add the terms :func:`_lanes_order` left out, near resonance, with the phase
     ``+-n c - d`` in double-double and ``E`` by :func:`_E` (its small-b form there)."""
     c_hi, c_lo = c
-    for b in range(LANES):
-        d_hi = lane[_DH, b]
-        d_lo = lane[_DL, b]
-        edr = lane[_EDR, b]
-        edi = lane[_EDI, b]
+    for j in range(LANES):
+        d_hi = lane[_DH, j]
+        d_lo = lane[_DL, j]
+        edr = lane[_EDR, j]
+        edi = lane[_EDI, j]
         for branch in range(2):
             sgn = 1.0 if branch == 0 else -1.0
-            first = lane[_NEAR1, b] if branch == 0 else lane[_NEAR2, b]
-            last = lane[_NEAR1_END, b] if branch == 0 else lane[_NEAR2_END, b]
-            for n in range(int(first), int(last) + 1):
-                jn = J[n, b] * (lane[_ZSIGN, b] if n % 2 == 1 else 1.0)
+            first = lane[_NEAR1, j] if branch == 0 else lane[_NEAR2, j]
+            last = lane[_NEAR1_END, j] if branch == 0 else lane[_NEAR2_END, j]
+            for n in range(int(first), int(max(last, 0.0)) + 1):
+                jn = J[n, j] * (lane[_ZSIGN, j] if n % 2 == 1 else 1.0)
                 p, e = _two_prod(sgn * n, c_hi)
                 ph, t = _two_sum(p, -d_hi)
                 pl = t + e + sgn * n * c_lo - d_lo
@@ -585,8 +588,21 @@ def _lanes_near(lane, J, c, ur, ui, wr, wi, sr, si):
                 er, ei = _E(_TWO_PI * (ph + pl), cr, ci)
                 w_r = wr[branch, n]
                 w_i = wi[branch, n]
-                sr[b] += jn * (w_r * er - w_i * ei)
-                si[b] += jn * (w_r * ei + w_i * er)
+                sr[j] += jn * (w_r * er - w_i * ei)
+                si[j] += jn * (w_r * ei + w_i * er)
+
+
+_TWO_PI_LO = 2.4492935982947064e-16  # 2 pi - float(2 pi)
+
+
+@nb.njit(cache=True)
+def _phase_cycles(phi):
+    """``phi / 2 pi`` reduced to ``[-1/2, 1/2]``, to ~1e-17 absolute for any double ``phi``
+    (reduced by 2 pi in double-double: float(2 pi) alone would cost ``k 2.4e-16`` rad for
+    ``phi`` about ``2 pi k``, and the weights ``e^{i n phi}`` n times that)."""
+    k = math.floor(phi / _TWO_PI + 0.5)
+    p, e = _two_prod(k, _TWO_PI)
+    return (((phi - p) - e) - k * _TWO_PI_LO) / _TWO_PI
 
 
 @nb.njit(cache=True)
@@ -600,6 +616,7 @@ def _order_tables(c_hi, c_lo, phi, nmax):
     wr = np.empty((2, nmax + 1))
     wi = np.empty((2, nmax + 1))
     prod = np.empty((8, nmax + 1))
+    phi_cycles = _phase_cycles(phi)
     for n in range(nmax + 1):
         p, e = _two_prod(float(n), c_hi)
         nc[0, n], nc[1, n] = _two_sum(p, e + n * c_lo)
@@ -608,10 +625,14 @@ def _order_tables(c_hi, c_lo, phi, nmax):
         ui = math.sin(_TWO_PI * r)
         u[0, n] = ur
         u[1, n] = ui
+        # (-i)^n e^{+-i n phi}: the cycles n (+-phi / 2 pi) - n / 4 reduced exactly (a
+        # large phi, or n in the thousands, would otherwise cost digits in cos and sin)
+        pe, ee = _two_prod(float(n), phi_cycles)
         for branch in range(2):
-            a = n * ((phi if branch == 0 else -phi) - 0.5 * math.pi)
-            wr[branch, n] = math.cos(a)
-            wi[branch, n] = math.sin(a)
+            sign = 1.0 if branch == 0 else -1.0
+            r = _frac(sign * pe, sign * ee) - 0.25 * (n % 4)
+            wr[branch, n] = math.cos(_TWO_PI * r)
+            wi[branch, n] = math.sin(_TWO_PI * r)
         prod[0, n] = wr[0, n] * ur - wi[0, n] * ui
         prod[1, n] = wr[0, n] * ui + wi[0, n] * ur
         prod[2, n] = wr[1, n] * ur + wi[1, n] * ui
@@ -623,7 +644,7 @@ def _order_tables(c_hi, c_lo, phi, nmax):
     return nc, u, wr, wi, prod
 
 
-@kernel()
+@kernel(error_model="numpy")  # no zero-division test in the loops: they vectorise
 def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
     """One vibration: the sum of ``(-i)^n J_n(z) e^{i n phi} E(2 pi (n c - d))`` over
     ``|n| <= N`` for each frequency, N the smallest order meeting ``tol``; ``bounds`` the
@@ -677,26 +698,26 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
         for blk in range((m + LANES - 1) // LANES):
             top_order = 0
             top_start = 0
-            for b in range(LANES):  # a short last block repeats its last frequency
-                k = by_order[min(blk * LANES + b, m - 1)]
-                idx[b] = i0 + k
+            for j in range(LANES):  # a short last block repeats its last frequency
+                k = by_order[min(blk * LANES + j, m - 1)]
+                idx[j] = i0 + k
                 z = zarr[i0 + k]
-                x[b] = abs(z)
-                f[b] = fpar[i0 + k]
-                lane[_ORDER, b] = order[k]
-                lane[_ZSIGN, b] = -1.0 if z < 0.0 else 1.0
-                start[b] = max(_find(mtab, mindex, x[b]), order[k]) + 2
+                x[j] = abs(z)
+                f[j] = fpar[i0 + k]
+                lane[_ORDER, j] = order[k]
+                lane[_ZSIGN, j] = -1.0 if z < 0.0 else 1.0
+                start[j] = max(_find(mtab, mindex, x[j]), order[k]) + 2
                 top_order = max(top_order, order[k])
-                top_start = max(top_start, start[b])
+                top_start = max(top_start, start[j])
             _miller_lanes(x, start, top_start, J, norm)
             _lanes_zero_order(f, v, te, c, lane, sr, si)
-            for b in range(LANES):
-                sr[b] *= J[0, b]
-                si[b] *= J[0, b]
-                s1r[b] = 0.0
-                s1i[b] = 0.0
-                s2r[b] = 0.0
-                s2i[b] = 0.0
+            for j in range(LANES):
+                sr[j] *= J[0, j]
+                si[j] *= J[0, j]
+                s1r[j] = 0.0
+                s1i[j] = 0.0
+                s2r[j] = 0.0
+                s2i[j] = 0.0
             for n in range(1, top_order + 1):
                 _lanes_order(
                     lane,
@@ -716,17 +737,17 @@ def _series1(fpar, v, te, zarr, nu, phi, tol, out_re, out_im, orders, bounds):
                     (s1r, s1i, s2r, s2i),
                 )
             _lanes_near(lane, J, (c_hi, c_lo), u[0], u[1], wr, wi, sr, si)
-            for b in range(min(LANES, m - blk * LANES)):
-                i = idx[b]
-                N = int(lane[_ORDER, b])
+            for j in range(min(LANES, m - blk * LANES)):
+                i = idx[j]
+                N = int(lane[_ORDER, j])
                 # the terms away from resonance: -i (e_d S1 - S2)
-                xr = lane[_EDR, b] * s1r[b] - lane[_EDI, b] * s1i[b] - s2r[b]
-                xi = lane[_EDR, b] * s1i[b] + lane[_EDI, b] * s1r[b] - s2i[b]
-                out_re[i] = (sr[b] + xi) * norm[b]
-                out_im[i] = (si[b] - xr) * norm[b]
+                xr = lane[_EDR, j] * s1r[j] - lane[_EDI, j] * s1i[j] - s2r[j]
+                xi = lane[_EDR, j] * s1i[j] + lane[_EDI, j] * s1r[j] - s2i[j]
+                out_re[i] = (sr[j] + xi) * norm[j]
+                out_im[i] = (si[j] - xr) * norm[j]
                 orders[0, i] = N
                 if want_bounds:
-                    bounds[i] = _tail(N, x[b])
+                    bounds[i] = _tail(N, x[j])
 
 
 # --------------------------------------------------- several vibrations
@@ -879,7 +900,8 @@ def otf_series(
     tol : absolute truncation tolerance.
     bound : bool
         Also compute each frequency's truncation bound (``False``: ``bounds`` is None;
-        one vibration's sum is then ~10 % quicker).
+        one vibration's sum is then a quarter to a third quicker, measured at 3e5 and 1e6
+        frequencies).
 
     Returns
     -------
@@ -917,9 +939,12 @@ def otf_series(
     if n_f == 0:
         return values, orders, bounds if bound else None
     re, im = values.real, values.imag  # views: the kernels write the complex array
-    if K == 1 and float(np.abs(z).max()) <= _LANES_MAX_Z:
+    c = float(nu[0] * te)
+    if K == 1 and c != 0.0 and float(np.abs(z).max()) <= _LANES_MAX_Z:
+        # the lanes' kernel takes c > 0: cos(-2 pi nu t + phi) = cos(2 pi nu t - phi)
+        nu1, phi1 = (nu[0], phi[0]) if c > 0 else (-nu[0], -phi[0])
         wanted = bounds if bound else np.empty(0)
-        _series1(fpar, v, te, z[0], nu[0], phi[0], tol, re, im, orders, wanted)
+        _series1(fpar, v, te, z[0], nu1, phi1, tol, re, im, orders, wanted)
     else:
         _series_multi(fpar, v, te, z, nu, phi, tol, False, re, im, orders, bounds)
     return values, orders, bounds if bound else None

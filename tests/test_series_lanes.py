@@ -10,7 +10,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-from dynmtf.mtf import series
+from dynmtf.mtf import Linear, Motion, Vibration, series
 
 from .reference import otf_series_mp
 
@@ -124,3 +124,49 @@ def test_huge_arguments_go_to_the_general_kernel(case, monkeypatch):
     h, _orders, bounds = _series([f], te, v, D, nu, phi)
     assert called and bounds[0] <= TOL
     assert abs(h[0] - otf_series_mp(f, te, v, D, nu, phi)) <= TOL
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_a_lane_past_its_order_at_exact_resonance():
+    # a tiny z (order 0 or 1) at d = 2 c exactly, in the block of a larger z: past its own
+    # order its term is left out, though b = 0 there (it raised ZeroDivisionError / gave NaN)
+    f = np.array([2.0 / 12.0, 0.3, 2.0 / 12.0])
+    z = np.array([[1e-9, 5.0, -3e-9]])
+    h, orders, bounds = series.otf_series(f, 12.0, 1.0, z, np.array([1.0]), np.array([0.2]))
+    assert np.all(np.isfinite(h)) and orders[0, 0] < orders[0, 1]
+    for i, D in ((0, 1e-9 / (2 * math.pi * f[0])), (2, -3e-9 / (2 * math.pi * f[2]))):
+        ref = otf_series_mp(f[i], 1.0, 12.0, D, 1.0, 0.2)
+        assert abs(h[i] - ref) <= bounds[i] + 1e-15
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_an_oblique_vibration_on_a_frame_grid_is_finite():
+    # cos(pi/4) != sin(pi/4) in floating point: on the grid's diagonal z is ~1e-16 while
+    # d = 12 fx is an integer (a resonance past the order 0 of that lane)
+    m = Motion(1.0, Linear(12.0), [Vibration(8.0, 1.0, 0.3, math.pi / 4)])
+    f = np.fft.fftfreq(256)
+    h = m.otf(f[None, :], f[:, None], method="series")
+    assert np.all(np.isfinite(h))
+    for fx, fy in ((-0.25, 0.25), (0.25, -0.25), (0.5, -0.5)):
+        q = m.otf(fx, fy, method="quadrature")
+        assert abs(m.otf(fx, fy, method="series") - q) <= 2 * TOL
+
+
+@pytest.mark.parametrize(
+    ("nu", "d"), [(-1.0, -1.0), (-1.0, -1.0 - 1e-12), (-2.5, 3.0), (0.0, 0.37)]
+)
+def test_negative_and_zero_vibration_frequencies(nu, d):
+    # otf_series takes any sign of nu: the lanes' kernel gets (|nu|, -phi), nu = 0 the
+    # general kernel (it gave 1.2e-6 near resonance and raised at nu = 0)
+    f = d / 12.0
+    h, _, bounds = _series([f], 1.0, 12.0, 3.0, nu, 0.4)
+    assert abs(h[0] - otf_series_mp(f, 1.0, 12.0, 3.0, nu, 0.4)) <= bounds[0] + 1e-14
+
+
+def test_a_large_phase_keeps_its_digits():
+    # the weights' phases n phi are reduced in double-double: phi = 1e4 + 0.3 at |z| = 200
+    # (orders to 260) is as accurate as phi = 0.3 (measured 2.0e-16 for both)
+    D = 200 / math.pi
+    for phi in (0.3, 1e4 + 0.3):
+        h, _, _ = _series([0.5], 1.0, 12.0, D, 1.0, phi)
+        assert abs(h[0] - otf_series_mp(0.5, 1.0, 12.0, D, 1.0, phi)) <= 1e-15

@@ -529,19 +529,35 @@ def _visible(pixels: np.ndarray, job: Job, opts: dict[str, Any]):
     return visible_for_options(pixels, job.model, opts)
 
 
-def _edge_figures(job: Job, before, after, notes: list[str], where: str = "") -> dict:
+def _edge_figures(
+    job: Job, before, after, notes: list[str], saturation=None, where: str = ""
+) -> dict:
     """The edge figures of ``--edges`` (:func:`dynmtf.restore.quality.edge_quality`; a
-    multi-channel frame on its channels' mean), with a note when the frame holds no usable
-    edge."""
+    multi-channel frame on its channels' mean), with ``edge_gsd_m`` and
+    ``edge_elevation_deg``, and a note when no edge could be measured. A failure here is a
+    note: it never costs the frame its restored output."""
     from ..restore.quality import edge_quality
 
     place = f" ({where})" if where else ""
-    q = edge_quality(before, after, gsd=job.gsd, elevation=math.radians(job.elevation))
+    try:
+        q = edge_quality(
+            before,
+            after,
+            gsd=job.gsd,
+            elevation=math.radians(job.elevation),
+            saturation=saturation,
+        )
+    except Exception as exc:  # the figures are extra: the restoration stands
+        notes.append(f"edge figures failed{place}: {type(exc).__name__}: {exc}")
+        return {}
     if not q["edges"]:
         notes.append(
-            f"edge figures: no straight, slanted edge above the noise in the frame{place} "
-            "(find_edges); the report's edge columns are empty"
+            f"edge figures: no straight, slanted edge above the noise could be measured in "
+            f"both the frame and its restoration{place} (find_edges, measure_edge); the "
+            "report's edge columns are empty"
         )
+    q["edge_gsd_m"] = job.gsd
+    q["edge_elevation_deg"] = job.elevation if job.gsd is not None else None
     return q
 
 
@@ -575,7 +591,7 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         if job.reference is not None:
             quality.update(_against_reference(job.reference, pixels, out))
         if job.edges:
-            quality.update(_edge_figures(job, pixels, out, notes))
+            quality.update(_edge_figures(job, pixels, out, notes, opts.get("saturation")))
         if job.preview:
             from ..restore.visible import describe
             from .preview import before_after
@@ -674,7 +690,11 @@ def _restore_one(job: Job, scheduler: Any, progress) -> dict[str, Any]:
         bad = degenerate_output(crop, rcrop)
         if bad is not None:
             raise RestoreFailed(f"{job.input}: {bad} (on the central crop); nothing was written")
-        edge_q = _edge_figures(job, crop, rcrop, notes, "its central crop") if job.edges else {}
+        edge_q = (
+            _edge_figures(job, crop, rcrop, notes, opts.get("saturation"), "its central crop")
+            if job.edges
+            else {}
+        )
         if rcrop.ndim != 2:
             rcrop = None
         like = header_frame(job.input, raw_mode=job.raw_mode)

@@ -133,16 +133,27 @@ EDGE_COLUMNS = (
 )
 
 
+def _finite(ctx, param, value):
+    """click's FloatRange lets nan and inf through (``nan < 0`` is False)."""
+    import math
+
+    if value is not None and not math.isfinite(value):
+        raise click.BadParameter(f"must be a finite number, got {value}")
+    return value
+
+
 def gsd_options(func):
     """Add ``--gsd`` and ``--elevation`` (the GIQE-5 NIIRS of the edge figures)."""
     func = click.option(
         "--elevation",
         type=click.FloatRange(0, 90, min_open=True),
+        callback=_finite,
         help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
         "(default 90, nadir).",
     )(func)
     return click.option(
         "--gsd",
         type=click.FloatRange(min=0, min_open=True),
+        callback=_finite,
         help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
     )(func)

@@ -828,8 +828,8 @@ def measure_edge(
 def _filled_rows(a: np.ndarray, r0: int, r1: int, sat: float) -> tuple[np.ndarray, np.ndarray]:
     """Rows ``r0:r1`` of the frame in float64, missing pixels (not finite, or at or above
     ``sat``) given the mean of their valid neighbours in 5 x 5 (read with two rows of
-    margin, so the values are those of the whole frame filled at once), and the mask of
-    the missing ones."""
+    margin, so the values are those of the whole frame filled at once, to rounding), and
+    the mask of the missing ones."""
     from scipy.ndimage import uniform_filter
 
     h = a.shape[0]
@@ -853,19 +853,21 @@ _NOISE_COEFFICIENTS = 1 << 22
 def _detail_noise(a: np.ndarray, sat: float) -> float:
     """The frame's noise: the median absolute diagonal Haar detail over 2 (Donoho's
     estimator), read in bands of rows (past :data:`_NOISE_COEFFICIENTS` coefficients,
-    from every k-th pair of rows)."""
+    from every k-th pair of rows); at least ``1e-12`` of the filled frame's range, over all
+    its rows (a noise-free frame's details are 0)."""
     h, w = a.shape
     hh, ww = (h // 2) * 2, (w // 2) * 2
     pairs = hh // 2
     every = max(1, math.ceil(pairs * (ww // 2) / _NOISE_COEFFICIENTS))
     band = max(1, (1 << 18) // max(w, 1))  # pairs of rows read at once (~4 MiB of float64)
-    starts = range(0, pairs, band) if every == 1 else range(0, pairs, every)
     details, lo, hi = [], math.inf, -math.inf
-    for p in starts:
+    for p in range(0, pairs, band if every == 1 else every):
         n = min(band, pairs - p) if every == 1 else 1
         v, _ = _filled_rows(a, 2 * p, 2 * (p + n), sat)
         det = v[0::2, 0:ww:2] - v[0::2, 1:ww:2] - v[1::2, 0:ww:2] + v[1::2, 1:ww:2]
         details.append(np.abs(det).ravel())
+    for r0 in range(0, h, 2 * band):  # the range over every row, the last odd one too
+        v, _ = _filled_rows(a, r0, min(h, r0 + 2 * band), sat)
         lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
     med = float(np.median(np.concatenate(details))) if details else 0.0
     return max(med / 2.0 / 0.6745, 1e-12 * ((hi - lo) + 1e-300))
@@ -968,7 +970,8 @@ def find_edges(
             coh = math.sqrt((jxx - jyy) ** 2 + 4 * jxy**2) / tr
             theta = 0.5 * math.atan2(2 * jxy, jxx - jyy)
             off_axis = min(abs(math.degrees(theta) - k * 45.0) for k in range(-4, 5))
-            if off_axis < 1.5 or coh < 0.5:  # within 1.5 deg of the grid or its diagonal
+            # within 1.5 deg of the grid or its diagonal; NaN (squares overflowing) fails
+            if off_axis < 1.5 or not coh >= 0.5:
                 continue
             g = box("g2")
             cx, cy = box("sx") / g, box("sy") / g  # where the gradients are, on average

@@ -551,6 +551,7 @@ def edge_quality(
     rois=None,
     gsd: float | None = None,
     elevation: float = math.pi / 2,
+    saturation: float | None = None,
 ) -> dict[str, Any]:
     """Edge figures of a frame before and after its restoration, on the same edges.
 
@@ -572,6 +573,9 @@ def edge_quality(
     gsd : float, optional
     elevation : float
         Radians, for :func:`giqe5`.
+    saturation : float, optional
+        Pixels of ``blurred`` at or above it are left out (as an integer type's maximum
+        is): a frame read as floats no longer says where its detector clipped.
 
     Returns
     -------
@@ -596,9 +600,9 @@ def edge_quality(
     """
     from ..mtf.edge import find_edges, measure_edge
 
-    def plane(a, name):
-        """One plane, NaN where any channel is saturated (an integer type's maximum) or
-        not finite, so that the edge measurement leaves those pixels out."""
+    def plane(a, name, sat=None):
+        """One plane, NaN where any channel is saturated (an integer type's maximum, or
+        ``sat``) or not finite, so that the edge measurement leaves those pixels out."""
         raw = np.asarray(a)
         if raw.ndim not in (2, 3):
             raise ValueError(f"{name} must be (H, W) or (H, W, C), got shape {raw.shape}")
@@ -606,11 +610,16 @@ def edge_quality(
         bad = ~np.isfinite(data)
         if np.issubdtype(raw.dtype, np.integer):
             bad |= raw >= np.iinfo(raw.dtype).max
+        if sat is not None:
+            with np.errstate(invalid="ignore"):
+                bad |= data >= sat
         if data.ndim == 3:
             bad, data = bad.any(axis=-1), data.mean(axis=-1)
         return np.where(bad, np.nan, data)
 
-    b, r = plane(blurred, "blurred"), plane(restored, "restored")
+    b, r = plane(blurred, "blurred", saturation), plane(restored, "restored")
+    if saturation is not None:  # the restored pixels of clipped ones are no data either
+        r = np.where(np.isnan(b), np.nan, r)
     if b.shape != r.shape:
         raise ValueError(f"restored shape {r.shape} differs from the blurred {b.shape}")
     keys = ("edge_mtf_nyquist", "rer", "edge_overshoot", "edge_snr", "niirs")

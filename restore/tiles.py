@@ -575,7 +575,7 @@ def restore_tile(
 def _read_and_restore(source, box: TileBox, model, method, per_channel, budgets=None):
     """A distributed worker's task: read the tile itself (it sees the same filesystem) and
     restore it on the threads its worker's budget allows (``budgets``: per worker address,
-    from :func:`worker_budgets`)."""
+    from :func:`worker_budgets`; a worker that joined later gets the smallest)."""
     t0 = time.perf_counter()
     data = source.read(*box.read)
     threads = None
@@ -583,7 +583,7 @@ def _read_and_restore(source, box: TileBox, model, method, per_channel, budgets=
         from distributed import get_worker
 
         try:
-            threads = budgets.get(get_worker().address)
+            threads = budgets.get(get_worker().address, min(budgets.values()))
         except ValueError:  # not in a worker (a synchronous client)
             threads = None
     core, sec, fsec = restore_tile(data, box, model, method, per_channel, threads=threads)
@@ -591,14 +591,17 @@ def _read_and_restore(source, box: TileBox, model, method, per_channel, budgets=
 
 
 def _host_cores() -> int:
-    return max(1, os.cpu_count() or 1)
+    from dask.system import cpu_count  # the cgroup's and the affinity's limits too
+
+    return max(1, int(cpu_count() or 1))
 
 
 def worker_budgets(client) -> dict[str, int]:
     """Per worker of a ``distributed`` cluster, the threads each of its tasks may use: its
     host's cores over the threads that all the workers on that host run at once (two
     single-threaded workers on two cores: 1 thread each, not 2 FFT workers and 2 numba
-    threads each, the oversubscription a worker's defaults give).
+    threads each, the oversubscription a worker's defaults give). ``{}`` (no budget) when
+    the cluster cannot be asked.
 
     Parameters
     ----------
@@ -609,8 +612,14 @@ def worker_budgets(client) -> dict[str, int]:
     dict
         Worker address to threads (>= 1).
     """
-    workers = client.scheduler_info()["workers"]
-    cores = client.run(_host_cores)
+    try:
+        try:
+            workers = client.scheduler_info(n_workers=-1)["workers"]  # all, not the first 5
+        except TypeError:  # a distributed without the argument lists all
+            workers = client.scheduler_info()["workers"]
+        cores = client.run(_host_cores)
+    except Exception:  # a lost worker or a timeout: the budget is an optimisation
+        return {}
     on_host: dict[str, int] = {}
     for w in workers.values():
         on_host[w["host"]] = on_host.get(w["host"], 0) + int(w.get("nthreads", 1))
@@ -707,7 +716,10 @@ def restore_tiled(
     another thread while the next one is restored. The transfer function is made once, for
     the read box's shape, which every tile shares (:attr:`TilePlan.read_shape`). Tiles run
     with ``cores // workers`` threads each (:func:`dynmtf.restore.fft.thread_budget`), the
-    cores being the calling thread's budget: workers never oversubscribe the machine.
+    cores being the calling thread's budget: workers never oversubscribe the machine. On a
+    ``distributed`` client each worker reads its own tiles, and each task runs on its
+    host's cores over the threads that all that host's workers run (:func:`worker_budgets`);
+    ``timing["threads"]`` is then the smallest of those budgets (None: no budget known).
 
     Parameters
     ----------
@@ -731,7 +743,8 @@ def restore_tiled(
         With a distributed client: bands submitted ahead of the one being written.
     threads : int, optional
         FFT workers and numba threads of each tile with a local scheduler (default
-        ``cores // workers``; more oversubscribes the cores).
+        ``cores // workers``; more oversubscribes the cores); a distributed client's
+        tasks take their worker's budget instead.
 
     Returns
     -------

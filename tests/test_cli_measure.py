@@ -245,3 +245,37 @@ def test_restore_edge_options_that_would_be_ignored_are_refused(tmp_path, args, 
     _edge_file(tmp_path / "b.tif")
     res = CliRunner().invoke(main, ["restore", str(tmp_path / "b.tif"), *args])
     assert res.exit_code == 2 and message in res.output
+
+
+def test_restore_edges_never_cost_the_output(tmp_path, monkeypatch):
+    """A failure inside the edge measurement is a note; the restored frame is written. A
+    non-finite --gsd is a usage error (click's ranges let nan through)."""
+    from dynmtf.restore import quality
+
+    _edge_file(tmp_path / "b.tif")
+    (tmp_path / "s.toml").write_text(SCENE)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("no luck")
+
+    monkeypatch.setattr(quality, "edge_quality", broken)
+    out = tmp_path / "o"
+    res = run(
+        [
+            "restore",
+            tmp_path / "b.tif",
+            "--scene",
+            tmp_path / "s.toml",
+            "--edges",
+            "--no-preview",
+            "-o",
+            out,
+        ]
+    )
+    assert res.exit_code == 0, res.output
+    rec = json.loads((out / "report.json").read_text())["files"][0]
+    assert rec["status"] == "ok" and (out / "b_restored.tif").exists()
+    assert any("edge figures failed" in n and "no luck" in n for n in rec["notes"])
+    for bad in ("nan", "inf"):
+        r = CliRunner().invoke(main, ["restore", str(tmp_path / "b.tif"), "--edges", "--gsd", bad])
+        assert r.exit_code == 2 and "finite" in r.output

@@ -274,3 +274,14 @@ def test_mtf_sigma_is_the_scatter_over_noise_realisations():
     ratio = mtf.std(axis=0)[k] / sigma[k]
     assert 0.65 < np.median(ratio) < 1.35 and ratio.min() > 0.5 and ratio.max() < 1.8
     assert sigma[0] < 1e-12
+
+
+def test_the_noise_floor_of_a_noise_free_frame_spans_every_row():
+    # an odd height's last row holds the frame's extreme: the floor 1e-12 x range (the
+    # details are 0) counts it, as the whole frame's range did before the bands
+    y, x = np.mgrid[0:121, 0:120].astype(float)
+    frame = 0.5 * (1 + erf((x - 60 + 0.2 * (y - 60)) / 2.0))
+    frame[-1, 5] = 1e4
+    best = find_edges(frame, size=32)[0]
+    noise = 1e-12 * (frame.max() - frame.min())
+    assert best.score == pytest.approx(best.coherence**2 * best.contrast / noise, rel=1e-9)

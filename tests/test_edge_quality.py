@@ -65,3 +65,15 @@ def test_the_reports_edge_columns_are_edge_qualitys_figures():
 
     q = edge_quality(np.zeros((64, 64)), np.zeros((64, 64)))
     assert set(EDGE_COLUMNS) == set(q) and len(EDGE_COLUMNS) == len(q)
+
+
+def test_clipped_pixels_of_a_float_copy_are_left_out_with_saturation():
+    # a frame read as float32 no longer says where its detector clipped: saturation= does
+    y, x = np.mgrid[0:160, 0:160]
+    d = x - 79.5 + 0.1 * (y - 79.5)
+    clip = 40000.0
+    frame = np.minimum(60000.0 * 0.5 * (1 + np.tanh(d / 3.0)), clip).astype(np.float32)
+    frame += np.random.default_rng(0).normal(0, 30.0, frame.shape).astype(np.float32)
+    frame = np.minimum(frame, clip)  # a clipped bright side: no plateau to measure
+    assert edge_quality(frame, frame)["edges"] >= 1  # the clipped plateau read as data
+    assert edge_quality(frame, frame, saturation=clip)["edges"] == 0

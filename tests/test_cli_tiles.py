@@ -208,6 +208,20 @@ def test_cluster_workers_share_their_hosts_cores():
 
     assert worker_budgets(Client()) == {"a1": 1, "a2": 1, "b1": 8, "c1": 1}
 
+    class AllWorkers(Client):  # a distributed that lists 5 workers unless asked for all
+        def scheduler_info(self, n_workers=5):
+            info = super().scheduler_info()
+            assert n_workers == -1
+            return info
+
+    assert worker_budgets(AllWorkers()) == {"a1": 1, "a2": 1, "b1": 8, "c1": 1}
+
+    class Lost(Client):
+        def run(self, fn):
+            raise OSError("worker lost")
+
+    assert worker_budgets(Lost()) == {}  # no budget, not a failed frame
+
 
 def test_tiles_on_a_cluster_run_within_the_budget():
     import os

@@ -782,6 +782,37 @@ def _orders_multi(xs, tol, squared):
     return N, bound
 
 
+@nb.njit(cache=True, inline="always")
+def _max_order(N):
+    top = 0
+    for k in range(N.shape[0]):
+        top = max(top, N[k])
+    return top
+
+
+@nb.njit(cache=True)
+def _vibration_tables(J, N, negative, phi_cycles, c_hi, c_lo, ar, ai, th, tl, ur, ui):
+    """One vibration's entries for orders ``n`` in ``[-N, N]`` (stored at ``n + width // 2``
+    of the rows, ``width = len(ar)``): the coefficient ``(-i)^n J_n(z) e^{i n phi}``
+    (``J_{-n} = (-1)^n J_n``, and ``J_n(-x) = (-1)^n J_n(x)`` for a negative z), ``n c``
+    in double-double and ``e^{2 pi i n c}``, every phase reduced exactly."""
+    half = ar.shape[0] // 2
+    for n in range(-N, N + 1):
+        m = n + half
+        jn = J[abs(n)]
+        if (n % 2 != 0) and ((n < 0) != negative):
+            jn = -jn
+        pe, ee = _two_prod(float(n), phi_cycles)
+        r = _frac(pe, ee) - 0.25 * (n % 4)
+        ar[m] = jn * math.cos(_TWO_PI * r)
+        ai[m] = jn * math.sin(_TWO_PI * r)
+        p, e = _two_prod(float(n), c_hi)
+        th[m], tl[m] = _two_sum(p, e + n * c_lo)
+        rc = _frac(p, e + n * c_lo)
+        ur[m] = math.cos(_TWO_PI * rc)
+        ui[m] = math.sin(_TWO_PI * rc)
+
+
 @kernel()
 def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orders, bounds):
     """General K-vibration sum (odometer over the index box).
@@ -793,8 +824,10 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
     mtol = _miller_tol(tol)
     c_hi = np.empty(K)
     c_lo = np.empty(K)
+    phi_cycles = np.empty(K)
     for k in range(K):
         c_hi[k], c_lo[k] = _two_prod(nu[k], te)
+        phi_cycles[k] = _phase_cycles(phi[k])
     chunk = 64
     n_chunks = (n_f + chunk - 1) // chunk
     for ch in nb.prange(n_chunks):
@@ -817,43 +850,72 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
                 idx[k] = -N[k]
             sr = 0.0
             si = 0.0
+            if not squared:
+                # per vibration and order n in [-N, N], index n + N: the coefficient
+                # (-i)^n J_n(z) e^{i n phi}, n c (double-double) and e^{2 pi i n c}, so that
+                # a term of the index box is products of table entries, with no cos or sin
+                half = _max_order(N)
+                width = 2 * half + 1
+                ar = np.empty((K, width))
+                ai = np.empty((K, width))
+                th = np.empty((K, width))
+                tl = np.empty((K, width))
+                ur = np.empty((K, width))
+                ui = np.empty((K, width))
+                for k in range(K):
+                    _vibration_tables(
+                        J[k],
+                        N[k],
+                        zarr[k, i] < 0.0,
+                        phi_cycles[k],
+                        c_hi[k],
+                        c_lo[k],
+                        ar[k],
+                        ai[k],
+                        th[k],
+                        tl[k],
+                        ur[k],
+                        ui[k],
+                    )
+                r0 = _frac(-d_hi, -d_lo)
+                edr = math.cos(_TWO_PI * r0)
+                edi = math.sin(_TWO_PI * r0)
             done = False
             while not done:
-                # coefficient prod_k (-i)^n J_|n| (sign) e^{i n phi}, phase sum n c - d
-                mag = 1.0
-                ang = 0.0
-                p_hi = -d_hi
-                p_lo = -d_lo
-                for k in range(K):
-                    n = idx[k]
-                    an = abs(n)
-                    jv = J[k, an]
-                    if zarr[k, i] < 0.0 and an % 2 == 1:
-                        jv = -jv
-                    if n < 0 and an % 2 == 1:
-                        jv = -jv  # J_{-n} = (-1)^n J_n
-                    mag *= jv
-                    ang += n * (phi[k] - 0.5 * math.pi)
-                    p, e = _two_prod(float(n), c_hi[k])
-                    p_hi, t = _two_sum(p_hi, p)
-                    p_lo += t + e + n * c_lo[k]
-                if mag != 0.0:
-                    b = _TWO_PI * (p_hi + p_lo)
-                    r = _frac(p_hi, p_lo)
-                    if squared:
-                        # |E(b)|^2 = (sin(b/2)/(b/2))^2 = (sin(pi P)/(pi P))^2
+                if squared:
+                    # prod_k J_|n|^2 |E(b)|^2, |E(b)|^2 = (sin(pi P)/(pi P))^2, P = n.c - d
+                    mag = 1.0
+                    p_hi = -d_hi
+                    p_lo = -d_lo
+                    for k in range(K):
+                        n = idx[k]
+                        mag *= J[k, abs(n)]
+                        p, e = _two_prod(float(n), c_hi[k])
+                        p_hi, t = _two_sum(p_hi, p)
+                        p_lo += t + e + n * c_lo[k]
+                    if mag != 0.0:
+                        b = _TWO_PI * (p_hi + p_lo)
                         if b == 0.0:
                             e2 = 1.0
                         else:
-                            s = math.sin(math.pi * r) / (0.5 * b)
-                            e2 = s * s
+                            sn = math.sin(math.pi * _frac(p_hi, p_lo)) / (0.5 * b)
+                            e2 = sn * sn
                         sr += mag * mag * e2
-                    else:
-                        er, ei = _E(b, math.cos(_TWO_PI * r), math.sin(_TWO_PI * r))
-                        cr = mag * math.cos(ang)
-                        cim = mag * math.sin(ang)
-                        sr += cr * er - cim * ei
-                        si += cr * ei + cim * er
+                else:
+                    cr, ci = 1.0, 0.0  # the coefficient
+                    qr, qi = edr, edi  # e^{ib} = e_d prod_k e^{2 pi i n_k c_k}
+                    p_hi = -d_hi
+                    p_lo = -d_lo
+                    for k in range(K):
+                        m = idx[k] + half
+                        cr, ci = cr * ar[k, m] - ci * ai[k, m], cr * ai[k, m] + ci * ar[k, m]
+                        qr, qi = qr * ur[k, m] - qi * ui[k, m], qr * ui[k, m] + qi * ur[k, m]
+                        p_hi, t = _two_sum(p_hi, th[k, m])
+                        p_lo += t + tl[k, m]
+                    if cr != 0.0 or ci != 0.0:
+                        er, ei = _E(_TWO_PI * (p_hi + p_lo), qr, qi)
+                        sr += cr * er - ci * ei
+                        si += cr * ei + ci * er
                 # advance odometer
                 k = 0
                 while True:

@@ -170,3 +170,20 @@ def test_a_large_phase_keeps_its_digits():
     for phi in (0.3, 1e4 + 0.3):
         h, _, _ = _series([0.5], 1.0, 12.0, D, 1.0, phi)
         assert abs(h[0] - otf_series_mp(0.5, 1.0, 12.0, D, 1.0, phi)) <= 1e-15
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_several_vibrations_from_tables_with_large_phases():
+    # the general kernel's terms are products of per-order tables (coefficients with their
+    # phases reduced exactly, e^{2 pi i n c}): large phases, a negative z, a resonance
+    from .reference import otf_quad
+
+    vibs = [(6.0, 1.3, 1e3 + 0.4, 0.2), (3.0, 7.0, -2e3 + 1.1, 1.9)]
+    m = Motion(1.0, Linear(12.0, 0.3), [Vibration(*v) for v in vibs])
+    fx = np.array([0.31, -0.42, 0.25 / math.cos(0.3), 0.05])
+    fy = np.array([0.12, 0.37, 0.0, -0.49])
+    h, info = m.otf(fx, fy, method="series", info=True)
+    for i in range(fx.size):
+        ref = otf_quad(fx[i], fy[i], 1.0, 12.0, 0.3, vibs)
+        # within the frequency's bound plus rounding (measured: 5.9e-16 at most)
+        assert abs(h[i] - ref) <= info.error_bound[i] + 1e-15, (i, h[i], ref)

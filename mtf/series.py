@@ -790,13 +790,18 @@ def _max_order(N):
     return top
 
 
+# the rows of one vibration's tables (:func:`_vibration_tables`)
+_COEF_RE, _COEF_IM, _NC_HI, _NC_LO, _U_RE, _U_IM = range(6)
+
+
 @nb.njit(cache=True)
-def _vibration_tables(J, N, negative, phi_cycles, c_hi, c_lo, ar, ai, th, tl, ur, ui):
-    """One vibration's entries for orders ``n`` in ``[-N, N]`` (stored at ``n + width // 2``
-    of the rows, ``width = len(ar)``): the coefficient ``(-i)^n J_n(z) e^{i n phi}``
-    (``J_{-n} = (-1)^n J_n``, and ``J_n(-x) = (-1)^n J_n(x)`` for a negative z), ``n c``
-    in double-double and ``e^{2 pi i n c}``, every phase reduced exactly."""
-    half = ar.shape[0] // 2
+def _vibration_tables(J, N, negative, phi_cycles, c, out):
+    """One vibration's table for orders ``n`` in ``[-N, N]``, at column ``n + width // 2``
+    of ``out`` (6, width): the coefficient ``(-i)^n J_n(z) e^{i n phi}`` (``J_{-n} =
+    (-1)^n J_n``, and ``J_n(-x) = (-1)^n J_n(x)`` for a negative z), ``n c`` in
+    double-double (``c = (hi, lo)``) and ``e^{2 pi i n c}``, every phase reduced exactly."""
+    c_hi, c_lo = c
+    half = out.shape[1] // 2
     for n in range(-N, N + 1):
         m = n + half
         jn = J[abs(n)]
@@ -804,13 +809,13 @@ def _vibration_tables(J, N, negative, phi_cycles, c_hi, c_lo, ar, ai, th, tl, ur
             jn = -jn
         pe, ee = _two_prod(float(n), phi_cycles)
         r = _frac(pe, ee) - 0.25 * (n % 4)
-        ar[m] = jn * math.cos(_TWO_PI * r)
-        ai[m] = jn * math.sin(_TWO_PI * r)
+        out[_COEF_RE, m] = jn * math.cos(_TWO_PI * r)
+        out[_COEF_IM, m] = jn * math.sin(_TWO_PI * r)
         p, e = _two_prod(float(n), c_hi)
-        th[m], tl[m] = _two_sum(p, e + n * c_lo)
+        out[_NC_HI, m], out[_NC_LO, m] = _two_sum(p, e + n * c_lo)
         rc = _frac(p, e + n * c_lo)
-        ur[m] = math.cos(_TWO_PI * rc)
-        ui[m] = math.sin(_TWO_PI * rc)
+        out[_U_RE, m] = math.cos(_TWO_PI * rc)
+        out[_U_IM, m] = math.sin(_TWO_PI * rc)
 
 
 @kernel()
@@ -851,31 +856,14 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
             sr = 0.0
             si = 0.0
             if not squared:
-                # per vibration and order n in [-N, N], index n + N: the coefficient
-                # (-i)^n J_n(z) e^{i n phi}, n c (double-double) and e^{2 pi i n c}, so that
-                # a term of the index box is products of table entries, with no cos or sin
+                # per vibration and order n in [-N, N], at column n + max_k N_k: the
+                # coefficient, n c and e^{2 pi i n c}, so that a term of the index box is a
+                # product of table entries, with no cos or sin
                 half = _max_order(N)
-                width = 2 * half + 1
-                ar = np.empty((K, width))
-                ai = np.empty((K, width))
-                th = np.empty((K, width))
-                tl = np.empty((K, width))
-                ur = np.empty((K, width))
-                ui = np.empty((K, width))
+                tab = np.empty((K, 6, 2 * half + 1))
                 for k in range(K):
                     _vibration_tables(
-                        J[k],
-                        N[k],
-                        zarr[k, i] < 0.0,
-                        phi_cycles[k],
-                        c_hi[k],
-                        c_lo[k],
-                        ar[k],
-                        ai[k],
-                        th[k],
-                        tl[k],
-                        ur[k],
-                        ui[k],
+                        J[k], N[k], zarr[k, i] < 0.0, phi_cycles[k], (c_hi[k], c_lo[k]), tab[k]
                     )
                 r0 = _frac(-d_hi, -d_lo)
                 edr = math.cos(_TWO_PI * r0)
@@ -908,10 +896,13 @@ def _series_multi(fpar, v, te, zarr, nu, phi, tol, squared, out_re, out_im, orde
                     p_lo = -d_lo
                     for k in range(K):
                         m = idx[k] + half
-                        cr, ci = cr * ar[k, m] - ci * ai[k, m], cr * ai[k, m] + ci * ar[k, m]
-                        qr, qi = qr * ur[k, m] - qi * ui[k, m], qr * ui[k, m] + qi * ur[k, m]
-                        p_hi, t = _two_sum(p_hi, th[k, m])
-                        p_lo += t + tl[k, m]
+                        tk = tab[k]
+                        ar, ai = tk[_COEF_RE, m], tk[_COEF_IM, m]
+                        ur, ui = tk[_U_RE, m], tk[_U_IM, m]
+                        cr, ci = cr * ar - ci * ai, cr * ai + ci * ar
+                        qr, qi = qr * ur - qi * ui, qr * ui + qi * ur
+                        p_hi, e = _two_sum(p_hi, tk[_NC_HI, m])
+                        p_lo += e + tk[_NC_LO, m]
                     if cr != 0.0 or ci != 0.0:
                         er, ei = _E(_TWO_PI * (p_hi + p_lo), qr, qi)
                         sr += cr * er - ci * ei

@@ -147,9 +147,11 @@ def test_an_oblique_vibration_on_a_frame_grid_is_finite():
     f = np.fft.fftfreq(256)
     h = m.otf(f[None, :], f[:, None], method="series")
     assert np.all(np.isfinite(h))
-    for fx, fy in ((-0.25, 0.25), (0.25, -0.25), (0.5, -0.5)):
-        q = m.otf(fx, fy, method="quadrature")
-        assert abs(m.otf(fx, fy, method="series") - q) <= 2 * TOL
+    from .reference import otf_quad
+
+    for fx, fy in ((-0.25, 0.25), (0.5, -0.5)):  # two of the resonances that raised
+        ref = otf_quad(fx, fy, 1.0, 12.0, 0.0, [(8.0, 1.0, 0.3, math.pi / 4)])
+        assert abs(m.otf(fx, fy, method="series") - ref) <= TOL
 
 
 @pytest.mark.parametrize(

@@ -611,6 +611,20 @@ def worker_budgets(client) -> dict[str, int]:
     -------
     dict
         Worker address to threads (>= 1).
+
+    Examples
+    --------
+    The two questions it asks of a client, here for one host of 2 cores with 2
+    single-threaded workers:
+
+    >>> class Client:
+    ...     def scheduler_info(self, n_workers=5):
+    ...         w = {"host": "h", "nthreads": 1}
+    ...         return {"workers": {"tcp://h:1": w, "tcp://h:2": w}}
+    ...     def run(self, fn):
+    ...         return {"tcp://h:1": 2, "tcp://h:2": 2}
+    >>> worker_budgets(Client())
+    {'tcp://h:1': 1, 'tcp://h:2': 1}
     """
     try:
         try:

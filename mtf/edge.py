@@ -866,7 +866,11 @@ def _detail_noise(a: np.ndarray, sat: float) -> float:
         v, _ = _filled_rows(a, 2 * p, 2 * (p + n), sat)
         det = v[0::2, 0:ww:2] - v[0::2, 1:ww:2] - v[1::2, 0:ww:2] + v[1::2, 1:ww:2]
         details.append(np.abs(det).ravel())
-    for r0 in range(0, h, 2 * band):  # the range over every row, the last odd one too
+        if every == 1:  # every pair of rows is read here: their range with them
+            lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
+    # the range over the rows not read above: an odd height's last row, or all the rows
+    # of a subsampled frame
+    for r0 in range(hh if every == 1 else 0, h, 2 * band):
         v, _ = _filled_rows(a, r0, min(h, r0 + 2 * band), sat)
         lo, hi = min(lo, float(v.min())), max(hi, float(v.max()))
     med = float(np.median(np.concatenate(details))) if details else 0.0

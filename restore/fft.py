@@ -30,6 +30,7 @@ __all__ = [
     "rfft2",
     "row_otf",
     "scratch",
+    "spatial_rows",
     "thread_budget",
     "workers",
 ]
@@ -194,6 +195,69 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
             return sfft.irfft2(spec, s=s, workers=workers(), overwrite_x=True)
         t = sfft.ifft(spec, axis=0, workers=workers(), overwrite_x=True)
         return sfft.irfft(t, n=s[1], axis=1, workers=workers(), overwrite_x=True)
+
+
+#: Rows of a block of :func:`spatial_rows`: about this many bytes of the spectrum, so that
+#: a block's inverse, its map and its forward transform stay in the cache.
+_ROW_BLOCK_BYTES = 1 << 21
+
+
+def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.ndarray:
+    """``rfft2(g(irfft2(spec, s)))`` for a map ``g`` that changes each row of the real image by
+    itself (a mask, a data misfit), in place on ``spec``, without the image in memory.
+
+    The column transform is inverted in place; then, one block of rows at a time, the rows'
+    real inverse, ``visit`` and their real forward transform run on data that stay in the
+    cache; then the columns are transformed back. Two transforms of a frame and no frame-sized
+    temporary, where :func:`irfft2`, a pass of ``g`` and :func:`rfft2` write and read the image
+    three times (1.1-1.6x faster at 2048^2 and 4096^2, ``benchmarks/bench_kernels.py``).
+
+    Parameters
+    ----------
+    spec : ndarray, complex, (H, W // 2 + 1)
+        Overwritten (the result may be this buffer).
+    s : (int, int)
+        The real shape ``(H, W)``.
+    visit : callable ``visit(y, i0, i1)``
+        Applies ``g`` in place to ``y``, float ``(i1 - i0, W)``, the image's rows
+        ``i0 .. i1 - 1``.
+    rows : (int, int), optional
+        ``(r0, r1)``: ``g`` makes the rows outside ``r0 .. r1 - 1`` zero; they are set so
+        without transforms or a visit. Default: all rows are visited.
+
+    Returns
+    -------
+    ndarray, complex, (H, W // 2 + 1)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).random((6, 8)).astype(np.float32)
+    >>> def halve(y, i0, i1):
+    ...     y *= 0.5
+    >>> bool(np.allclose(spatial_rows(np.fft.rfft2(x), x.shape, halve), np.fft.rfft2(x / 2)))
+    True
+    """
+    r0, r1 = (0, s[0]) if rows is None else (max(0, rows[0]), min(s[0], rows[1]))
+    if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
+        y = irfft2(spec, s)
+        y[:r0] = 0
+        y[r1:] = 0
+        if r0 < r1:
+            visit(y[r0:r1], r0, r1)
+        return rfft2(y)
+    with _clocked():
+        w = workers()
+        t = sfft.ifft(spec, axis=0, workers=w, overwrite_x=True)
+        t[:r0] = 0
+        t[r1:] = 0
+        step = max(8, _ROW_BLOCK_BYTES // (t.shape[1] * t.itemsize))
+        for i0 in range(r0, r1, step):
+            i1 = min(i0 + step, r1)
+            y = sfft.irfft(t[i0:i1], n=s[1], axis=1, workers=w)
+            visit(y, i0, i1)
+            t[i0:i1] = sfft.rfft(y, axis=1, workers=w)
+        return sfft.fft(t, axis=0, workers=w, overwrite_x=True)
 
 
 def fast_len(n: int) -> int:

@@ -21,8 +21,11 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 from scipy import fft as sfft
+
+from ..jit import kernel
 
 __all__ = ["PRIORS", "prior_beta", "prior_grid", "prior_log_slope", "prior_values"]
 
@@ -171,8 +174,32 @@ def prior_grid(
         q = (lap * lap / 64.0 + f0**4).astype(dtype)
     else:
         fy, fx = fy.astype(dtype), fx.astype(dtype)
-        q = np.add.outer(fy * fy, fx * fx)  # |f|^2 in one buffer, powered in place
-        np.power(q, dtype(0.5 * b), out=q)
-        q += dtype(f0**b)
+        q = np.empty((work[0], fx.size), dtype)
+        if dtype == np.float32:
+            _k_power_grid(q, fy * fy, fx * fx, dtype(0.5 * b), dtype(f0**b))
+        else:
+            _power_grid_small(q, fy * fy, fx * fx, dtype(0.5 * b), dtype(f0**b))
     q[0, 0] = 0.0
     return q
+
+
+def _power_grid_small(q, fy2, fx2, half_b, floor):
+    """:func:`_k_power_grid` in numpy (small calls, float64)."""
+    np.add.outer(fy2, fx2, out=q)
+    np.power(q, half_b, out=q)
+    q += floor
+
+
+@kernel(small=_power_grid_small)
+def _k_power_grid(q, fy2, fx2, half_b, floor):  # pragma: no cover - compiled
+    """``q[i, j] = (fy2[i] + fx2[j]) ** half_b + floor``, one parallel pass. Rows past the
+    middle are copies of their mirror rows ``m - i``: ``fftfreq``'s ``-i / m`` is exactly
+    ``-(i / m)``, so half the powers are computed, bit for bit the same."""
+    m, n = q.shape
+    half = m // 2 + 1
+    for i in numba.prange(half):
+        for j in range(n):
+            q[i, j] = (fy2[i] + fx2[j]) ** half_b + floor
+    for i in numba.prange(half, m):
+        for j in range(n):
+            q[i, j] = q[m - i, j]

@@ -47,7 +47,7 @@ from scipy import optimize
 
 from ..jit import kernel
 from .boundary import extend, smooth_at, smooth_factors
-from .fft import irfft2, rfft2, scratch
+from .fft import irfft2, rfft2, scratch, spatial_rows
 from .frame import as_frame, finish
 from .options import validate
 from .prior import PRIORS, prior_beta, prior_grid, prior_log_slope, prior_values
@@ -325,7 +325,7 @@ def wiener(
             frame.valid[c],
             work,
             boundary,
-            need_mask=masked,
+            need_mask=missing,  # without holes the masked solver's mask is the frame's box
             out=None if masked else scratch(work),  # one-shot: u dies in this loop
             skews=tr.skews,
         )
@@ -372,6 +372,8 @@ def wiener(
                 rtol,
                 sf=sf,
                 sigma=info["sigma"][-1],
+                box=(top, top + shape[0], left, left + shape[1]),
+                holes=missing,
             )
         else:
             n_it, done = 0, True  # the one-shot filter: nothing to converge
@@ -607,18 +609,21 @@ def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
             t[i, j] = h[i, j] * pp
 
 
-def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma):
+def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma, box, holes):
     """Solve the masked problem on the working domain by preconditioned conjugate gradients.
 
     Minimises ``||M (h * x - g)||^2 + reg ||Q^(1/2) x||^2`` over the whole working
     domain, ``M`` the mask of valid frame pixels (the extension and missing pixels
-    are unknowns, not data). The iterate stays in the Fourier domain: one
-    irfft2 (of ``H p``), the mask, one rfft2 and ``conj(H)`` per iteration, with
-    the vector updates fused in three parallel passes; the preconditioner is the
-    unmasked Wiener filter ``1 / (P + reg Q)`` (diagonal in frequency), the start
+    are unknowns, not data). The iterate stays in the Fourier domain: per iteration one
+    inverse transform of ``H p``, the mask, one forward transform (the rows' transforms and
+    the mask fused block by block, :func:`dynmtf.restore.fft.spatial_rows`) and
+    ``conj(H)``, with the vector updates fused in three parallel passes; the preconditioner
+    is the unmasked Wiener filter ``1 / (P + reg Q)`` (diagonal in frequency), the start
     ``x_hat`` its result on ``u`` (smooth component ``S``, factors ``sf``, added back
     unfiltered). For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase variance enters as
-    the diagonal term ``P - |E[H]|^2``.
+    the diagonal term ``P - |E[H]|^2``. ``box``, ``(r0, r1, c0, c1)``: the frame's rows and
+    columns in the working domain, outside which the mask is False; without ``holes``
+    (missing pixels) the mask is that rectangle, applied as slices.
 
     The start's residual costs one FFT pair, not two: ``b - A x0 = conj(H) F[M (u - h * x0)]
     - D x0`` (``D`` the diagonal term) is one transform of the start's misfit on the valid
@@ -639,34 +644,38 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     h = tr.mean
     pinv = np.empty(q.shape, np.float32)
     diag = np.empty(q.shape, np.float32)
-    _k_preconditioner(h, tr.power, q, np.float32(reg), pinv, diag)
+    r = np.empty_like(x_hat)
     wts = _half_weights(work)
+    # pinv, D, and r = H x0 (the start's image, transformed below)
+    pinv_sum = _k_setup(h, tr.power, q, np.float32(reg), wts, x_hat, pinv, diag, r)
     npix = float(work[0]) * float(work[1])
+    rows, (c0, c1) = box[:2], box[2:]
 
-    def operator(t, p):
-        """``A p`` given ``t = H p`` (consumed)."""
-        y = irfft2(t, work)
-        _k_mask(y, mask)
-        out = rfft2(y)
-        del y
-        pap = _k_apply(out, h, diag, p, wts)
-        return out, pap
+    def masked(y, i0, i1):  # y <- M y
+        if holes:
+            _k_mask(y, mask[i0:i1])
+        else:
+            y[:, :c0] = 0.0
+            y[:, c1:] = 0.0
+
+    def misfit(y, i0, i1):  # y <- M (u - y)
+        if holes:
+            _k_misfit(y, u[i0:i1], mask[i0:i1])
+        else:
+            np.subtract(u[i0:i1, c0:c1], y[:, c0:c1], out=y[:, c0:c1])
+            masked(y, i0, i1)
 
     if rtol is None and sigma is not None and sigma > 0:
-        eps = sigma * math.sqrt(_k_weighted_sum(pinv, wts) / npix)
+        eps = sigma * math.sqrt(pinv_sum / npix)
         rule = ("error", _STEP_OF_ERROR * eps, 0.0)
     else:
         rtol = _DEFAULT_RTOL if rtol is None else rtol
         rule = ("rtol", rtol, _k_rhs_norm(x_hat, h, pinv, _smooth32(sf), wts))
-    y = irfft2(h * x_hat, work)
-    _k_misfit(y, u, mask)
-    r = rfft2(y)
-    del y
-    _k_residual0(r, h, diag, x_hat)  # r0 = conj(H) F[M (u - h * x0)] - D x0
-    rz = _dot_w(r, pinv, wts)
-    p = np.zeros_like(r)
-    t = np.empty_like(r)  # H p: the irfft2 input, reused (overwritten by the transform)
-    _k_direction(p, r, pinv, np.float32(0.0), h, t)  # p = pinv r, t = H p
+    r = spatial_rows(r, work, misfit, rows)  # F[M (u - h * x0)]
+    p = np.empty_like(r)
+    t = np.empty_like(r)  # H p: the next operator's input, overwritten by it
+    # r0 = conj(H) F[M (u - h * x0)] - D x0, p = pinv r0, t = H p
+    rz = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
     it = 0
     step = math.inf  # the last step: RMS per pixel (rule "error") or relative to ||x||
 
@@ -675,22 +684,25 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             return step <= rule[1]
         return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
 
-    while it < iterations and not (it > 0 and met()):
-        ap, pap = operator(t, p)
+    while it < iterations:
+        ap = spatial_rows(t, work, masked, rows)  # F[M h * p], in t's place
+        pap = _k_apply(ap, h, diag, p, wts)  # A p = conj(H) F[M h * p] + D p
         alpha = rz / max(pap, 1e-300)
         rz_new, pp, xx = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
+        it += 1
         if rule[0] == "error":
             step = abs(alpha) * math.sqrt(pp) / npix
         else:
             step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
             rz = rz_new if math.isfinite(rz_new) else rz
-            it += 1
             break
-        del ap
-        _k_direction(p, r, pinv, np.float32(rz_new / rz), h, t)
+        beta = rz_new / rz
         rz = rz_new
-        it += 1
+        if met() or it >= iterations:
+            break  # no next direction: its pass would be wasted
+        t = ap  # consumed by the step: the buffer of the next H p
+        _k_direction(p, r, pinv, np.float32(beta), h, t)
     return x_hat, it, met()
 
 
@@ -725,7 +737,7 @@ def _error_rule_applies(length: float | None, shape: tuple[int, int]) -> bool:
     return 1.0 - inner <= _ERROR_RULE_MAX_BAND
 
 
-def _preconditioner_small(h, power, q, reg, pinv, diag):
+def _setup_small(h, power, q, reg, wts, x, pinv, diag, t):
     h2 = _abs2(h)
     rq = reg * q
     p = h2 if power is None else power
@@ -733,20 +745,31 @@ def _preconditioner_small(h, power, q, reg, pinv, diag):
         np.divide(np.float32(1.0), p + rq, out=pinv)
     np.subtract(p, h2, out=diag)
     diag += rq
+    np.multiply(h, x, out=t)
+    return _wsum(wts, pinv)
 
 
-@kernel(fastmath=True, small=_preconditioner_small)
-def _k_preconditioner(h, power, q, reg, pinv, diag):  # pragma: no cover - compiled
-    """``pinv <- 1 / (P + reg Q)`` and ``diag <- P - |H|^2 + reg Q`` (the operator's diagonal
-    term: ``reg Q`` for a known motion), one pass."""
+@kernel(fastmath=True, small=_setup_small)
+def _k_setup(h, power, q, reg, wts, x, pinv, diag, t):  # pragma: no cover - compiled
+    """The masked solver's set-up, one pass: the preconditioner ``pinv <- 1 / (P + reg Q)``,
+    the operator's diagonal term ``diag <- P - |H|^2 + reg Q`` (``reg Q`` for a known
+    motion) and ``t <- H x`` (the start blurred); returns the sum of ``pinv`` over the full
+    grid (from its rfft2 half grid, column weights ``wts``)."""
     m, n = q.shape
+    acc = np.zeros(m)
     for i in numba.prange(m):
+        s = 0.0
         for j in range(n):
             h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
             rq = reg * q[i, j]
             p = _power_ij(h, power, i, j)
-            pinv[i, j] = np.float32(1.0) / (p + rq)
+            w = np.float32(1.0) / (p + rq)
+            pinv[i, j] = w
             diag[i, j] = (p - h2) + rq
+            t[i, j] = h[i, j] * x[i, j]
+            s += wts[j] * w
+        acc[i] = s
+    return acc.sum()
 
 
 def _smooth32(sf):
@@ -792,66 +815,62 @@ def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
     return acc.sum()
 
 
-def _residual0_small(r, h, diag, x):
+def _start_small(r, h, diag, x, pinv, wts, p, t):
     r *= np.conj(h)
     r -= diag * x
+    np.multiply(pinv, r, out=p)
+    np.multiply(h, p, out=t)
+    return _wsum(wts, pinv * _abs2(r))
 
 
-@kernel(fastmath=True, small=_residual0_small)
-def _k_residual0(r, h, diag, x):  # pragma: no cover - compiled
-    """``r <- conj(H) r - D x`` in place (the start's residual, see :func:`_masked_pcg`)."""
+@kernel(fastmath=True, small=_start_small)
+def _k_start(r, h, diag, x, pinv, wts, p, t):  # pragma: no cover - compiled
+    """The solver's start from ``r = F[M (u - h * x0)]``, one pass: ``r <- conj(H) r - D x``
+    (the start's residual, see :func:`_masked_pcg`), ``p <- pinv r``, ``t <- H p``; returns
+    ``<r, pinv r>``."""
     m, n = r.shape
+    acc = np.zeros(m)
     for i in numba.prange(m):
+        s = 0.0
         for j in range(n):
             hr, hi = h[i, j].real, h[i, j].imag
             vr, vi = r[i, j].real, r[i, j].imag
             d = diag[i, j]
-            r[i, j] = complex(
-                hr * vr + hi * vi - d * x[i, j].real, hr * vi - hi * vr - d * x[i, j].imag
-            )
-
-
-def _dot_w_small(r, pinv, wts):
-    return _wsum(wts, pinv * _abs2(r))
-
-
-@kernel(fastmath=True, small=_dot_w_small)
-def _dot_w(r, pinv, wts):  # pragma: no cover - compiled
-    """``<r, pinv r>`` over an rfft2 half grid (real inner product up to 1/N)."""
-    m, n = r.shape
-    acc = np.zeros(m)
-    for i in numba.prange(m):
-        s = 0.0
-        for j in range(n):
-            s += wts[j] * pinv[i, j] * (r[i, j].real * r[i, j].real + r[i, j].imag * r[i, j].imag)
+            rr = hr * vr + hi * vi - d * x[i, j].real
+            ri = hr * vi - hi * vr - d * x[i, j].imag
+            r[i, j] = complex(rr, ri)
+            w = pinv[i, j]
+            p[i, j] = complex(w * rr, w * ri)
+            t[i, j] = h[i, j] * p[i, j]
+            s += wts[j] * w * (rr * rr + ri * ri)
         acc[i] = s
     return acc.sum()
 
 
-def _weighted_sum_small(a, wts):
-    return _wsum(wts, a)
+def _gain_small(h, power, q, reg, wts):
+    h2 = _abs2(h)
+    den = ((h2 if power is None else power) + reg * q).astype(np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return _wsum(wts, h2 / (den * den))
 
 
-@kernel(fastmath=True, small=_weighted_sum_small)
-def _k_weighted_sum(a, wts):  # pragma: no cover - compiled
-    """The sum of a real array over the full grid, from its rfft2 half grid."""
-    m, n = a.shape
+@kernel(fastmath=True, small=_gain_small)
+def _k_gain(h, power, q, reg, wts):  # pragma: no cover - compiled
+    """``sum |Hm|^2 / (P + reg Q)^2`` over the full grid (from its rfft2 half grid, column
+    weights ``wts``), in float64: the filter's white-noise power gain times the pixels."""
+    m, n = q.shape
     acc = np.zeros(m)
     for i in numba.prange(m):
         s = 0.0
         for j in range(n):
-            s += wts[j] * a[i, j]
+            h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
+            den = np.float64(_power_ij(h, power, i, j) + reg * q[i, j])  # den^2: float64
+            s += wts[j] * (h2 / (den * den))
         acc[i] = s
     return acc.sum()
 
 
 def _noise_gain(tr, q, reg: float, work: tuple[int, int]) -> float:
     """RMS gain of white noise through the filter ``conj(Hm) / (P + reg Q)``."""
-    h = tr.mean
-    h2 = h.real * h.real + h.imag * h.imag
-    p = h2 if tr.power is None else tr.power
-    den = p + np.float32(reg) * q
-    w2 = (h2 / (den * den)).astype(np.float64)
-    del h2, den
-    wts = _half_weights(work).astype(np.float64)
-    return float(math.sqrt(float((w2 @ wts).sum()) / (work[0] * work[1])))
+    total = _k_gain(tr.mean, tr.power, q, np.float32(reg), _half_weights(work))
+    return float(math.sqrt(total / (work[0] * work[1])))

@@ -169,27 +169,82 @@ def test_masked_wiener_unknown_phase_is_the_dense_solution():
     assert np.max(np.abs(x - ref)) < 1e-5 * np.ptp(ref)  # measured 1.2e-6
 
 
+@pytest.mark.parametrize("block_bytes", [1 << 21, 8 * 8 * 9])  # one block; blocks of 8 rows
+def test_spatial_rows_is_the_transform_of_the_rows_map(monkeypatch, block_bytes):
+    """``spatial_rows``: ``rfft2(g(irfft2(X)))`` for a row-local ``g`` (here a mask and a
+    misfit), its rows outside ``rows`` zero, against numpy in float64; the block path split
+    into blocks of 8 rows with a short last block (37 rows)."""
+    monkeypatch.setattr(fft, "_ROW_BLOCK_BYTES", block_bytes)
+    rng = np.random.default_rng(3)
+    shape = (37, 16)
+    x = rng.random(shape)
+    u = rng.random(shape).astype(np.float32)
+    mask = rng.random(shape) > 0.3
+    rows = (3, 33)
+    inside = np.zeros(shape, bool)
+    inside[rows[0] : rows[1]] = True
+
+    def misfit(y, i0, i1):
+        y[...] = np.where(mask[i0:i1], u[i0:i1] - y, 0.0)
+
+    want = np.fft.rfft2(np.where(mask & inside, u - x, 0.0))
+    got = fft.spatial_rows(np.fft.rfft2(x).astype(np.complex64), shape, misfit, rows)
+    assert np.allclose(got, want, atol=1e-5 * np.abs(want).max())
+    got = fft.spatial_rows(np.fft.rfft2(x).astype(np.complex64), shape, misfit)
+    assert np.allclose(got, np.fft.rfft2(np.where(mask, u - x, 0.0)), atol=1e-4)
+
+
 @pytest.mark.usefixtures("both_versions")
 def test_cg_reductions_are_their_formulas():
-    """The masked solver's reductions against numpy: the full grid's sum of a real array from
-    its rfft2 half grid, and the unmasked right-hand side's norm recovered from the start."""
+    """The masked solver's reductions against numpy on the full grid (fft2, complex128): the
+    preconditioner's sum of ``1 / (P + reg Q)`` and the noise gain's ``|H|^2 / (P + reg Q)^2``
+    from the rfft2 half grid, and the unmasked right-hand side's norm recovered from the
+    start."""
     import importlib
+
+    from dynmtf.restore.prior import prior_grid
 
     w = importlib.import_module("dynmtf.restore.wiener")
     rng = np.random.default_rng(8)
     work = (12, 10)
-    a = rng.random(work)
-    idx = (-np.arange(12)) % 12, (-np.arange(10)) % 10
-    full = a + a[np.ix_(*idx)]  # A(f) = A(-f), as 1 / (P + reg Q) is
+    psf = rng.random(work)
+    psf /= psf.sum()
+    hf = np.fft.fft2(psf)  # the full grid, complex128
+    fy, fx = np.fft.fftfreq(12)[:, None], np.fft.fftfreq(10)[None, :]
+    qf = fy**2 + fx**2 + (1 / 12) ** 2  # |f|^beta + f0^beta, beta = 2, f0 = 1 / max(Hp, Wp)
+    qf[0, 0] = 0.0
+    reg = 0.3
     wts = w._half_weights(work)
-    half = np.ascontiguousarray(full[:, :6], dtype=np.float32)
-    assert w._k_weighted_sum(half, wts) == pytest.approx(full.sum(), rel=1e-6)
+    h = np.ascontiguousarray(hf[:, :6], dtype=np.complex64)
+    q = prior_grid(work, "spectrum", 2.0)
+    assert np.allclose(q, qf[:, :6], rtol=1e-6)
+    pinv = np.empty(q.shape, np.float32)
+    diag = np.empty(q.shape, np.float32)
+    x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    t = np.empty_like(x)
+    total = w._k_setup(h, None, q, np.float32(reg), wts, x, pinv, diag, t)
+    den = np.abs(hf) ** 2 + reg * qf
+    assert total == pytest.approx(float(np.sum(1 / den)), rel=1e-6)
+    assert np.allclose(pinv, 1 / den[:, :6], rtol=1e-6) and np.allclose(diag, reg * qf[:, :6])
+    assert np.allclose(t, hf[:, :6] * x, rtol=0, atol=1e-6 * np.abs(x).max())
+    gain = w._k_gain(h, None, q, np.float32(reg), wts)
+    assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
     h = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
     pinv = (1.0 / (np.abs(h) ** 2 + 0.3)).astype(np.float32)
     x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
     b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
     want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
     assert w._k_rhs_norm(x, h, pinv, None, wts) == pytest.approx(want, rel=1e-5)
+    # the solver's start: r <- conj(H) r - D x, p <- pinv r, t <- H p, and <r, pinv r>
+    r = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    d = rng.random((12, 6)).astype(np.float32)
+    r0 = np.conj(h.astype(complex)) * r - d * x
+    p, t = np.empty_like(r), np.empty_like(r)
+    rz = w._k_start(r, h, d, x, pinv, wts, p, t)
+    tol = 1e-6 * np.abs(r0).max()  # float32 (fused multiply-adds in the compiled version)
+    assert np.allclose(r, r0, rtol=0, atol=tol) and np.allclose(p, pinv * r0, rtol=0, atol=tol)
+    assert np.allclose(t, h * pinv * r0, rtol=0, atol=2 * tol)
+    assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
 
 
 @pytest.mark.usefixtures("both_versions")

@@ -4,6 +4,7 @@ Usage::
 
     python benchmarks/bench_boundary.py            # 2048^2 and 4096^2, the round-trip matrix
     python benchmarks/bench_boundary.py --quick    # 1024^2, one scene, one noise level
+    python benchmarks/bench_boundary.py --size 2048  # one of the sizes
 
 Each frame is simulated with :func:`dynmtf.restore.simulate` (time-integrated path,
 'valid' convolution, Poisson-Gaussian noise) from the round-trip motions (the paper's
@@ -84,9 +85,10 @@ def _approaches(tr, plain_tr, fit):
     ], kw
 
 
-def run(quick: bool = False) -> list[dict]:
-    """Rows {panel, method, n, seconds, pairs, psnr, loss_db, iterations}; prints a table."""
-    sizes = (1024,) if quick else (2048, 4096)
+def run(quick: bool = False, size: int | None = None) -> list[dict]:
+    """Rows {panel, method, n, seconds, pairs, psnr, loss_db, iterations}; prints a table.
+    ``size``: that size only (2048 or 4096), the full matrix of cases."""
+    sizes = (1024,) if quick else (2048, 4096) if size is None else (size,)
     # (scene, photons per unit): the mosaic (detail at every scale) at both noise levels, the
     # smooth cameraman at the lower noise (where the boundary must be the most exact)
     cases = (
@@ -169,7 +171,9 @@ def _summary(rows: list[dict]) -> None:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1024^2, one scene, one noise level")
-    run(ap.parse_args(argv).quick)
+    ap.add_argument("--size", type=int, choices=(2048, 4096), help="one size only")
+    args = ap.parse_args(argv)
+    run(args.quick, args.size)
 
 
 if __name__ == "__main__":

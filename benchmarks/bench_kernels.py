@@ -56,7 +56,8 @@ def main(argv: list[str] | None = None) -> None:
             return rfft2(y)
 
         ours = _timed(
-            lambda spec=spec, s=s: spatial_rows(spec.copy(), s, masked, (b, n - b)), repeats
+            lambda spec=spec, s=s, rows=(b, n - b): spatial_rows(spec.copy(), s, masked, rows),
+            repeats,
         )
         peer = _timed(three_steps, repeats)
         print(f"{n:>6} {'masked op':>10} {ours:>10.4f} {peer:>10.4f} {peer / ours:>7.2f}")

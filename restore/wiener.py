@@ -638,8 +638,17 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     side) and the last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`).
     Either stops at the cap ``iterations``.
 
+    The last step. After the last iteration the estimate moves by the preconditioned
+    residual, ``x += pinv r`` (one pass, no transform). The masked operator is below the
+    preconditioner's inverse (``A = P + reg Q - H* (1 - M) H``), so the eigenvalues of
+    ``pinv A`` lie in ``(0, 1]`` and this step never increases the error's A-norm; it takes
+    the interior's remaining error and part of the border's. Measured at 2048^2 after one
+    iteration: -0.201 -> -0.156 dB (20 px oblique drift, cameraman), -0.160 -> -0.106
+    (the same, mosaic), -0.118 -> -0.084 (the paper's scene, mosaic) against the converged
+    solution.
+
     ``x_hat`` is updated in place. Returns the spectrum of the solution, the number of
-    iterations and whether the rule was met.
+    iterations and whether the rule was met (before the last step).
     """
     h = tr.mean
     pinv = np.empty(q.shape, np.float32)
@@ -677,6 +686,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     # r0 = conj(H) F[M (u - h * x0)] - D x0, p = pinv r0, t = H p
     rz = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
     it = 0
+    finite = True
     step = math.inf  # the last step: RMS per pixel (rule "error") or relative to ||x||
 
     def met():
@@ -695,7 +705,8 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
         else:
             step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
-            rz = rz_new if math.isfinite(rz_new) else rz
+            finite = math.isfinite(rz_new)
+            rz = rz_new if finite else rz
             break
         beta = rz_new / rz
         rz = rz_new
@@ -703,7 +714,10 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             break  # no next direction: its pass would be wasted
         t = ap  # consumed by the step: the buffer of the next H p
         _k_direction(p, r, pinv, np.float32(beta), h, t)
-    return x_hat, it, met()
+    done = met()
+    if finite:  # (a float32 breakdown leaves r unusable)
+        _k_polish(x_hat, r, pinv)  # the last residual's preconditioned step, no transform
+    return x_hat, it, done
 
 
 #: The default stopping rule of the masked solver: the last step's RMS, over the working
@@ -813,6 +827,19 @@ def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
             s += wts[j] * (b.real * b.real + b.imag * b.imag) * pinv[i, j]
         acc[i] = s
     return acc.sum()
+
+
+def _polish_small(x, r, pinv):
+    x += pinv * r
+
+
+@kernel(fastmath=True, small=_polish_small)
+def _k_polish(x, r, pinv):  # pragma: no cover - compiled
+    """``x += pinv r`` (the solver's last step, see :func:`_masked_pcg`)."""
+    m, n = x.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            x[i, j] += pinv[i, j] * r[i, j]
 
 
 def _start_small(r, h, diag, x, pinv, wts, p, t):

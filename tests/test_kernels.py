@@ -245,6 +245,10 @@ def test_cg_reductions_are_their_formulas():
     assert np.allclose(r, r0, rtol=0, atol=tol) and np.allclose(p, pinv * r0, rtol=0, atol=tol)
     assert np.allclose(t, h * pinv * r0, rtol=0, atol=2 * tol)
     assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
+    # the last step: x += pinv r
+    want = x.astype(complex) + pinv * r.astype(complex)
+    w._k_polish(x, r, pinv)
+    assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
 
 
 @pytest.mark.usefixtures("both_versions")

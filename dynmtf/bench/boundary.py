@@ -24,7 +24,9 @@ fitted prior by every approach:
 * ``masked, converged``: ``cg_rtol=1e-7`` (the reference of the PSNR loss).
 
 Times are medians of repeats (wall clock, this machine), divided by the median of one
-float32 ``scipy.fft`` rfft2 + irfft2 pair of the frame on all cores (``pairs``). ``loss``
+float32 ``scipy.fft`` rfft2 + irfft2 pair of the frame on all cores (``pairs``), measured
+before each case and taken as the median of those (a shared machine's speed drifts: one
+measurement at the start put the unit anywhere in 33-48 ms at 2048^2). ``loss``
 is the PSNR against the converged masked solution (negative: worse). The approaches
 rejected while designing the default (filling the extension with the blurred estimate,
 EM-style, or with the blurred mirror of the estimate; fitting the prior on the extended
@@ -35,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 import numpy as np
 from scipy import fft as sfft
@@ -101,15 +104,17 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
     print(f"{'case':<34}{'approach':<34}{'s':>8}{'pairs':>7}{'PSNR':>8}{'loss':>7}{'it':>5}")
     for n in sizes:
         x = np.random.default_rng(0).random((n, n), dtype=np.float32)
-        t_pair, _ = median_time(
-            lambda x=x: sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1), 7
-        )
+        units: list[float] = []  # the unit, measured before each panel: the machine drifts
+
+        def pair(x=x):
+            return sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1)
+
+        def unit(units=units) -> None:
+            units.append(median_time(pair, 7)[0])
+
+        unit()
         t_split, _ = median_time(lambda x=x: irfft2(rfft2(x), x.shape), 7)
-        print(
-            f"{n}^2: one scipy.fft rfft2 + irfft2 pair {t_pair * 1e3:.1f} ms (the unit of "
-            f"'pairs'); restore's split 1-D transforms {t_split * 1e3:.1f} ms",
-            flush=True,
-        )
+        measured = []
         for scene_name, ph in cases:
             if n > 2048 and (scene_name, ph) != ("mosaic", 4000.0):
                 continue  # each converged reference takes minutes at 4096^2
@@ -123,6 +128,7 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
                 fitted = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
                 plan, kw = _approaches(tr, _plain(tr), fitted)
                 panel = f"{name} {scene_name} {n}^2 {ph:g} ph"
+                unit()
                 results = []
                 for label, t, opts in plan:
                     reps = 1 if "converged" in label or "rtol" in label else repeats
@@ -135,23 +141,42 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
                     results.append((label, sec, r))
                 p_ref = quality.psnr(ref, results[-1][2].image, data_range=1.0)
                 for label, sec, r in results:
-                    p = quality.psnr(ref, r.image, data_range=1.0)
-                    row = {
-                        "panel": panel,
-                        "method": label,
-                        "n": n,
-                        "seconds": sec,
-                        "pairs": sec / t_pair,
-                        "psnr": p,
-                        "loss_db": p - p_ref,
-                        "iterations": int(r.channels[0]["iterations"]),
-                    }
-                    rows.append(row)
-                    print(
-                        f"{panel:<34}{label:<34}{sec:>8.3f}{row['pairs']:>7.1f}{p:>8.2f}"
-                        f"{row['loss_db']:>+7.2f}{row['iterations']:>5d}",
-                        flush=True,
+                    measured.append(
+                        (
+                            panel,
+                            label,
+                            sec,
+                            quality.psnr(ref, r.image, data_range=1.0),
+                            p_ref,
+                            int(r.channels[0]["iterations"]),
+                        )
                     )
+                print(f"  ({panel}: measured)", file=sys.stderr, flush=True)
+        t_pair = float(np.median(units))
+        print(
+            f"{n}^2: one scipy.fft rfft2 + irfft2 pair {t_pair * 1e3:.1f} ms, the median of "
+            f"{len(units)} measurements, one before each case ({min(units) * 1e3:.1f}-"
+            f"{max(units) * 1e3:.1f} ms; the unit of 'pairs'); restore's split 1-D transforms "
+            f"{t_split * 1e3:.1f} ms",
+            flush=True,
+        )
+        for panel, label, sec, p, p_ref, its in measured:
+            row = {
+                "panel": panel,
+                "method": label,
+                "n": n,
+                "seconds": sec,
+                "pairs": sec / t_pair,
+                "psnr": p,
+                "loss_db": p - p_ref,
+                "iterations": its,
+            }
+            rows.append(row)
+            print(
+                f"{panel:<34}{label:<34}{sec:>8.3f}{row['pairs']:>7.1f}{p:>8.2f}"
+                f"{row['loss_db']:>+7.2f}{its:>5d}",
+                flush=True,
+            )
     _summary(rows)
     return rows
 

@@ -76,8 +76,8 @@ def frame_for_estimate(path: Path):
     "--vibration/--no-vibration",
     default=False,
     show_default=True,
-    help="Also try a drift with one vibration (~30 s more per frame; see the docs for "
-    "how often it is right).",
+    help="Also try a drift with one vibration (~25 s more per 256 px frame); it is kept "
+    "only when the frame supports it.",
 )
 @click.option(
     "--max-length",

@@ -60,8 +60,22 @@ model.
 Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural frames
 of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
 noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg, the
-restoration with the estimate 0.21-0.33 dB below the one with the true motion. The
-vibration's search is not reliable yet (``docs/estimate.md``).
+restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
+vibration (drifts of 10-14 px with 1.5-4 px across or along, 1-3 cycles): the restoration
+0.23-0.71 dB below the true motion's, the drift's angle within 0.6 deg; pure drifts get
+no vibration (``docs/estimate.md``).
+
+The vibration's search
+----------------------
+The likelihood is many-valleyed in a vibration's frequency and phase, and a scene fitted
+under one blur judges another one badly (the scene fitted to a drift alone absorbs much
+of a vibration). Two searches run and the better likelihood wins: local fits from 18
+starts on a binned spectrum, and the profile likelihood over a grid of 800 vibrations
+(4 directions, 5 amplitudes, 8 frequencies, 5 phases), the scene and the noise refitted
+at every point, for the drifts that rank best on a coarse grid (each drift also turned by
++-0.2 rad: a vibration across a drift bends its cepstral peak); the best points are
+polished by the joint fit. A vibration under 3/4 of a cycle is not searched (a curved
+drift), and one is kept only when its scaled BIC gain exceeds 0.03 per frequency.
 
 References
 ----------
@@ -560,6 +574,15 @@ MARGIN = 25.0
 _DRIFT_BOUNDS = 0.3  # rad either side of a start's angle
 
 
+#: A vibration is kept when its scaled BIC gain over the drift exceeds this much per
+#: frequency of the spectrum, not only the margin: a power-law scene's misfit is structured,
+#: and on two pure drifts (12 and 20 px, 256 px frames of 32768 frequencies) a small
+#: vibration found by the search gained 60 and 456, and its restoration lost 0.3 and 1.5 dB
+#: against the drift alone's; four true vibrations gained 1804-10006 (0.055-0.3 a
+#: frequency). 0.03 a frequency is about 980 on those frames.
+_VIBRATION_GAIN = 0.03
+
+
 def _support(nll_simple: float, nll_rich: float, extra: int, spec: _Spectrum, phi: float):
     """The scaled BIC gain of the richer model (see the module doc)."""
     return 2.0 * (nll_simple - nll_rich) / phi - extra * math.log(spec.n / spec.m) - MARGIN
@@ -677,9 +700,22 @@ def _vibration_starts(drifts):
 
 
 def _fit_vibration(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
-    """The best drift + one vibration: (x, nll, starts tried). Each start is fitted on
-    the spectrum binned 4 x 4; the best three (ranked on the 2 x 2 binning) are refined
-    on the 2 x 2 binning; the likelihood returned is the full spectrum's."""
+    """The best drift + one vibration: (x, nll, points tried), the better of two searches
+    by the full spectrum's likelihood: local fits from a few starts
+    (:func:`_fit_vibration_starts`) and the profile likelihood over a grid
+    (:func:`_fit_vibration_profile`). Each found cases the other missed (``docs/estimate.md``):
+    the starts a 4 px vibration along a drift, whose valley in the frequency and the phase
+    is narrower than the grid's steps; the grid a vibration across a drift (the starts'
+    scene, fitted to the drift alone, had absorbed the blur) and one of 3 cycles along it."""
+    x_a, nll_a, n_a = _fit_vibration_starts(spec, x_scene, drifts, te, max_length)
+    x_b, nll_b, n_b = _fit_vibration_profile(spec, x_scene, drifts, te, max_length)
+    return (x_a, nll_a, n_a + n_b) if nll_a <= nll_b else (x_b, nll_b, n_a + n_b)
+
+
+def _fit_vibration_starts(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
+    """The best drift + one vibration from a few starts: (x, nll, starts tried). Each start
+    is fitted on the spectrum binned 4 x 4; the best three (ranked on the 2 x 2 binning) are
+    refined on the 2 x 2 binning; the likelihood returned is the full spectrum's."""
     coarse = _Model(spec.binned(4), "drift+vibration", te)
     found = []
     for length, angle, vib in _vibration_starts(drifts):
@@ -699,12 +735,121 @@ def _fit_vibration(spec: _Spectrum, x_scene, drifts, te: float, max_length: floa
     return (*best, len(found))
 
 
+class _Held(_Model):
+    """The scene and the noise under a motion held fixed: ``|H|^2`` given, the parameter
+    vector the nuisances alone (a profile likelihood's inner fit, analytic gradient)."""
+
+    def __init__(self, spec: _Spectrum, h2: np.ndarray):
+        super().__init__(spec, "none", 1.0)
+        self._h2 = h2
+
+    def h2(self, x, grad: bool = False):
+        return (self._h2, ()) if grad else self._h2
+
+
+#: The profile likelihood's grid of one vibration, relative to a drift: amplitudes (px),
+#: cycles over the exposure, phases (0 to pi: a phase and its negative are mirror images
+#: of one another, with the same |H|) and directions from the drift's.
+_GRID_AMPLITUDE = (1.0, 1.5, 2.25, 3.4, 5.0)
+_GRID_CYCLES = (0.75, 1.0, 1.25, 1.5, 2.0, 2.5, 3.0, 4.0)
+_GRID_PHASE = tuple(k * math.pi / 4 for k in range(5))
+_GRID_ANGLE = tuple(k * math.pi / 4 for k in range(4))
+#: Grid points polished by the joint fit (all parameters), best profile likelihood first.
+_POLISHED = 4
+#: L-BFGS iterations of a grid point's scene (from the drift's: a few suffice to rank).
+_HELD_ITERATIONS = 20
+
+
+#: The coarse grid that ranks the drifts before the fine one: along and across, two
+#: amplitudes, three frequencies, two phases.
+_SCREEN = ((0.0, 0.5 * math.pi), (1.5, 3.4), (0.75, 1.5, 3.0), (0.0, 0.5 * math.pi))
+_FINE = (_GRID_ANGLE, _GRID_AMPLITUDE, _GRID_CYCLES, _GRID_PHASE)
+#: Offsets of a drift's angle tried (rad): a vibration across a drift bends its cepstral
+#: peak by ~10 deg (12 px at 20 deg + 3 px across: the peak at 31 deg).
+_DRIFT_OFFSETS = (-0.2, 0.0, 0.2)
+#: Drifts searched on the fine grid, the best of the coarse one first.
+_DRIFTS_FINE = 3
+
+
+def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
+    """The profile likelihood of a drift + one vibration over ``grid`` (angles from the
+    drift's, amplitudes, cycles, phases), the drift held at (``length``, ``angle``): at
+    each point the scene and the noise are refitted to the motion (from ``x_scene``'s), so
+    that no point is judged by a scene fitted to another blur. Returns the ``top[0]`` best
+    (nll, parameter vector), amplitudes up to ``top[1]``."""
+    lin = Linear(length / te, angle)
+    found = []
+    angles, amplitudes, cycles_tried, phases = grid
+    for dth in angles:
+        for amp in amplitudes:
+            if amp > top[1]:
+                continue
+            for cycles in cycles_tried:
+                for phase in phases:
+                    vib = Vibration(amp, cycles / te, phase, angle + dth)
+                    h = Motion(te, lin, [vib]).otf(spec.fx, spec.fy, tol=1e-6)
+                    held = _Held(spec, h.real**2 + h.imag**2)
+                    xs, f = _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
+                    found.append((f, [*xs, length, angle, amp, cycles, phase, angle + dth]))
+    found.sort(key=lambda t: t[0])
+    return found[: top[0]]
+
+
+def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
+    """The best drift + one vibration by the profile likelihood: (x, nll, grid points
+    tried). Each drift (duplicates dropped), turned by each of :data:`_DRIFT_OFFSETS`, is
+    ranked by its best point of the coarse grid :data:`_SCREEN`; the best
+    :data:`_DRIFTS_FINE` are searched on the fine grid (:func:`_profile_grid`), all on the
+    spectrum binned 2 x 2; the best :data:`_POLISHED` points of those are polished by the
+    joint fit of every parameter there, and the likelihood returned is the full
+    spectrum's."""
+    half = _Model(spec.binned(2), "drift+vibration", te)
+    model = _Model(spec, "drift+vibration", te)
+    seen: list[tuple[float, float]] = []
+    for length, angle in drifts:
+        if any(
+            abs(length - l0) < 1.0 and abs(math.remainder(angle - a0, math.pi)) < 0.1
+            for l0, a0 in seen
+        ):
+            continue  # the same drift as one searched already
+        seen.append((length, angle))
+    amp_max = 0.5 * max_length
+    screened = []
+    for length, angle in seen:
+        for d in _DRIFT_OFFSETS:
+            top = _profile_grid(half.spec, x_scene, length, angle + d, te, (1, amp_max), _SCREEN)
+            screened.append((top[0][0], length, angle + d))
+    tried = len(screened) * math.prod(len(g) for g in _SCREEN)
+    screened.sort(key=lambda t: t[0])
+    found = []
+    for _, length, angle in screened[:_DRIFTS_FINE]:
+        top = _profile_grid(half.spec, x_scene, length, angle, te, (_POLISHED, amp_max))
+        tried += math.prod(len(g) for g in _FINE)
+        found += [(f, x, angle) for f, x in top]
+    found.sort(key=lambda t: t[0])
+    best = None
+    for _, x0, angle in found[:_POLISHED]:
+        bounds = _NUISANCE_BOUNDS + _vibration_bounds(angle, max_length)
+        x, _ = _minimise(half, x0, bounds, 100)
+        f = model.nll(x)
+        if best is None or f < best[1]:
+            best = (x, f)
+    return (*best, tried)
+
+
+#: The fewest cycles over the exposure a vibration is searched with: under 3/4 of a cycle
+#: a sinusoid is a curved drift, which one frame does not tell from the scene's own
+#: anisotropy (on pure drifts, 12 and 20 px, the search found 0.2-0.6 cycle "vibrations"
+#: that raised the likelihood and turned the drift by up to 5 deg).
+_MIN_CYCLES = 0.75
+
+
 def _vibration_bounds(angle: float, max_length: float):
     return [
         (1.0, max_length),
         (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
         (0.0, 0.5 * max_length),
-        (0.05, 20.0),
+        (_MIN_CYCLES, 20.0),
         (-2 * math.pi, 2 * math.pi),
         (-2 * math.pi, 2 * math.pi),
     ]
@@ -739,9 +884,9 @@ def estimate_motion(
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
     vibration : bool
-        Also try a drift with one vibration (~30 s more on a 256 x 256 frame). Off by
-        default: its search found the right valley of the likelihood in 1 of the 4 cases
-        tried (``docs/estimate.md``).
+        Also try a drift with one vibration (~25 s more on a 256 x 256 frame, hence off
+        by default); kept only when the data support it (see the module doc and
+        ``docs/estimate.md``: 4 of 4 cases within 1 dB of the true motion's restoration).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -756,7 +901,7 @@ def estimate_motion(
     Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
     noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.2 %, angles within
     1.3 deg, the restoration 0.21-0.33 dB below the true motion's. Cost: 3-4 s for a drift
-    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~30 s more with the vibration.
+    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~25 s more with the vibration.
 
     Examples
     --------
@@ -842,7 +987,8 @@ def estimate_motion(
         phi_v = vib_model.dispersion(x_vib)
         simpler = nll_drift if kind == "drift" else nll_none
         support["vibration"] = _support(simpler, nll_vib, 4 + 2 * (kind == "none"), spec, phi_v)
-        if support["vibration"] > 0 and abs(x_vib[_NUISANCE + 2]) > 0.1:
+        needed = _VIBRATION_GAIN * spec.n / spec.m
+        if support["vibration"] > needed and abs(x_vib[_NUISANCE + 2]) > 0.1:
             x, kind, model, why_none = x_vib, "drift+vibration", vib_model, None
         else:
             notes.append("a vibration did not improve the fit enough")

@@ -1013,6 +1013,10 @@ def _number(name: str, value) -> float:
         raise ValueError(f"{name} must be a number, got {value!r}") from None
 
 
+#: A vibration within this of the drift's axis (rad) is "along" it (the note on what trades).
+_ALONG = math.radians(10.0)
+
+
 def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> MotionEstimate:
     params = {"noise": math.exp(0.5 * x[_NUISANCE - 1]), "beta": float(x[1])}
     sigma: dict[str, float] = {}
@@ -1050,6 +1054,13 @@ def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> Mot
                 "one exposure sees the distribution of displacements, not the path: the "
                 "vibration's frequency and phase trade against each other"
             )
+            if abs(math.remainder(v.angle - lin.angle, math.pi)) < _ALONG:
+                notes.append(
+                    "the vibration is along the drift: the motion is then seen only through "
+                    "the distribution of its displacements along that axis, and the drift's "
+                    "length trades with the vibration's amplitude and frequency (a 10 px "
+                    "drift with 4 px at 2 cycles was estimated 11.6 px with 3.9 px at 2.15)"
+                )
         notes.append(
             "the spectrum holds |H| only: the PSF and its mirror image fit alike, so the "
             "drift's sign is not known (its axis is) and the estimate is centred"

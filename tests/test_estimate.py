@@ -164,6 +164,7 @@ def test_a_vibration_restores_within_1_db(case):
     bound = {"across": None, "3 cycles along": 10.0, "2 cycles along": 2.0}[case]
     if bound is not None:
         assert _axis_error_deg(est.parameters["vibration_deg"], deg) < bound
+        assert any("trades with the vibration's amplitude" in n for n in est.notes)
     true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
     blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
     assert blind > true - 1.0, (blind, true)

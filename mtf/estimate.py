@@ -780,10 +780,9 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
     lin = Linear(length / te, angle)
     found = []
     angles, amplitudes, cycles_tried, phases = grid
+    amplitudes = [a for a in amplitudes if a <= top[1]] or [top[1]]
     for dth in angles:
         for amp in amplitudes:
-            if amp > top[1]:
-                continue
             for cycles in cycles_tried:
                 for phase in phases:
                     vib = Vibration(amp, cycles / te, phase, angle + dth)

@@ -184,7 +184,7 @@ def prior_grid(
 
 
 def _power_grid_small(q, fy2, fx2, half_b, floor):
-    """:func:`_k_power_grid` in numpy (small calls, float64)."""
+    """:func:`_k_power_grid` in numpy (small calls, and the float64 grids)."""
     np.add.outer(fy2, fx2, out=q)
     np.power(q, half_b, out=q)
     q += floor

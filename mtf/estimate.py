@@ -63,7 +63,8 @@ noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg
 restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
 vibration (drifts of 10-14 px with 1.5-4 px across or along, 1-3 cycles): the restoration
 0.23-0.71 dB below the true motion's, the drift's angle within 0.6 deg; pure drifts get
-no vibration (``docs/estimate.md``).
+no vibration. On the cameraman; on the astronaut one case of two still fails (a vibration
+across a 9 px drift, -6.6 dB: the search's drifts are 15 deg off; ``docs/estimate.md``).
 
 The vibration's search
 ----------------------
@@ -885,7 +886,8 @@ def estimate_motion(
     vibration : bool
         Also try a drift with one vibration (~25 s more on a 256 x 256 frame, hence off
         by default); kept only when the data support it (see the module doc and
-        ``docs/estimate.md``: 4 of 4 cases within 1 dB of the true motion's restoration).
+        ``docs/estimate.md``: within 1 dB of the true motion's restoration in 4 of 4 cases on
+        the cameraman, 1 of 2 on the astronaut).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 

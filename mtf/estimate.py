@@ -777,7 +777,7 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
     drift's, amplitudes, cycles, phases), the drift held at (``length``, ``angle``): at
     each point the scene and the noise are refitted to the motion (from ``x_scene``'s), so
     that no point is judged by a scene fitted to another blur. Returns the ``top[0]`` best
-    (nll, parameter vector), amplitudes up to ``top[1]``."""
+    (nll, parameter vector), amplitudes up to ``top[1]``, and the number of points tried."""
     lin = Linear(length / te, angle)
     found = []
     angles, amplitudes, cycles_tried, phases = grid
@@ -792,7 +792,7 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
                     xs, f = _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
                     found.append((f, [*xs, length, angle, amp, cycles, phase, angle + dth]))
     found.sort(key=lambda t: t[0])
-    return found[: top[0]]
+    return found[: top[0]], len(found)
 
 
 def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
@@ -814,17 +814,17 @@ def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_leng
             continue  # the same drift as one searched already
         seen.append((length, angle))
     amp_max = 0.5 * max_length
-    screened = []
+    screened, tried = [], 0
     for length, angle in seen:
         for d in _DRIFT_OFFSETS:
-            top = _profile_grid(half.spec, x_scene, length, angle + d, te, (1, amp_max), _SCREEN)
+            top, n = _profile_grid(half.spec, x_scene, length, angle + d, te, (1, amp_max), _SCREEN)
             screened.append((top[0][0], length, angle + d))
-    tried = len(screened) * math.prod(len(g) for g in _SCREEN)
+            tried += n
     screened.sort(key=lambda t: t[0])
     found = []
     for _, length, angle in screened[:_DRIFTS_FINE]:
-        top = _profile_grid(half.spec, x_scene, length, angle, te, (_POLISHED, amp_max))
-        tried += math.prod(len(g) for g in _FINE)
+        top, n = _profile_grid(half.spec, x_scene, length, angle, te, (_POLISHED, amp_max))
+        tried += n
         found += [(f, x, angle) for f, x in top]
     found.sort(key=lambda t: t[0])
     best = None

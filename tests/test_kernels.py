@@ -229,6 +229,15 @@ def test_cg_reductions_are_their_formulas():
     assert np.allclose(t, hf[:, :6] * x, rtol=0, atol=1e-6 * np.abs(x).max())
     gain = w._k_gain(h, None, q, np.float32(reg), wts)
     assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
+    # a second moment (vibrations of unknown phase): P = E|H|^2 >= |E[H]|^2
+    pf = np.abs(hf) ** 2 + 0.05 * np.abs(np.fft.fft2(rng.random(work))) / work[0] / work[1]
+    power = np.ascontiguousarray(pf[:, :6], dtype=np.float32)
+    total = w._k_setup(h, power, q, np.float32(reg), wts, x, pinv, diag, t)
+    den = pf + reg * qf
+    assert total == pytest.approx(float(np.sum(1 / den)), rel=1e-6)
+    assert np.allclose(diag, (pf - np.abs(hf) ** 2 + reg * qf)[:, :6], rtol=1e-5, atol=1e-7)
+    gain = w._k_gain(h, power, q, np.float32(reg), wts)
+    assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
     h = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
     pinv = (1.0 / (np.abs(h) ** 2 + 0.3)).astype(np.float32)
     x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)

@@ -52,15 +52,17 @@ def test_estimate_noise_recovers_sigma(sigma, smooth):
     assert estimate_noise(noisy, valid) == pytest.approx(sigma, rel=0.03)
 
 
+@pytest.mark.usefixtures("both_versions")  # the grid's kernel copies mirrored rows
+@pytest.mark.parametrize("work", [(12, 10), (13, 10)])  # even and odd row counts
 @pytest.mark.parametrize("prior", ["spectrum", "laplacian"])
-def test_prior_grid_and_values_follow_the_formula(prior):
+def test_prior_grid_and_values_follow_the_formula(prior, work):
     """Q on the rfft2 grid and at points, against the formulas written out here."""
     from dynmtf.restore.prior import prior_grid, prior_values
 
-    work, beta = (12, 10), 2.6
+    beta = 2.6
     fy = np.fft.fftfreq(work[0])[:, None]
     fx = np.fft.rfftfreq(work[1])[None, :]
-    f0 = 1 / 12
+    f0 = 1 / max(work)
     if prior == "laplacian":
         lap = 4 * np.sin(np.pi * fx) ** 2 + 4 * np.sin(np.pi * fy) ** 2
         want = lap**2 / 64 + f0**4

@@ -179,20 +179,23 @@ def _plot(path: Path, m, title: str, curve=None, fitted=None) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
 
 
-def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bool, rows):
+def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bool, rows, free):
     """The motion fitted to one frame's edges, written as a scene file: ``(motion,
-    record)``, or ``(None, None)`` (and a failed row) when it cannot be."""
+    record)``, or ``(None, None)`` (and a failed row) when it cannot be. The scene's optics
+    and detector, if any, enter the fit: fixed, or fitted from there when in ``free``."""
     from ..mtf.fit import fit_motion
 
     exposure = 1.0
+    optics = detector = None
     if not scene_source.is_default:  # a System's exposure is its motion's
         model = scene_source.for_frame(str(f)).model
         exposure = float(getattr(getattr(model, "motion", model), "exposure", 1.0))
+        optics, detector = getattr(model, "optics", None), getattr(model, "detector", None)
     path = output / f"{stem}_fit.toml"
     try:
         if path.exists() and not overwrite:
             raise ValueError(f"{path} exists; pass --overwrite to replace it")
-        fit = fit_motion(measured, exposure)
+        fit = fit_motion(measured, exposure, optics=optics, detector=detector, free=free)
     except ValueError as exc:
         rows.append({"file": str(f), "edge": "fit", "status": "failed", "error": str(exc)})
         return None, None
@@ -213,6 +216,8 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
         "correlation": fit.correlation,
         "notes": list(fit.notes),
         "chi2": fit.chi2,
+        "optics": repr(fit.optics) if fit.optics is not None else None,
+        "detector": repr(fit.detector) if fit.detector is not None else None,
         "edges": len(measured),
     }
 
@@ -259,6 +264,16 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
     "Frequencies are in Hz of the scene's exposure (--exposure/--scene), else per "
     "1 s exposure.",
 )
+@click.option(
+    "--fit-free",
+    "fit_free",
+    type=click.Choice(["optics", "detector"]),
+    multiple=True,
+    help="With --fit: also fit the scene's optics (a diffraction lens's cut-off, as its "
+    "f-number, or a Gaussian's sigma; the scene must have [optics]) or the detector's fill "
+    "factor (from the scene's, else 1). Without it the scene's optics and detector are "
+    "held fixed. Repeatable.",
+)
 @scene_options
 @click.option(
     "-o",
@@ -277,6 +292,7 @@ def measure(
     channel: int | None,
     oversample: int,
     do_fit: bool,
+    fit_free: tuple[str, ...],
     scene_source,
     output: Path,
     overwrite: bool,
@@ -307,6 +323,13 @@ def measure(
     for name, flag in (("n_edges", "--edges"), ("size", "--size")):
         if boxes and src(name) == click.core.ParameterSource.COMMANDLINE:
             raise click.UsageError(f"{flag} chooses regions to find: give it without --roi")
+    if fit_free and not do_fit:
+        raise click.UsageError("--fit-free says what --fit also fits: give it with --fit")
+    if "optics" in fit_free and scene_source.is_default:
+        raise click.UsageError(
+            "--fit-free optics fits the scene's optics from its values: give a scene with "
+            "[optics] (--scene)"
+        )
     table, doc = output / "measure.csv", output / "measure.json"
     for p in (table, doc):
         if p.exists() and not overwrite:
@@ -376,7 +399,9 @@ def measure(
             drawn.append((png, m, f"{f.name}, edge {k}", curve))
             k += 1
         if do_fit and measured:
-            motion, record = _fit(f, stem, measured, scene_source, output, overwrite, rows)
+            motion, record = _fit(
+                f, stem, measured, scene_source, output, overwrite, rows, fit_free
+            )
             fits.append(record)
             if motion is not None:  # the figures again, with the fitted motion's curves
                 for png, m, title, curve in drawn:

@@ -1,4 +1,5 @@
-"""The motion fitted to edges: drift, a vibration and jitter from measured edge MTFs and PTFs.
+"""The motion fitted to edges: drift, a vibration, jitter, and the optics and the detector, from
+measured edge MTFs and PTFs.
 
 An edge with normal ``n`` measures ``H(f n)``: the blur's OTF along ``n`` (times the
 pixel's aperture), its phase referred to the LSF's centroid
@@ -6,14 +7,19 @@ pixel's aperture), its phase referred to the LSF's centroid
 :class:`~dynmtf.mtf.Motion` to one edge or several by weighted least squares on the
 complex OTF, with the exact model:
 
-``r_j(f) = [H_model(f n_j) P(f n_j) exp(2 pi i f c_j) - M_j(f) exp(i phi_j(f))] / s_j(f)``
+``r_j(f) = [W_j{H_model(f n_j) S(f n_j)} - M_j(f) exp(i phi_j(f))] / s_j(f)``
 
-for ``0 < f <= fmax``, ``P`` the square pixel's aperture, ``c_j`` the model's centroid
-along ``n_j`` (closed form), ``M, phi`` the measured MTF and PTF and ``s`` the MTF's
-standard error (``mtf_sigma``, with the method's own error of 0.003 added in quadrature).
-The drift is fitted as its displacement vector over the
-exposure and a vibration as its displacement amplitude vector ``D (cos a, sin a)``, its
-frequency and phase; the jitter (optional) as an isotropic Gaussian ``sigma``.
+for ``0 < f <= fmax``, ``S`` the static parts (the optics, if any, and the detector's
+pixel aperture, the full square pixel by default), ``W_j`` the edge's measurement of an
+OTF: its LSF times the window ``measure_edge`` applied, transformed and referred to its
+centroid (:class:`_EdgeBlock`; without a window, the OTF itself referred to the model's
+centroid along ``n_j``, in closed form), ``M, phi`` the measured MTF and PTF and ``s``
+the MTF's standard error (``mtf_sigma``, with the method's own error of 0.003 added in
+quadrature). The drift is fitted as its displacement vector over the exposure and a
+vibration as its displacement amplitude vector ``D (cos a, sin a)``, its frequency and
+phase; the jitter (optional) as an isotropic Gaussian ``sigma``; the optics and the
+detector, when free, as a diffraction lens's cut-off (or a Gaussian optic's sigma) and
+the pixel aperture's side.
 
 What one exposure cannot tell apart (the result's ``notes`` say which apply):
 
@@ -28,7 +34,10 @@ What one exposure cannot tell apart (the result's ``notes`` say which apply):
   of two normals, the drift with the same spreads but the opposite sign along one of
   them fits as well (the fit tries it for each pair of normals and says so; a third
   normal resolves it);
-* a Gaussian jitter and a Gaussian optic are the same blur.
+* a Gaussian jitter and a Gaussian optic are the same blur;
+* along one normal a pixel's aperture and a drift are both boxes, their widths
+  interchangeable (``sinc(a f) sinc(L f)``): the fill factor needs edges of several
+  normals.
 
 The MTF's noise is correlated over about one over the LSF window's length in frequency,
 so the data hold about ``2 fmax W`` independent numbers per edge (``W`` the window's
@@ -61,6 +70,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .model import Jitter, Linear, Motion, Vibration
+from .system import Detector, DiffractionOptics, GaussianOptics, System
 
 __all__ = ["MotionFit", "fit_motion"]
 
@@ -90,6 +100,11 @@ class MotionFit:
         their noise).
     bic : dict
         The information criterion of each model tried.
+    optics : DiffractionOptics, GaussianOptics or None
+        The optics of the fit: as given, or fitted (``free=("optics",)``).
+    detector : Detector or None
+        The detector of the fit: as given, or fitted (``free=("detector",)``); None for
+        the default full square pixel.
 
     Examples
     --------
@@ -107,6 +122,16 @@ class MotionFit:
     notes: tuple[str, ...]
     chi2: float
     bic: dict[str, float] = field(default_factory=dict)
+    optics: DiffractionOptics | GaussianOptics | None = None
+    detector: Detector | None = None
+
+    @property
+    def model(self) -> Motion | System:
+        """The motion with the fit's optics and detector (a :class:`System`), or the motion
+        alone when the fit has neither."""
+        if self.optics is None and self.detector is None:
+            return self.motion
+        return System(self.motion, self.optics, self.detector)
 
     def scene_toml(self, description: str = "fitted to edges by dynmtf measure") -> str:
         """The fitted motion as a scene file for ``dynmtf restore --scene``.
@@ -125,7 +150,7 @@ class MotionFit:
         >>> print(fit.scene_toml().splitlines()[1])
         exposure_s = 1.0
         """
-        return scene_toml(self.motion, description)
+        return scene_toml(self.motion, description, optics=self.optics, detector=self.detector)
 
 
 def _toml_string(text: str) -> str:
@@ -145,8 +170,9 @@ def _toml_string(text: str) -> str:
     return '"' + "".join(out) + '"'
 
 
-def scene_toml(motion: Motion, description: str) -> str:
-    """A scene file's text for ``motion`` (the keys of ``samples/scenes/example.toml``)."""
+def scene_toml(motion: Motion, description: str, *, optics=None, detector=None) -> str:
+    """A scene file's text for ``motion`` and the optics and detector, if any (the keys of
+    ``samples/scenes/example.toml``)."""
     lines = [f"description = {_toml_string(description)}", f"exposure_s = {motion.exposure!r}"]
     if motion.linear is not None and motion.linear.velocity != 0.0:
         lin = motion.linear
@@ -169,6 +195,19 @@ def scene_toml(motion: Motion, description: str) -> str:
         lines += ["", "[jitter]", f"sigma_px = {motion.jitter.sigma!r}"]
         if motion.jitter.angle is not None:
             lines.append(f"angle_deg = {math.degrees(motion.jitter.angle)!r}")
+    if isinstance(optics, DiffractionOptics):
+        lines += [
+            "",
+            "[optics]",
+            'type = "diffraction"',
+            f"f_number = {optics.f_number!r}",
+            f"wavelength_um = {optics.wavelength_um!r}",
+            f"pixel_pitch_um = {optics.pixel_pitch_um!r}",
+        ]
+    elif isinstance(optics, GaussianOptics):
+        lines += ["", "[optics]", 'type = "gaussian"', f"sigma_px = {optics.sigma_px!r}"]
+    if detector is not None:
+        lines += ["", "[detector]", f"fill_factor = {detector.fill_factor!r}"]
     return "\n".join(lines) + "\n"
 
 
@@ -189,26 +228,97 @@ def _window_length(e) -> float:
     return float(e.support[1] - e.support[0])
 
 
-class _Problem:
-    """The edges' data and the map from a parameter vector to a Motion."""
+@dataclass(frozen=True)
+class _Static:
+    """The optics and the detector of a fit, each given (fixed) or fitted (free): a free
+    diffraction optic is fitted as its cut-off ``fc`` (cycles/px; the wavelength and the
+    pitch stay as given), a free Gaussian optic as its ``sigma`` (px), a free detector as
+    its square aperture's side ``a`` (px, the fill factor ``a^2``)."""
 
-    def __init__(self, edges, exposure, fmax, kind, jitter, along):
+    optics: DiffractionOptics | GaussianOptics | None = None
+    detector: Detector | None = None
+    free_optics: bool = False
+    free_detector: bool = False
+
+    @property
+    def names(self) -> list[str]:
+        out = []
+        if self.free_optics:
+            diffraction = isinstance(self.optics, DiffractionOptics)
+            out.append("optics_cutoff" if diffraction else "optics_sigma")
+        if self.free_detector:
+            out.append("aperture")
+        return out
+
+    def start(self) -> list[float]:
+        out = []
+        if self.free_optics:
+            o = self.optics
+            out.append(o.cutoff if isinstance(o, DiffractionOptics) else max(o.sigma_px, 0.3))
+        if self.free_detector:
+            out.append(self.detector.aperture if self.detector is not None else 1.0)
+        return out
+
+    def bounds(self) -> tuple[list[float], list[float]]:
+        lo = {"optics_cutoff": 0.05, "optics_sigma": 0.0, "aperture": 0.05}
+        hi = {"optics_cutoff": 50.0, "optics_sigma": 20.0, "aperture": 1.0}
+        return [lo[n] for n in self.names], [hi[n] for n in self.names]
+
+    def parts(self, q: dict):
+        """``(optics, detector)`` at the free values ``q`` (name -> value)."""
+        optics, detector = self.optics, self.detector
+        if "optics_cutoff" in q:
+            o = optics
+            f_number = o.pixel_pitch_um / (o.wavelength_um * q["optics_cutoff"])
+            optics = DiffractionOptics(f_number, o.wavelength_um, o.pixel_pitch_um)
+        elif "optics_sigma" in q:
+            optics = GaussianOptics(abs(q["optics_sigma"]))
+        if "aperture" in q:
+            detector = Detector(min(max(q["aperture"], 1e-6), 1.0) ** 2)
+        return optics, detector
+
+    def otf(self, fx, fy, q: dict) -> np.ndarray:
+        """The optics' and the detector's OTF (real): the full square pixel without a
+        detector."""
+        optics, detector = self.parts(q)
+        h = (detector or Detector(1.0)).otf(fx, fy)
+        return h if optics is None else h * optics.otf(fx, fy)
+
+
+class _Problem:
+    """The edges' data and the map from a parameter vector to a Motion (and the free
+    static parts, last in the vector)."""
+
+    def __init__(self, edges, exposure, fmax, kind, jitter, along, static=_Static()):
         self.te = float(exposure)
         self.kind, self.jitter, self.along = kind, jitter, along
+        self.static = static
         fs, nx, ny, data, sig = [], [], [], [], []
+        self.blocks = []  # per edge: the model's frequencies and how they map to the data
+        m0 = 0
         for e in edges:
             k = (e.frequency > 0) & (e.frequency <= fmax)
             f = e.frequency[k]
             fs.append(f)
-            nx.append(np.full(f.size, math.cos(e.normal)))
-            ny.append(np.full(f.size, math.sin(e.normal)))
             data.append(e.mtf[k] * np.exp(1j * e.ptf[k]))
             sig.append(np.hypot(e.mtf_sigma[k], _SYSTEMATIC))
+            block = _EdgeBlock(e, f)
+            nx.append(np.full(block.nu.size, math.cos(e.normal)))
+            ny.append(np.full(block.nu.size, math.sin(e.normal)))
+            self.blocks.append((slice(m0, m0 + block.nu.size), block))
+            m0 += block.nu.size
         self.f = np.concatenate(fs)
-        self.nx, self.ny = np.concatenate(nx), np.concatenate(ny)
         self.data, self.sig = np.concatenate(data), np.concatenate(sig)
-        self.pixel = np.sinc(self.f * self.nx) * np.sinc(self.f * self.ny)
-        self.names = self._names()
+        # the model's frequencies (the data's, or for a windowed edge a grid to 2 cycles/px)
+        self.nu = np.concatenate([b.nu for _, b in self.blocks])
+        self.nx, self.ny = np.concatenate(nx), np.concatenate(ny)
+        self.fixed_static = None if static.names else self._static({})
+        self.names = self._names() + static.names
+        lo, hi = static.bounds()
+        self.bounds = (
+            [-np.inf] * (len(self.names) - len(lo)) + lo,
+            [np.inf] * (len(self.names) - len(hi)) + hi,
+        )
         # the MTF's noise is correlated over 1 / (the LSF window's length) in frequency:
         # the independent data are about 2 fmax W per edge (real and imaginary parts),
         # fewer than the samples
@@ -225,6 +335,22 @@ class _Problem:
         if self.jitter:
             names.append("jitter")
         return names
+
+    def _static(self, q: dict) -> np.ndarray:
+        return self.static.otf(self.nu * self.nx, self.nu * self.ny, q)
+
+    def split(self, p) -> tuple[list[float], list[float], list[float]]:
+        """``p`` as (the drift's components, the jitter if fitted, the static parts)."""
+        p = [float(v) for v in p]
+        n_drift = 1 if self.along is not None else 2
+        n_static = len(self.static.names)
+        tail = p[len(p) - n_static :] if n_static else []
+        body = p[: len(p) - n_static]
+        return body[:n_drift], body[-1:] if self.jitter else [], tail
+
+    def parts(self, p):
+        """``(optics, detector)`` at ``p``."""
+        return self.static.parts(dict(zip(self.names, p, strict=True)))
 
     def motion(self, p) -> Motion:
         q = dict(zip(self.names, p, strict=True))
@@ -258,11 +384,72 @@ class _Problem:
         # the series is ~15x quicker than what "auto" picks on these few frequencies, and
         # 1e-8 is far below the edges' noise
         h = np.asarray(
-            m.otf(self.f * self.nx, self.f * self.ny, tol=1e-8, method="series"), dtype=complex
+            m.otf(self.nu * self.nx, self.nu * self.ny, tol=1e-8, method="series"), dtype=complex
         )
-        h = h * self.pixel * np.exp(2j * math.pi * self.f * self.centroid(m))
-        r = (h - self.data) / self.sig
+        static = self.fixed_static
+        if static is None:
+            static = self._static(dict(zip(self.names, p, strict=True)))
+        # the LSF centred on its centroid
+        h = h * static * np.exp(2j * math.pi * self.nu * self.centroid(m))
+        pred = np.concatenate([b.measured(h[sl]) for sl, b in self.blocks])
+        r = (pred - self.data) / self.sig
         return np.concatenate([r.real, r.imag])
+
+
+class _EdgeBlock:
+    """What an edge measures of a model's OTF ``H`` along its normal.
+
+    Without a window (data given as a spectrum) the edge measures ``H(f)`` itself, its
+    phase referred to the centroid. :func:`~dynmtf.mtf.measure_edge` transforms the LSF
+    times a window sized to the LSF's support found in the noise: a blur whose LSF has
+    long tails (a diffraction-limited lens: its LSF falls as ``1/x^2``) is measured
+    through that window, its MTF higher at low frequencies than ``|H|`` (by 0.05 for a
+    0.6 cycles/px cut-off and a +-4.5 px window at SNR 100). The model is then measured
+    the same way: its LSF ``L(d) = int H(nu) exp(2 pi i nu (d - c)) dnu`` (``c`` the
+    measured centroid; ``nu`` on a grid of period 2.5x the window's reach, at least 32 px,
+    to half a cycle/px above the data's highest frequency) at the window's bins, times
+    the window, transformed at the data's frequencies and referred to its own centroid,
+    as the measurement is. Measured on a 6 px drift through a lens of 0.6 cycles/px
+    cut-off at SNR 100 (three edges): the reduced chi-square of the true model 23 with
+    ``|H|``, 0.5 through the window; the cut-off fitted free 0.601 +- 0.008."""
+
+    def __init__(self, e, f):
+        self.f = f
+        w = getattr(e, "window", None)
+        d = getattr(e, "distance", None)
+        self.windowed = w is not None and d is not None and np.any(w > 0) and d.size > 1
+        if not self.windowed:
+            self.nu = f
+            return
+        step = float(d[1] - d[0])
+        lsf = np.asarray(e.lsf, dtype=float)
+        c = float(np.sum(lsf * d) / np.sum(lsf))
+        keep = w > 0
+        self.d = d[keep]
+        self.w = w[keep] * step
+        reach = float(np.max(np.abs(self.d - c))) + 1.0
+        period = max(32.0, 2.5 * reach)
+        # H far above the data's frequencies reaches them only through the smooth window's
+        # transform: half a cycle/px beyond the highest is enough (measured: the fits of
+        # tests/test_fit.py alike to 2 cycles/px, 1.4x quicker)
+        top = min(0.5 / step, float(f.max(initial=0.0)) + 0.5)
+        dnu = 1.0 / period
+        n = math.ceil(top / dnu)  # nu_j = j dnu, j = 0 .. n
+        self.nu = np.arange(n + 1) * dnu
+        a = np.full(n + 1, 2.0 * dnu)
+        a[0] = a[-1] = dnu  # the trapezoid rule of the (Hermitian) integral over nu
+        self.inverse = a[None, :] * np.exp(2j * math.pi * np.outer(self.d - c, self.nu))
+        self.forward = self.w[None, :] * np.exp(-2j * math.pi * np.outer(f, self.d))
+
+    def measured(self, h: np.ndarray) -> np.ndarray:
+        """The edge's measurement at its frequencies of the OTF ``h`` (on :attr:`nu`,
+        its phase referred to the LSF's centroid)."""
+        if not self.windowed:
+            return h
+        lsf = (self.inverse @ h).real
+        area = float(self.w @ lsf)
+        centroid = float(self.w @ (lsf * self.d)) / area
+        return (self.forward @ lsf) / area * np.exp(2j * math.pi * self.f * centroid)
 
 
 def _drift_starts(prob: _Problem, edges) -> list[list[float]]:
@@ -287,7 +474,11 @@ _PHASES = np.arange(8) * (math.pi / 4)
 def _least_squares(prob: _Problem, x0, max_nfev: int = 600):
     from scipy.optimize import least_squares
 
-    return least_squares(prob.residual, x0, method="trf", x_scale="jac", max_nfev=max_nfev)
+    lo, hi = (np.asarray(b, dtype=float) for b in prob.bounds)
+    x0 = np.clip(np.asarray(x0, dtype=float), lo, hi)
+    return least_squares(
+        prob.residual, x0, method="trf", x_scale="jac", max_nfev=max_nfev, bounds=(lo, hi)
+    )
 
 
 def _solve(prob: _Problem, edges, drift=None):
@@ -299,12 +490,14 @@ def _solve(prob: _Problem, edges, drift=None):
         return float(r @ r)
 
     if prob.kind == "drift":
-        starts = [np.array(d + ([0.3] if prob.jitter else [])) for d in _drift_starts(prob, edges)]
+        tail = ([0.3] if prob.jitter else []) + prob.static.start()
+        starts = [np.array(d + tail) for d in _drift_starts(prob, edges)]
         keep = 3
     else:
         width = max(float(e.support[1] - e.support[0]) for e in edges)
         amp = 0.2 * width
         dirs = [None] if prob.along is not None else list(np.arange(4) * (math.pi / 4))
+        d0, jit0, static0 = prob.split(drift)
         starts = []
         # the drift fitted alone also takes up the vibration's spread: the starts try it
         # shortened too, each length its own valley
@@ -314,8 +507,7 @@ def _solve(prob: _Problem, edges, drift=None):
                 for ph in _PHASES:
                     for a in dirs:
                         vib = [amp] if a is None else [amp * math.cos(a), amp * math.sin(a)]
-                        x = [scale * v for v in drift[: 1 if prob.along is not None else 2]]
-                        x += vib + [cyc / prob.te, ph] + ([drift[-1]] if prob.jitter else [])
+                        x = [scale * v for v in d0] + vib + [cyc / prob.te, ph] + jit0 + static0
                         group.append(np.array(x))
                 # a few steps from it: the drift fitted alone is biased by the vibration,
                 # so the starts' own costs do not rank the valleys
@@ -338,6 +530,9 @@ def fit_motion(
     jitter: bool = False,
     fmax: float = 0.5,
     simplify: bool = True,
+    optics: DiffractionOptics | GaussianOptics | None = None,
+    detector: Detector | None = None,
+    free: tuple[str, ...] = (),
 ) -> MotionFit:
     """The motion that explains the MTFs and PTFs measured on edges.
 
@@ -356,6 +551,16 @@ def fit_motion(
         Fit the data up to this frequency, cycles/px (above Nyquist aliasing enters).
     simplify : bool
         Simplify the fitted motion to within the measurement's noise.
+    optics : DiffractionOptics, GaussianOptics or None
+        The system's optics, multiplied into the model (default: none, an ideal lens).
+    detector : Detector or None
+        The detector's pixel aperture (default: the full square pixel, fill factor 1).
+    free : tuple of {"optics", "detector"}
+        Fit these too, from the values given as the start: the diffraction optic's cut-off
+        (its f-number, the wavelength and the pitch as given) or the Gaussian optic's
+        sigma, and the detector's fill factor (from 1 when no detector is given). Free
+        optics need ``optics`` (its type); a free Gaussian optic and ``jitter`` are the
+        same blur and cannot both be fitted.
 
     Returns
     -------
@@ -364,7 +569,7 @@ def fit_motion(
     Raises
     ------
     ValueError
-        Without edges, or for bad arguments.
+        Without edges, or for bad arguments (naming the argument and the value).
 
     Examples
     --------
@@ -403,6 +608,7 @@ def fit_motion(
         raise ValueError(f"vibrations must be 'auto', 0 or 1, got {vibrations!r}")
     if not 0 < fmax <= 1.0:
         raise ValueError(f"fmax must be in (0, 1] cycles/px, got {fmax!r}")
+    static = _static_parts(optics, detector, free, jitter)
     for k, e in enumerate(edges):
         f = np.asarray(getattr(e, "frequency", ()), dtype=float)
         if not np.any((f > 0) & (f <= fmax)):
@@ -428,13 +634,13 @@ def fit_motion(
         else (["drift"] if vibrations == 0 else ["drift+vibration"])
     )
     results = {}
-    drift_prob = _Problem(edges, exposure, fmax, "drift", jitter, along)
+    drift_prob = _Problem(edges, exposure, fmax, "drift", jitter, along, static)
     drift_sol = _solve(drift_prob, edges)
     for kind in kinds:
         if kind == "drift":
             prob, sol = drift_prob, drift_sol
         else:
-            prob = _Problem(edges, exposure, fmax, kind, jitter, along)
+            prob = _Problem(edges, exposure, fmax, kind, jitter, along, static)
             sol = _solve(prob, edges, drift=list(drift_sol.x))
         chi = 2.0 * sol.cost / prob.oversampling  # over the independent data
         results[kind] = (prob, sol, chi + len(prob.names) * math.log(prob.n_eff))
@@ -490,9 +696,20 @@ def fit_motion(
             f"{rho:+.2f})"
         )
     if jitter:
+        held = "the rest of the optics" if isinstance(static.optics, GaussianOptics) else "both"
         notes.append(
-            "a Gaussian jitter and a Gaussian optic are the same blur: jitter_px holds both"
+            f"a Gaussian jitter and a Gaussian optic are the same blur: jitter_px holds {held}"
         )
+    if static.free_detector and not identifiable.get("fill_factor", True):
+        notes.append(
+            "the pixel's aperture and the drift are both boxes along a normal: on these edges "
+            "their widths trade against each other (fill_factor and the drift not both measured)"
+        )
+    if static.free_optics and not all(
+        identifiable.get(k, True) for k in ("optics_cutoff", "optics_sigma_px")
+    ):
+        notes.append("the optics' blur is not told apart from the motion's on these edges")
+    optics_fit, detector_fit = prob.parts(sol.x)
     if simplify:
         tol = float(np.median(prob.sig))
         simple = motion.simplify(tol=tol, fmax=fmax)
@@ -512,7 +729,35 @@ def fit_motion(
         tuple(notes),
         chi2,
         bic,
+        optics_fit,
+        detector_fit,
     )
+
+
+def _static_parts(optics, detector, free, jitter: bool) -> _Static:
+    """The fit's static parts, checked."""
+    if optics is not None and not isinstance(optics, DiffractionOptics | GaussianOptics):
+        raise ValueError(
+            f"optics must be DiffractionOptics, GaussianOptics or None, got {optics!r}"
+        )
+    if detector is not None and not isinstance(detector, Detector):
+        raise ValueError(f"detector must be a Detector or None, got {detector!r}")
+    if isinstance(free, str):
+        free = (free,)
+    try:
+        free = tuple(free)
+    except TypeError:
+        raise ValueError(f"free must be a tuple of 'optics' and 'detector', got {free!r}") from None
+    bad = [k for k in free if k not in ("optics", "detector")]
+    if bad:
+        raise ValueError(f"free must name 'optics' or 'detector', got {bad[0]!r}")
+    if "optics" in free and optics is None:
+        raise ValueError(
+            "free=('optics',) needs optics= (a DiffractionOptics or GaussianOptics to start from)"
+        )
+    if "optics" in free and jitter and isinstance(optics, GaussianOptics):
+        raise ValueError("a free Gaussian optic and jitter=True are the same blur: fit one of them")
+    return _Static(optics, detector, "optics" in free, "detector" in free)
 
 
 def _mirror_drift(prob: _Problem, sol, edges):
@@ -544,6 +789,9 @@ _PHYSICAL = {
     "vib_hz": "vibration_hz",
     "vib_phase": "vibration_phase_deg",
     "jitter": "jitter_px",
+    "optics_cutoff": "optics_cutoff",
+    "optics_sigma": "optics_sigma_px",
+    "aperture": "fill_factor",
 }
 
 
@@ -564,6 +812,14 @@ def _physical(prob: _Problem, x, cov):
             out["vibration_deg"] = math.degrees(v.angle)
         if prob.jitter:
             out["jitter_px"] = m.jitter.sigma if m.jitter is not None else 0.0
+        q = dict(zip(prob.names, p, strict=True))
+        if "optics_cutoff" in q:
+            out["optics_cutoff"] = float(q["optics_cutoff"])
+            out["f_number"] = prob.parts(p)[0].f_number
+        if "optics_sigma" in q:
+            out["optics_sigma_px"] = abs(float(q["optics_sigma"]))
+        if "aperture" in q:
+            out["fill_factor"] = float(q["aperture"]) ** 2
         return out
 
     base = phys(x)

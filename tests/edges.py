@@ -11,10 +11,16 @@ motion moves the half-plane by ``r(t)``: only ``s(t) = r(t).n`` matters, so the 
 pixel is the mean of the coverage over ``s`` at ``samples`` instants of the exposure
 (midpoints), and the true MTF along the normal is ``|mean exp(-2 pi i f s)|`` times the
 pixel's ``|sinc(f cos a) sinc(f sin a)|``.
+
+:func:`edge_frame_system` adds a smaller pixel aperture (a fill factor) and a
+diffraction-limited lens: the pixel's offsets along the normal and the lens's LSF (the Airy
+pattern integrated along the edge, from the Bessel function ``J1``) are convolved on a
+1/64 px grid, so the lens enters through its PSF, not through an OTF formula.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -93,3 +99,61 @@ def poisson(frame, snr, seed=0, dark=0.2, bright=0.8):
     electrons = (snr / (bright - dark)) ** 2 * mid  # sigma at mid = sqrt(e mid) / e
     rng = np.random.default_rng(seed)
     return rng.poisson(frame * electrons) / electrons
+
+
+def airy_lsf(u, cutoff: float, v_max: float = 200.0, dv: float = 1.0 / 32.0):
+    """The line spread function of a diffraction-limited circular pupil at the distances
+    ``u`` (px), unnormalised: the Airy pattern ``(2 J1(x) / x)^2``, ``x = pi fc r`` (first
+    zero at ``r = 1.22 / fc``, ``fc`` the cut-off in cycles/px), integrated along the edge by
+    the trapezoid rule out to ``v_max`` px (the pattern's tail beyond holds ~1e-6)."""
+    from scipy.special import j1
+
+    u = np.abs(np.asarray(u, dtype=float))
+    v = np.arange(0.0, v_max + dv / 2, dv)
+    out = np.empty(u.shape)
+    for i0 in range(0, u.size, 256):
+        uu = u.ravel()[i0 : i0 + 256, None]
+        x = math.pi * cutoff * np.hypot(uu, v[None, :])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            i = np.where(x > 1e-8, (2.0 * j1(x) / x) ** 2, 1.0)
+        out.ravel()[i0 : i0 + 256] = 2.0 * np.trapezoid(i, v, axis=1)
+    return out
+
+
+@functools.cache
+def _airy_lsf_grid(cutoff: float, reach: float, step: float) -> np.ndarray:
+    """The Airy LSF on ``-reach .. reach`` at ``step``, summing to 1."""
+    lsf = airy_lsf(np.arange(-reach, reach + step / 2, step), cutoff)
+    return lsf / lsf.sum()
+
+
+def edge_frame_system(
+    shape, normal, rx, ry, *, aperture=1.0, cutoff=None, dark=0.2, bright=0.8, reach=64.0
+):
+    """:func:`edge_frame` through a square pixel aperture of side ``aperture`` px (the fill
+    factor ``aperture^2``) and, with ``cutoff``, a diffraction-limited lens of that cut-off
+    (cycles/px), its PSF the Airy pattern out to ``reach`` px.
+
+    Along the normal a pixel integrates the edge's profile over the aperture's offsets
+    ``U`` (the trapezoid of widths ``a |cos|``, ``a |sin|``) and the lens adds ``O``, of
+    density the Airy pattern's LSF; the pixel is ``1 - P(U + O <= s - d)`` averaged over the
+    path's shifts ``s``. ``P`` is the trapezoid's distribution convolved with the LSF on a
+    1/64 px grid."""
+    h, w = shape
+    cy, cx = (h - 1) / 2, (w - 1) / 2
+    c, s = math.cos(normal), math.sin(normal)
+    step = 1.0 / 64.0
+    x = np.arange(-reach - 4.0, reach + 4.0 + step / 2, step)
+    cdf = trapezoid_cdf(x, aperture * abs(c), aperture * abs(s))
+    if cutoff is not None:
+        lsf = _airy_lsf_grid(float(cutoff), float(reach), step)
+        k = lsf.size // 2
+        cdf = np.convolve(np.pad(cdf, k, mode="edge"), lsf[::-1], mode="valid")
+    y, xx = np.mgrid[0:h, 0:w].astype(float)
+    d = (xx - cx) * c + (y - cy) * s
+    shift = np.asarray(rx) * c + np.asarray(ry) * s
+    cover = np.zeros(shape)
+    for sk in shift:
+        cover += 1.0 - np.interp(sk - d, x, cdf, left=0.0, right=1.0)
+    cover /= len(shift)
+    return dark + (bright - dark) * cover

@@ -279,3 +279,36 @@ def test_restore_edges_never_cost_the_output(tmp_path, monkeypatch):
     for bad in ("nan", "inf"):
         r = CliRunner().invoke(main, ["restore", str(tmp_path / "b.tif"), "--edges", "--gsd", bad])
         assert r.exit_code == 2 and "finite" in r.output
+
+
+def test_fit_free_fits_the_scene_s_lens(tmp_path):
+    """Three edges of a drift through a lens of 0.6 cycles/px cut-off; the scene gives a
+    lens of 1.2: ``--fit --fit-free optics`` fits its cut-off (f-number 1 / (0.5 fc)) and
+    writes it to the scene file; --fit-free alone or without a lens is a usage error."""
+    from dynmtf.mtf import load_scene
+
+    rx, ry = E.path(1.0, 400, drift=6.0, drift_angle=math.radians(25))
+    frame = np.full((160, 480), 0.5)
+    for k, deg in enumerate((10, 60, 130)):
+        edge = E.edge_frame_system((128, 128), math.radians(deg), rx, ry, cutoff=0.6)
+        frame[16:144, 16 + 160 * k : 144 + 160 * k] = E.poisson(edge, 100.0, seed=k)
+    write_frame(tmp_path / "lens.tif", (frame * 60000).astype(np.uint16))
+    scene = tmp_path / "scene.toml"
+    scene.write_text(
+        'exposure_s = 1.0\n[optics]\ntype = "diffraction"\nf_number = 1.6666666666666667\n'
+        "wavelength_um = 0.5\npixel_pitch_um = 1.0\n"
+    )
+    rois = [f"{16 + 160 * k},16,{144 + 160 * k},144" for k in range(3)]
+    args = ["measure", tmp_path / "lens.tif"] + [a for r in rois for a in ("--roi", r)]
+    out = tmp_path / "m"
+    res = run([*args, "--fit", "--fit-free", "optics", "--scene", scene, "-o", out])
+    assert res.exit_code == 0, res.output
+    fit = json.loads((out / "measure.json").read_text())["fits"][0]
+    assert fit["parameters"]["optics_cutoff"] == pytest.approx(0.6, abs=0.02)
+    assert fit["parameters"]["drift_px"] == pytest.approx(6.0, rel=0.03)
+    back = load_scene(out / "lens_fit.toml").for_frame(None).model
+    assert back.optics.f_number == pytest.approx(fit["parameters"]["f_number"])
+    res = run([*args, "--fit-free", "optics", "-o", tmp_path / "u1"])
+    assert res.exit_code == 2 and "give it with --fit" in res.output
+    res = run([*args, "--fit", "--fit-free", "optics", "-o", tmp_path / "u2"])
+    assert res.exit_code == 2 and "[optics]" in res.output

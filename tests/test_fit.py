@@ -129,3 +129,104 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="no measured frequency"):
         fit_motion(edge, fmax=0.005)
     assert isinstance(fit_motion(edge, vibrations=0).motion, mtf.Motion)
+
+
+LENS_DRIFT = 6.0  # px at DRIFT_DEG
+
+
+@functools.cache
+def _system_edges(aperture=1.0, cutoff=None, drift=LENS_DRIFT):
+    rx, ry = E.path(1.0, 400, drift=drift, drift_angle=math.radians(DRIFT_DEG))
+    out = []
+    for k, deg in enumerate((10, 60, 130)):
+        frame = E.edge_frame_system(
+            (128, 128), math.radians(deg), rx, ry, aperture=aperture, cutoff=cutoff
+        )
+        out.append(measure_edge(E.poisson(frame, 100.0, seed=k), (0, 0, 128, 128)))
+    return out
+
+
+def _lens(cutoff):  # a diffraction-limited lens of this cut-off, cycles/px
+    return mtf.DiffractionOptics(1.0 / (0.5 * cutoff), 0.5, 1.0)
+
+
+def test_the_system_edges_are_their_formulas():
+    """The test's own edges: with the full pixel and no lens they are ``edge_frame``'s
+    (measured 2.2e-6, the 1/64 px grid's interpolation); the Airy LSF's transform is the
+    circular pupil's OTF ``(2/pi)(acos r - r sqrt(1 - r^2))`` (measured 0.0033 at low
+    frequencies: the LSF's tails beyond 64 px, falling as 1/x^2, are cut)."""
+    rx, ry = E.path(1.0, 300, drift=6.0, drift_angle=math.radians(25))
+    a = E.edge_frame((64, 64), math.radians(10), rx, ry)
+    b = E.edge_frame_system((64, 64), math.radians(10), rx, ry)
+    assert np.abs(a - b).max() < 1e-5
+    step = 1.0 / 64.0
+    o = np.arange(-64.0, 64.0 + step / 2, step)
+    lsf = E._airy_lsf_grid(0.6, 64.0, step)
+    f = np.linspace(0, 0.8, 17)
+    rho = np.minimum(f / 0.6, 1.0)
+    pupil = (2 / math.pi) * (np.arccos(rho) - rho * np.sqrt(1 - rho**2))
+    measured = np.abs(np.exp(-2j * math.pi * np.outer(f, o)) @ lsf)
+    assert np.abs(measured - pupil).max() < 0.005
+    assert np.abs(_lens(0.6).otf(f) - pupil).max() < 1e-12
+
+
+def test_edges_through_a_lens_fit_its_cutoff(tmp_path):
+    """A 6 px drift through a lens of 0.6 cycles/px cut-off (its long-tailed LSF measured
+    through the window the noise allows, +-4.5 px): with the lens fixed the fit explains the
+    edges (reduced chi-square measured 0.51; 23 before the model was measured through the
+    window), without it it does not (160); fitted free from 1.2 cycles/px the cut-off is
+    0.601 +- 0.008 and the drift 5.98 px. The scene file holds the lens."""
+    edges = _system_edges(cutoff=0.6)
+    blind = fit_motion(edges, 1.0, vibrations=0)
+    assert blind.chi2 > 20.0
+    fixed = fit_motion(edges, 1.0, vibrations=0, optics=_lens(0.6))
+    assert fixed.chi2 < 2.0
+    assert fixed.parameters["drift_px"] == pytest.approx(LENS_DRIFT, rel=0.03)
+    assert fixed.optics == _lens(0.6) and "optics_cutoff" not in fixed.parameters
+    free = fit_motion(edges, 1.0, vibrations=0, optics=_lens(1.2), free=("optics",))
+    p, s = free.parameters, free.sigma
+    assert p["optics_cutoff"] == pytest.approx(0.6, abs=max(3 * s["optics_cutoff"], 0.01))
+    assert s["optics_cutoff"] < 0.02 and free.identifiable["optics_cutoff"]
+    assert p["drift_px"] == pytest.approx(LENS_DRIFT, rel=0.03)
+    assert p["drift_deg"] == pytest.approx(DRIFT_DEG, abs=1.0)
+    assert free.optics.f_number == pytest.approx(p["f_number"])
+    path = tmp_path / "fit.toml"
+    path.write_text(free.scene_toml())
+    back = load_scene(path).for_frame(None).model
+    assert isinstance(back, mtf.System) and back.optics == free.optics
+    f = np.linspace(0, 0.5, 11)
+    assert np.allclose(back.otf(f, 0.3 * f), free.model.otf(f, 0.3 * f), atol=1e-12)
+
+
+def test_a_free_detector_fits_the_fill_factor():
+    """A 5 px drift seen by pixels of 0.6 px aperture (fill factor 0.36): the full pixel
+    fits worse (reduced chi-square measured 7.0 against 0.19), and the fill factor fitted
+    free is 0.389 +- 0.05, the drift 4.99 px. On edges of one normal the aperture and the
+    drift are both boxes along it: the fit says their widths trade."""
+    edges = _system_edges(aperture=0.6, drift=5.0)
+    full = fit_motion(edges, 1.0, vibrations=0)
+    fit = fit_motion(edges, 1.0, vibrations=0, free=("detector",))
+    p, s = fit.parameters, fit.sigma
+    assert full.chi2 > 3 * fit.chi2
+    assert p["fill_factor"] == pytest.approx(0.36, abs=2.5 * s["fill_factor"])
+    assert s["fill_factor"] < 0.08
+    assert p["drift_px"] == pytest.approx(5.0, rel=0.03)
+    assert fit.detector.fill_factor == pytest.approx(p["fill_factor"])
+    assert "fill_factor = " in fit.scene_toml()
+    one = fit_motion(edges[:1], 1.0, vibrations=0, free=("detector",))
+    assert not one.identifiable["fill_factor"]
+    assert any("widths trade" in n for n in one.notes)
+
+
+def test_bad_static_parts():
+    edge = _edges((20, 110), vibration=False)[0]
+    with pytest.raises(ValueError, match="free must name"):
+        fit_motion(edge, vibrations=0, free=("lens",))
+    with pytest.raises(ValueError, match="needs optics="):
+        fit_motion(edge, vibrations=0, free=("optics",))
+    with pytest.raises(ValueError, match="same blur"):
+        fit_motion(edge, vibrations=0, jitter=True, optics=mtf.GaussianOptics(0.5), free="optics")
+    with pytest.raises(ValueError, match="optics must be"):
+        fit_motion(edge, vibrations=0, optics="f/8")
+    with pytest.raises(ValueError, match="detector must be"):
+        fit_motion(edge, vibrations=0, detector=0.5)

@@ -32,6 +32,15 @@ from __future__ import annotations
 import importlib
 import os
 
+# numba's OpenMP threads (its default threading layer without TBB) spin after each parallel
+# kernel under GNU OpenMP's default wait policy, taking the cores from the scipy.fft threads
+# that run next: on 2 cores a 2058 x 2160 masked operator after a kernel took 42.6 ms
+# spinning and 26.6 ms passive, and one alone 32.4 against 25.3 ms (the threads of the
+# kernel before); the kernels themselves were no slower. OpenMP reads it when numba
+# starts its threads (the first parallel kernel), so it is set here, at the package's
+# import, before any kernel; a user's own setting stands.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 __all__ = [
     "Jitter",
     "Linear",

@@ -63,8 +63,11 @@ noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg
 restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
 vibration (drifts of 10-14 px with 1.5-4 px across or along, 1-3 cycles): the restoration
 0.23-0.71 dB below the true motion's, the drift's angle within 0.6 deg; pure drifts get
-no vibration. On the cameraman; on the astronaut one case of two still fails (a vibration
-across a 9 px drift, -6.6 dB: the search's drifts are 15 deg off; ``docs/estimate.md``).
+no vibration. On the cameraman; on the astronaut a vibration across a 9 px drift is found
+(the drift within 1.1 %, 0.6 deg, the vibration's amplitude within 1 %) but restores 1.06 dB
+below the true motion (its phase, weakly set by ``|H|``, 0.3 rad off), and a 3 px vibration
+of 2.5 cycles along a 16 px drift 3.1 dB below (along one axis the drift, amplitude,
+frequency and phase trade; ``docs/estimate.md``).
 
 The vibration's search
 ----------------------
@@ -74,7 +77,8 @@ of a vibration). Two searches run and the better likelihood wins: local fits fro
 starts on a binned spectrum, and the profile likelihood over a grid of 800 vibrations
 (4 directions, 5 amplitudes, 8 frequencies, 5 phases), the scene and the noise refitted
 at every point, for the drifts that rank best on a coarse grid (each drift also turned by
-+-0.2 rad: a vibration across a drift bends its cepstral peak); the best points are
++-0.2 rad and its length scaled by 0.9 and 1.1: a vibration across a drift bends its
+cepstral peak and blurs its length); the best points are
 polished by the joint fit. A vibration under 3/4 of a cycle is not searched (a curved
 drift), and one is kept only when its scaled BIC gain exceeds 0.03 per frequency.
 
@@ -768,6 +772,11 @@ _FINE = (_GRID_ANGLE, _GRID_AMPLITUDE, _GRID_CYCLES, _GRID_PHASE)
 #: Offsets of a drift's angle tried (rad): a vibration across a drift bends its cepstral
 #: peak by ~10 deg (12 px at 20 deg + 3 px across: the peak at 31 deg).
 _DRIFT_OFFSETS = (-0.2, 0.0, 0.2)
+#: Scales of a drift's length tried: the cepstrum's peak is blurred by the vibration too,
+#: and the fine grid held at a length 10 % long misses the truth (astronaut, 9 px at 150 deg
+#: + 2 px, 1.5 cycles across: from the peak's 9.9 px every polished point stayed in a
+#: valley 2200 worse; from 9.0 px all four reached the truth).
+_DRIFT_SCALES = (0.9, 1.0, 1.1)
 #: Drifts searched on the fine grid, the best of the coarse one first.
 _DRIFTS_FINE = 3
 
@@ -797,8 +806,9 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
 
 def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
     """The best drift + one vibration by the profile likelihood: (x, nll, grid points
-    tried). Each drift (duplicates dropped), turned by each of :data:`_DRIFT_OFFSETS`, is
-    ranked by its best point of the coarse grid :data:`_SCREEN`; the best
+    tried). Each drift (duplicates dropped), scaled by each of :data:`_DRIFT_SCALES` and
+    turned by each of :data:`_DRIFT_OFFSETS`, is ranked by its best point of the coarse grid
+    :data:`_SCREEN`; the best
     :data:`_DRIFTS_FINE` are searched on the fine grid (:func:`_profile_grid`), all on the
     spectrum binned 2 x 2; the best :data:`_POLISHED` points of those are polished by the
     joint fit of every parameter there, and the likelihood returned is the full
@@ -816,10 +826,14 @@ def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_leng
     amp_max = 0.5 * max_length
     screened, tried = [], 0
     for length, angle in seen:
-        for d in _DRIFT_OFFSETS:
-            top, n = _profile_grid(half.spec, x_scene, length, angle + d, te, (1, amp_max), _SCREEN)
-            screened.append((top[0][0], length, angle + d))
-            tried += n
+        for scale in _DRIFT_SCALES:
+            held = min(max(scale * length, 1.0), max_length)
+            for d in _DRIFT_OFFSETS:
+                top, n = _profile_grid(
+                    half.spec, x_scene, held, angle + d, te, (1, amp_max), _SCREEN
+                )
+                screened.append((top[0][0], held, angle + d))
+                tried += n
     screened.sort(key=lambda t: t[0])
     found = []
     for _, length, angle in screened[:_DRIFTS_FINE]:
@@ -884,10 +898,11 @@ def estimate_motion(
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
     vibration : bool
-        Also try a drift with one vibration (~25 s more on a 256 x 256 frame, hence off
+        Also try a drift with one vibration (~27 s more on a 256 x 256 frame, hence off
         by default); kept only when the data support it (see the module doc and
         ``docs/estimate.md``: within 1 dB of the true motion's restoration in 4 of 4 cases on
-        the cameraman, 1 of 2 on the astronaut).
+        the cameraman; on the astronaut 1.06 and 3.1 dB below, the vibration's phase not
+        set by the spectrum).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 

@@ -170,6 +170,29 @@ def test_a_vibration_restores_within_1_db(case):
     assert blind > true - 1.0, (blind, true)
 
 
+def test_a_vibration_across_a_drift_on_a_natural_frame_is_found():
+    """The astronaut, 9 px at 150 deg + 2 px, 1.5 cycles across (at 60 deg). The drift alone
+    fits worse than no blur here (the vibration fills its zeros), the cepstrum's peaks lie
+    at 135 deg, 9.9 and 7.1 px; the grid held at the peak's 9.9 px missed the truth (7.80 px
+    at 141 deg, -6.58 dB), at 0.9 x its length it finds it. Measured: 8.90 px at 149.4 deg +
+    1.98 px, 1.50 cycles; the restoration -1.06 dB from the true motion's: the vibration's
+    phase, which |H| sets only weakly, is 0.3 rad off (with the true phase -0.06 dB)."""
+    m = mtf.Motion(
+        1.0, mtf.Linear(9.0, math.radians(150)), [mtf.Vibration(2.0, 1.5, 0.0, math.radians(60))]
+    )
+    sim = _frame(m, name="astronaut")
+    est = estimate_motion(sim.blurred, vibration=True)
+    p = est.parameters
+    assert est.kind == "drift+vibration"
+    assert p["drift_px"] == pytest.approx(9.0, rel=0.05)
+    assert _axis_error_deg(p["drift_deg"], 150.0) < 2.0
+    assert p["vibration_px"] == pytest.approx(2.0, rel=0.05)
+    assert _axis_error_deg(p["vibration_deg"], 60.0) < 2.0
+    true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
+    blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
+    assert blind > true - 1.5, (blind, true)
+
+
 def test_a_pure_drift_gets_no_vibration():
     # measured: the search's best vibration (0.9 px, 0.75 cycles) gained 456 of the scaled
     # BIC, under the 0.03 a frequency (~980) a vibration needs; its restoration lost 1.5 dB

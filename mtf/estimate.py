@@ -102,6 +102,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .model import Linear, Motion, Vibration
+from .periodic import periodic_component
 
 __all__ = ["MotionEstimate", "estimate_motion"]
 
@@ -326,24 +327,6 @@ def _tiles(frame, tile: int = TILE):
     return tiles, scale, notes
 
 
-def _periodic(u: np.ndarray) -> np.ndarray:
-    """The periodic component of ``u`` (Moisan 2011): ``u`` less the smooth component
-    that carries its jumps across opposite edges."""
-    h, w = u.shape
-    v = np.zeros_like(u)
-    v[0, :] += u[-1, :] - u[0, :]
-    v[-1, :] += u[0, :] - u[-1, :]
-    v[:, 0] += u[:, -1] - u[:, 0]
-    v[:, -1] += u[:, 0] - u[:, -1]
-    cy = np.cos(2 * math.pi * np.arange(h) / h)[:, None]
-    cx = np.cos(2 * math.pi * np.arange(w // 2 + 1) / w)[None, :]
-    den = 2 * cx + 2 * cy - 4
-    den[0, 0] = 1.0
-    s = _fft().rfft2(v) / den
-    s[0, 0] = 0.0
-    return u - _fft().irfft2(s, s=u.shape)
-
-
 class _Spectrum:
     """The frame's periodogram on the half plane: the mean over up to 16 tiles of their
     periodic components' periodograms, averaged in ``block x block`` bins."""
@@ -352,7 +335,7 @@ class _Spectrum:
         th, tw = tiles[0].shape
         power = np.zeros((th, tw))
         for t in tiles:
-            p = _periodic(t - t.mean())
+            p = periodic_component(t - t.mean())
             power += np.abs(_fft().fft2(p)) ** 2 / (th * tw)
         self.power = power / len(tiles)  # full plane, for the cepstrum
         self.tiles = len(tiles)
@@ -653,7 +636,7 @@ def _mirror_restores_better(u: np.ndarray, model: _Model, x, motion: Motion) -> 
     scene and noise, and a wrong phase leaves ghost edges, which add to the variation.
     The spectrum and the prior are computed once for both."""
     h, w = u.shape
-    spectrum = _fft().rfft2(_periodic(u - u.mean()))
+    spectrum = _fft().rfft2(periodic_component(u - u.mean()))
     fy, fx = np.broadcast_arrays(_fft().fftfreq(h)[:, None], _fft().rfftfreq(w)[None, :])
     logf2 = np.log(fx**2 + fy**2 + model.spec.f0**2)
     ratio = math.exp(x[_NUISANCE - 1]) / _scene_power(x, logf2, _harmonics(fx, fy, logf2))

@@ -50,6 +50,7 @@ import numba
 import numpy as np
 
 from ..jit import kernel
+from ..mtf.periodic import smooth_component_spectrum
 
 __all__ = [
     "BOUNDARIES",
@@ -353,64 +354,3 @@ def blur_skews(h: np.ndarray, work: tuple[int, int]) -> tuple[float, float]:
         return float(np.clip(-2.0 * num / den, -_MAX_SKEW, _MAX_SKEW))
 
     return skew(sxy, sxx), skew(sxy, syy)
-
-
-def smooth_component_spectrum(u: np.ndarray) -> np.ndarray:
-    """rfft2 spectrum of the smooth component ``s`` of ``u = p + s`` (Moisan 2011).
-
-    ``s`` solves ``Laplacian(s) = v`` (periodic discrete Laplacian) where ``v``
-    holds the jumps of ``u`` across the periodic boundary; ``p = u - s`` has
-    the same interior Laplacian as ``u`` and no wrap-around jump. Built from
-    1-D FFTs of the boundary rows and columns only.
-
-    Parameters
-    ----------
-    u : (M, N) float array
-
-    Returns
-    -------
-    (M, N//2 + 1) complex64, ``S[0, 0] = 0`` (s has zero mean).
-
-    Examples
-    --------
-    A frame without jumps across its opposite edges has no smooth component; a ramp has:
-
-    >>> import numpy as np
-    >>> bool(np.abs(smooth_component_spectrum(np.full((16, 16), 3.0))).max() < 1e-9)
-    True
-    >>> ramp = np.add.outer(np.zeros(16), np.arange(16.0))
-    >>> bool(np.abs(smooth_component_spectrum(ramp)).max() > 1.0)
-    True
-    """
-    f = smooth_factors(u)
-    s = smooth_at(f, np.arange(u.shape[0])[:, None], np.arange(u.shape[1] // 2 + 1)[None, :])
-    return s.astype(np.complex64)
-
-
-def smooth_factors(u: np.ndarray):
-    """1-D factors of the smooth-component spectrum: ``S[q, r] = (dr[r] aq[q] + dc[q] br[r])
-    / (cq[q] + cr[r])`` (``S[0, 0] = 0``); see :func:`smooth_component_spectrum`."""
-    from scipy import fft as sfft
-
-    m, n = u.shape
-    # only the four edges enter (in float64; never a copy of the whole frame)
-    d_row = u[-1, :].astype(np.float64) - u[0, :]  # jump across the top/bottom seam, per column
-    d_col = u[:, -1].astype(np.float64) - u[:, 0]  # jump across the left/right seam, per row
-    q = np.arange(m)
-    r = np.arange(n // 2 + 1)
-    dr = sfft.rfft(d_row)
-    dc = sfft.fft(d_col)
-    aq = 1.0 - np.exp(2j * math.pi * q / m)
-    br = 1.0 - np.exp(2j * math.pi * r / n)
-    cq = 2.0 * np.cos(2 * math.pi * q / m) - 2.0
-    cr = 2.0 * np.cos(2 * math.pi * r / n) - 2.0
-    return aq, dr, dc, br, cq, cr
-
-
-def smooth_at(f, q, r) -> np.ndarray:
-    """The smooth-component spectrum at index arrays ``q, r`` from :func:`smooth_factors`."""
-    aq, dr, dc, br, cq, cr = f
-    den = cq[q] + cr[r]
-    dc0 = den == 0
-    s = (dr[r] * aq[q] + dc[q] * br[r]) / np.where(dc0, 1.0, den)
-    return np.where(dc0, 0.0, s)

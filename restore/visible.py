@@ -299,7 +299,7 @@ def visible_for_options(image, model, options: Mapping[str, Any]) -> tuple[Any, 
 def _fit(data, valid, h_grid, grid, prior: str) -> dict[str, float]:
     """The Wiener prior fitted to one channel (:func:`dynmtf.restore.wiener.fit_prior`), with
     ``|H|^2`` interpolated in the criterion's grid (enough to set a tolerance)."""
-    from .boundary import smooth_factors
+    from ..mtf.periodic import smooth_factors
     from .fft import rfft2
     from .transfer import Transfer
     from .wiener import _power_at, fit_prior

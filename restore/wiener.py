@@ -46,7 +46,8 @@ from scipy import fft as sfft
 from scipy import optimize
 
 from ..jit import kernel
-from .boundary import extend, smooth_at, smooth_factors
+from ..mtf.periodic import smooth_at, smooth_factors
+from .boundary import extend
 from .fft import irfft2, rfft2, scratch, spatial_rows
 from .frame import as_frame, finish
 from .options import validate
@@ -94,7 +95,7 @@ def fit_prior(
         function ``power(fx, fy)`` of frequency arrays: taken at the sampled frequencies only
     work : (Hp, Wp), the shape whose rfft2 ``spectrum`` is
     prior, beta, noise_sigma : see :func:`wiener`; given values are held fixed.
-    smooth : factors from :func:`dynmtf.restore.boundary.smooth_factors`, optional
+    smooth : factors from :func:`dynmtf.mtf.periodic.smooth_factors`, optional
         Subtracted from ``spectrum`` (the periodogram of the periodic component).
 
     Returns
@@ -452,7 +453,7 @@ def _power_ij(h, power, i, j):  # pragma: no cover - compiled
 @numba.njit(inline="always")
 def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     """The smooth component's spectrum ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])``
-    (Moisan's periodic-plus-smooth split, :func:`dynmtf.restore.boundary.smooth_factors`),
+    (Moisan's periodic-plus-smooth split, :func:`dynmtf.mtf.periodic.smooth_factors`),
     0 at the origin and without one (``smooth`` None). Branch-free on the data's path."""
     if smooth is None:
         return np.complex64(0.0)

@@ -309,7 +309,7 @@ class _Problem:
             m0 += block.nu.size
         self.f = np.concatenate(fs)
         self.data, self.sig = np.concatenate(data), np.concatenate(sig)
-        # the model's frequencies (the data's, or for a windowed edge a grid to 2 cycles/px)
+        # the model's frequencies: the data's, or for a windowed edge a grid (_EdgeBlock)
         self.nu = np.concatenate([b.nu for _, b in self.blocks])
         self.nx, self.ny = np.concatenate(nx), np.concatenate(ny)
         self.fixed_static = None if static.names else self._static({})

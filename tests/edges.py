@@ -128,11 +128,22 @@ def _airy_lsf_grid(cutoff: float, reach: float, step: float) -> np.ndarray:
 
 
 def edge_frame_system(
-    shape, normal, rx, ry, *, aperture=1.0, cutoff=None, dark=0.2, bright=0.8, reach=64.0
+    shape,
+    normal,
+    rx,
+    ry,
+    *,
+    aperture=1.0,
+    cutoff=None,
+    sigma=None,
+    dark=0.2,
+    bright=0.8,
+    reach=64.0,
 ):
     """:func:`edge_frame` through a square pixel aperture of side ``aperture`` px (the fill
     factor ``aperture^2``) and, with ``cutoff``, a diffraction-limited lens of that cut-off
-    (cycles/px), its PSF the Airy pattern out to ``reach`` px.
+    (cycles/px), its PSF the Airy pattern out to ``reach`` px, or with ``sigma`` a Gaussian
+    lens (its LSF the normal density of that deviation, px).
 
     Along the normal a pixel integrates the edge's profile over the aperture's offsets
     ``U`` (the trapezoid of widths ``a |cos|``, ``a |sin|``) and the lens adds ``O``, of
@@ -148,6 +159,13 @@ def edge_frame_system(
     if cutoff is not None:
         lsf = _airy_lsf_grid(float(cutoff), float(reach), step)
         k = lsf.size // 2
+        cdf = np.convolve(np.pad(cdf, k, mode="edge"), lsf[::-1], mode="valid")
+    if sigma is not None:
+        half = math.ceil(8.0 * sigma / step)
+        o = np.arange(-half, half + 1) * step
+        lsf = np.exp(-0.5 * (o / sigma) ** 2)
+        lsf /= lsf.sum()
+        k = o.size // 2
         cdf = np.convolve(np.pad(cdf, k, mode="edge"), lsf[::-1], mode="valid")
     y, xx = np.mgrid[0:h, 0:w].astype(float)
     d = (xx - cx) * c + (y - cy) * s

@@ -168,6 +168,13 @@ def test_the_system_edges_are_their_formulas():
     measured = np.abs(np.exp(-2j * math.pi * np.outer(f, o)) @ lsf)
     assert np.abs(measured - pupil).max() < 0.005
     assert np.abs(_lens(0.6).otf(f) - pupil).max() < 1e-12
+    # a Gaussian lens's edge is the half-plane's, convolved with the normal density
+    rx0, ry0 = np.zeros(1), np.zeros(1)
+    g = E.edge_frame_system((64, 64), 0.0, rx0, ry0, aperture=1e-9, sigma=1.5)
+    from scipy.special import ndtr
+
+    x = np.arange(64) - 31.5  # distance of each column's centre to the edge
+    assert np.abs(g[10] - (0.2 + 0.6 * ndtr(x / 1.5))).max() < 1e-5  # measured 1.3e-6
 
 
 def test_edges_through_a_lens_fit_its_cutoff(tmp_path):
@@ -230,3 +237,32 @@ def test_bad_static_parts():
         fit_motion(edge, vibrations=0, optics="f/8")
     with pytest.raises(ValueError, match="detector must be"):
         fit_motion(edge, vibrations=0, detector=0.5)
+
+
+def test_a_free_gaussian_lens_and_a_vibration_with_a_free_detector():
+    """Two more paths. A 6 px drift through a Gaussian lens of 0.8 px (its LSF the normal
+    density): fitted free from 0.3 px, sigma 0.794 +- 0.007 and the drift 6.01 px. The
+    drift and vibration of the first test seen by pixels of 0.7 px aperture (fill 0.49):
+    with the detector free the vibration's search runs with it, and finds 10.00 px, 2.495
+    px at 3.00 Hz, 100.0 deg and the fill factor 0.44 +- 0.085."""
+    rx, ry = E.path(1.0, 400, drift=LENS_DRIFT, drift_angle=math.radians(DRIFT_DEG))
+    edges = []
+    for k, deg in enumerate((10, 60, 130)):
+        frame = E.edge_frame_system((128, 128), math.radians(deg), rx, ry, sigma=0.8)
+        edges.append(measure_edge(E.poisson(frame, 100.0, seed=k), (0, 0, 128, 128)))
+    fit = fit_motion(edges, 1.0, vibrations=0, optics=mtf.GaussianOptics(0.3), free=("optics",))
+    p, s = fit.parameters, fit.sigma
+    assert p["optics_sigma_px"] == pytest.approx(0.8, abs=max(3 * s["optics_sigma_px"], 0.02))
+    assert p["drift_px"] == pytest.approx(LENS_DRIFT, rel=0.03)
+    assert isinstance(fit.optics, mtf.GaussianOptics)
+    rx, ry = E.path(1.0, 500, drift=DRIFT, drift_angle=math.radians(DRIFT_DEG), vibrations=[VIB])
+    edges = []
+    for k, deg in enumerate((10, 60, 130)):
+        frame = E.edge_frame_system((128, 128), math.radians(deg), rx, ry, aperture=0.7)
+        edges.append(measure_edge(E.poisson(frame, 100.0, seed=k), (0, 0, 128, 128)))
+    fit = fit_motion(edges, 1.0, free=("detector",))
+    p, s = fit.parameters, fit.sigma
+    assert fit.kind == "drift+vibration"
+    assert p["drift_px"] == pytest.approx(DRIFT, rel=0.03)
+    assert p["vibration_px"] == pytest.approx(VIB[0], rel=0.05)
+    assert p["fill_factor"] == pytest.approx(0.49, abs=2.5 * s["fill_factor"])

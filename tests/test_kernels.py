@@ -9,6 +9,9 @@ these frames.
 from __future__ import annotations
 
 import math
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -705,3 +708,16 @@ def test_psf_band_limited_is_the_dirichlet_average():
     assert np.array_equal(
         got, band_limited_kernel(model, shape) / band_limited_kernel(model, shape).sum()
     )
+
+
+def test_import_sets_a_passive_openmp_wait_unless_the_user_did():
+    """numba's OpenMP threads spinning after each kernel took the cores from the FFTs that
+    follow (docs/restore.md); ``import dynmtf`` sets the passive policy before any kernel
+    starts them, and leaves a user's own setting alone."""
+    code = "import dynmtf, os; print(os.environ['OMP_WAIT_POLICY'])"
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "PASSIVE", out.stderr
+    env["OMP_WAIT_POLICY"] = "ACTIVE"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.stdout.strip() == "ACTIVE", out.stderr

@@ -54,10 +54,13 @@ def periodic_component(u: np.ndarray) -> np.ndarray:
     from scipy import fft as sfft
 
     u = np.asarray(u, dtype=np.float64)
-    spec = smooth_at(
-        smooth_factors(u), np.arange(u.shape[0])[:, None], np.arange(u.shape[1] // 2 + 1)[None, :]
-    )
-    return u - sfft.irfft2(spec, s=u.shape)
+    return u - sfft.irfft2(_smooth_spectrum(u), s=u.shape)
+
+
+def _smooth_spectrum(u: np.ndarray) -> np.ndarray:
+    """The smooth component's rfft2 spectrum on the whole half grid, complex128."""
+    rows, cols = np.arange(u.shape[0])[:, None], np.arange(u.shape[1] // 2 + 1)[None, :]
+    return smooth_at(smooth_factors(u), rows, cols)
 
 
 def smooth_component_spectrum(u: np.ndarray) -> np.ndarray:
@@ -87,9 +90,7 @@ def smooth_component_spectrum(u: np.ndarray) -> np.ndarray:
     >>> bool(np.abs(smooth_component_spectrum(ramp)).max() > 1.0)
     True
     """
-    f = smooth_factors(u)
-    s = smooth_at(f, np.arange(u.shape[0])[:, None], np.arange(u.shape[1] // 2 + 1)[None, :])
-    return s.astype(np.complex64)
+    return _smooth_spectrum(u).astype(np.complex64)
 
 
 def smooth_factors(u: np.ndarray):

@@ -120,6 +120,13 @@ def airy_lsf(u, cutoff: float, v_max: float = 200.0, dv: float = 1.0 / 32.0):
     return out
 
 
+def _convolved(cdf: np.ndarray, density: np.ndarray) -> np.ndarray:
+    """A distribution function on a grid convolved with a density (odd length, summing to
+    1) on the same grid, its ends held (0 and 1) beyond the grid."""
+    k = density.size // 2
+    return np.convolve(np.pad(cdf, k, mode="edge"), density[::-1], mode="valid")
+
+
 @functools.cache
 def _airy_lsf_grid(cutoff: float, reach: float, step: float) -> np.ndarray:
     """The Airy LSF on ``-reach .. reach`` at ``step``, summing to 1."""
@@ -157,16 +164,12 @@ def edge_frame_system(
     x = np.arange(-reach - 4.0, reach + 4.0 + step / 2, step)
     cdf = trapezoid_cdf(x, aperture * abs(c), aperture * abs(s))
     if cutoff is not None:
-        lsf = _airy_lsf_grid(float(cutoff), float(reach), step)
-        k = lsf.size // 2
-        cdf = np.convolve(np.pad(cdf, k, mode="edge"), lsf[::-1], mode="valid")
+        cdf = _convolved(cdf, _airy_lsf_grid(float(cutoff), float(reach), step))
     if sigma is not None:
         half = math.ceil(8.0 * sigma / step)
         o = np.arange(-half, half + 1) * step
         lsf = np.exp(-0.5 * (o / sigma) ** 2)
-        lsf /= lsf.sum()
-        k = o.size // 2
-        cdf = np.convolve(np.pad(cdf, k, mode="edge"), lsf[::-1], mode="valid")
+        cdf = _convolved(cdf, lsf / lsf.sum())
     y, xx = np.mgrid[0:h, 0:w].astype(float)
     d = (xx - cx) * c + (y - cy) * s
     shift = np.asarray(rx) * c + np.asarray(ry) * s

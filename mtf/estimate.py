@@ -61,13 +61,15 @@ Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural 
 of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
 noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg, the
 restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
-vibration (drifts of 10-14 px with 1.5-4 px across or along, 1-3 cycles): the restoration
-0.23-0.71 dB below the true motion's, the drift's angle within 0.6 deg; pure drifts get
-no vibration. On the cameraman; on the astronaut a vibration across a 9 px drift is found
-(the drift within 1.1 %, 0.6 deg, the vibration's amplitude within 1 %) but restores 1.06 dB
-below the true motion (its phase, weakly set by ``|H|``, 0.3 rad off), and a 3 px vibration
-of 2.5 cycles along a 16 px drift 3.1 dB below (along one axis the drift, amplitude,
-frequency and phase trade; ``docs/estimate.md``).
+vibration (drifts of 8-16 px with 1.5-4 px across or along, 1-3 cycles, at several phases,
+on the cameraman and the astronaut): the restoration 0.23-0.74 dB below the true motion's in
+12 of 14 cases, and pure drifts get no vibration. The two others are on the astronaut: a
+vibration across a 9 px drift is found (the drift within 1.1 %, 0.6 deg, the vibration's
+amplitude within 1 %) but restores 1.06 dB below the true motion (its phase, weakly set by
+``|H|``, 0.3 rad off), and a 3 px vibration of 2.5 cycles along a 16 px drift 3.1 dB below
+(along one axis the drift, amplitude, frequency and phase trade). A weak vibration across
+a drift can turn the drift's angle (5.3 deg for 1.5 px at 1 cycle), where it trades with the
+vibration's frequency and phase (``docs/estimate.md``).
 
 The vibration's search
 ----------------------
@@ -77,8 +79,9 @@ of a vibration). Two searches run and the better likelihood wins: local fits fro
 starts on a binned spectrum, and the profile likelihood over a grid of 800 vibrations
 (4 directions, 5 amplitudes, 8 frequencies, 5 phases), the scene and the noise refitted
 at every point, for the drifts that rank best on a coarse grid (each drift also turned by
-+-0.2 rad and its length scaled by 0.9 and 1.1: a vibration across a drift bends its
-cepstral peak and blurs its length); the best points are
++-0.2 rad and its length scaled by 0.9 and 1.1, and the fitted drift's length held at 12
+directions: a vibration across a drift bends its cepstral peaks, as far as 40 deg, and
+blurs their length); the best points are
 polished by the joint fit. A vibration under 3/4 of a cycle is not searched (a curved
 drift), and one is kept only when its scaled BIC gain exceeds 0.03 per frequency.
 
@@ -760,6 +763,12 @@ _DRIFT_OFFSETS = (-0.2, 0.0, 0.2)
 #: + 2 px, 1.5 cycles across: from the peak's 9.9 px every polished point stayed in a
 #: valley 2200 worse; from 9.0 px all four reached the truth).
 _DRIFT_SCALES = (0.9, 1.0, 1.1)
+#: Directions of the drift's sweep (rad), held at the drift's fitted length: a vibration
+#: across a drift can turn every cepstral peak and the drift's own fit far from the drift
+#: (camera, 12 px at 20 deg + 3 px, 1 cycle at 110 deg, phase 2 rad: the fit and the peaks
+#: at 52-72 deg, the offsets' reach 11 deg short; at 15 deg the screen's best point beat
+#: every held drift's by 460).
+_DRIFT_SWEEP = tuple(k * math.pi / 12 for k in range(12))
 #: Drifts searched on the fine grid, the best of the coarse one first.
 _DRIFTS_FINE = 3
 
@@ -790,7 +799,8 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
 def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
     """The best drift + one vibration by the profile likelihood: (x, nll, grid points
     tried). Each drift (duplicates dropped), scaled by each of :data:`_DRIFT_SCALES` and
-    turned by each of :data:`_DRIFT_OFFSETS`, is ranked by its best point of the coarse grid
+    turned by each of :data:`_DRIFT_OFFSETS`, and the first drift's length at each direction
+    of :data:`_DRIFT_SWEEP`, is ranked by its best point of the coarse grid
     :data:`_SCREEN`; the best
     :data:`_DRIFTS_FINE` are searched on the fine grid (:func:`_profile_grid`), all on the
     spectrum binned 2 x 2; the best :data:`_POLISHED` points of those are polished by the
@@ -807,16 +817,18 @@ def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_leng
             continue  # the same drift as one searched already
         seen.append((length, angle))
     amp_max = 0.5 * max_length
+    held_drifts = [
+        (min(max(scale * length, 1.0), max_length), angle + d)
+        for length, angle in seen
+        for scale in _DRIFT_SCALES
+        for d in _DRIFT_OFFSETS
+    ]
+    held_drifts += [(seen[0][0], angle) for angle in _DRIFT_SWEEP]
     screened, tried = [], 0
-    for length, angle in seen:
-        for scale in _DRIFT_SCALES:
-            held = min(max(scale * length, 1.0), max_length)
-            for d in _DRIFT_OFFSETS:
-                top, n = _profile_grid(
-                    half.spec, x_scene, held, angle + d, te, (1, amp_max), _SCREEN
-                )
-                screened.append((top[0][0], held, angle + d))
-                tried += n
+    for held, angle in held_drifts:
+        top, n = _profile_grid(half.spec, x_scene, held, angle, te, (1, amp_max), _SCREEN)
+        screened.append((top[0][0], held, angle))
+        tried += n
     screened.sort(key=lambda t: t[0])
     found = []
     for _, length, angle in screened[:_DRIFTS_FINE]:
@@ -881,11 +893,11 @@ def estimate_motion(
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
     vibration : bool
-        Also try a drift with one vibration (~27 s more on a 256 x 256 frame, hence off
+        Also try a drift with one vibration (~35 s more on a 256 x 256 frame, hence off
         by default); kept only when the data support it (see the module doc and
-        ``docs/estimate.md``: within 1 dB of the true motion's restoration in 4 of 4 cases on
-        the cameraman; on the astronaut 1.06 and 3.1 dB below, the vibration's phase not
-        set by the spectrum).
+        ``docs/estimate.md``: within 1 dB of the true motion's restoration in 12 of 14
+        cases on the cameraman and the astronaut; 1.06 and 3.1 dB below in two on the
+        astronaut, where the spectrum does not set the vibration's phase).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -900,7 +912,7 @@ def estimate_motion(
     Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
     noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.2 %, angles within
     1.3 deg, the restoration 0.21-0.33 dB below the true motion's. Cost: 3-4 s for a drift
-    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~25 s more with the vibration.
+    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~35 s more with the vibration.
 
     Examples
     --------

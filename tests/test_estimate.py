@@ -135,10 +135,16 @@ def test_a_narrow_strip_is_said_to_be_short():
 # fits worse than no blur, and its cepstral peak is turned to 31 deg); 3 cycles along:
 # 13.75 px at -30.3 + 1.91 px, 2.91 cycles at -21.4 deg, -0.64 dB; 2 cycles along: 11.6 px
 # (the vibration trades with the drift's length along one axis) + 3.89 px, 2.15 cycles,
-# -0.71 dB, its mirror image 2.7 dB worse. The bounds: the 5 %, 2 deg and 1 dB.
+# -0.71 dB, its mirror image 2.7 dB worse; across at phase 2 rad: 11.96 px at 21.2 +
+# 2.91 px, 1.04 cycles at 104 deg, -0.73 dB (the drift's fit and its cepstral peaks lay at
+# 52-72 deg, and before the sweep of directions the estimate was 14.5 px at 64 deg, -7.3 dB).
+# The bounds: the 5 %, 2 deg and 1 dB.
 VIBRATIONS = {
     "across": mtf.Motion(
         1.0, mtf.Linear(12, math.radians(20)), [mtf.Vibration(3.0, 1.0, 0.0, math.radians(110))]
+    ),
+    "across, phase 2 rad": mtf.Motion(
+        1.0, mtf.Linear(12, math.radians(20)), [mtf.Vibration(3.0, 1.0, 2.0, math.radians(110))]
     ),
     "3 cycles along": mtf.Motion(
         1.0, mtf.Linear(14, math.radians(-30)), [mtf.Vibration(2.0, 3.0, 0.0, math.radians(-30))]
@@ -161,7 +167,7 @@ def test_a_vibration_restores_within_1_db(case):
         assert est.parameters["drift_px"] == pytest.approx(m.linear.velocity, rel=0.05)
     # the axis of a vibration along the drift: within 2 deg for 4 px, 10 deg for 2 px
     # (measured 8.6: a small amplitude's direction is weakly determined)
-    bound = {"across": None, "3 cycles along": 10.0, "2 cycles along": 2.0}[case]
+    bound = {"3 cycles along": 10.0, "2 cycles along": 2.0}.get(case)
     if bound is not None:
         assert _axis_error_deg(est.parameters["vibration_deg"], deg) < bound
         assert any("trades with the vibration's amplitude" in n for n in est.notes)

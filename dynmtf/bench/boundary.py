@@ -5,6 +5,7 @@ Usage::
     python benchmarks/bench_boundary.py            # 2048^2 and 4096^2, the round-trip matrix
     python benchmarks/bench_boundary.py --quick    # 1024^2, one scene, one noise level
     python benchmarks/bench_boundary.py --size 2048  # one of the sizes
+    python benchmarks/bench_boundary.py --long       # long drifts: loss against iterations
 
 Each frame is simulated with :func:`dynmtf.restore.simulate` (time-integrated path,
 'valid' convolution, Poisson-Gaussian noise) from the round-trip motions (the paper's
@@ -193,12 +194,75 @@ def _summary(rows: list[dict]) -> None:
         )
 
 
+#: The long blurs of :func:`run_long`: (length px, angle deg).
+LONG_DRIFTS = ((40.0, 35.0), (60.0, 35.0), (60.0, 80.0), (90.0, 20.0))
+#: The iteration caps of :func:`run_long`'s curve.
+LONG_ITERATIONS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
+
+
+def run_long(n: int = 1024) -> list[dict]:
+    """Long drifts (the default's residual rule): the PSNR loss against the conjugate
+    gradients' iterations, each cap timed in FFT pairs, beside the default's. Rows {panel,
+    iterations, pairs, loss_db, default}; prints a table. This is the case the error rule
+    does not cover (blurs over 32 px, :data:`dynmtf.restore.wiener._ERROR_RULE_MAX_LENGTH`):
+    the curve says how many iterations a given loss costs there."""
+    x = np.random.default_rng(0).random((n, n), dtype=np.float32)
+    t_pair = median_time(lambda: sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1), 7)[
+        0
+    ]
+    print(f"{n}^2: one scipy.fft rfft2 + irfft2 pair {t_pair * 1e3:.1f} ms (the unit of 'pairs')")
+    print(f"{'case':<30}{'iterations':>11}{'pairs':>8}{'loss dB':>9}")
+    rows: list[dict] = []
+    for scene_name in ("mosaic", "camera"):
+        sc = _scene(scene_name, n)
+        for length, deg in LONG_DRIFTS:
+            motion = mtf.Motion(1.0, mtf.Linear(length, math.radians(deg)))
+            sim = simulate(sc, motion, oversample=1, photons=4000.0, read_noise=2.0, seed=1)
+            g, ref = sim.blurred, sim.sharp
+            tr = otf_for(motion, g.shape)
+            fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
+            kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+            conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **kw)
+            p_ref = quality.psnr(ref, conv, data_range=1.0)
+            panel = f"{length:g} px at {deg:g} deg, {scene_name}"
+            runs = [({"cg_rtol": 1e-12, "cg_iterations": k}, False) for k in LONG_ITERATIONS]
+            runs.append(({}, True))
+            for opts, default in runs:
+                sec, r = median_time(
+                    lambda g=g, tr=tr, kw=kw, opts=opts: wiener(
+                        g, tr, return_info=True, **kw, **opts
+                    ),
+                    1,
+                )
+                its = int(r.channels[0]["iterations"])
+                row = {
+                    "panel": panel,
+                    "iterations": its,
+                    "pairs": sec / t_pair,
+                    "loss_db": quality.psnr(ref, r.image, data_range=1.0) - p_ref,
+                    "default": default,
+                }
+                rows.append(row)
+                label = f"{its} (default)" if default else f"{its}"
+                print(f"{panel:<30}{label:>11}{row['pairs']:>8.1f}{row['loss_db']:>+9.2f}")
+            print(flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1024^2, one scene, one noise level")
     ap.add_argument("--size", type=int, choices=(2048, 4096), help="one size only")
+    ap.add_argument(
+        "--long",
+        action="store_true",
+        help="long drifts (40-90 px) at 1024^2: the loss against the CG's iterations",
+    )
     args = ap.parse_args(argv)
-    run(args.quick, args.size)
+    if args.long:
+        run_long()
+    else:
+        run(args.quick, args.size)
 
 
 if __name__ == "__main__":

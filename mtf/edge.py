@@ -59,6 +59,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..blas import single_threaded
+
 __all__ = ["EdgeCandidate", "EdgeMeasurement", "find_edges", "measure_edge"]
 
 #: Largest distance of the ESF from the edge kept, px (beyond it only the region's
@@ -601,6 +603,11 @@ def measure_edge(
     .. [2] Burns, P. D. "Slanted-edge MTF for digital camera and scanner analysis." Proc.
        IS&T PICS Conference (2000): 135-138.
     """
+    with single_threaded():
+        return _measure_edge(image, roi, oversample, frequency, saturation)
+
+
+def _measure_edge(image, roi, oversample, frequency, saturation) -> EdgeMeasurement:
     a = _as_plane(image)
     if isinstance(oversample, bool) or not isinstance(oversample, numbers.Integral):
         raise ValueError(f"oversample must be an integer in [2, 16], got {oversample!r}")

@@ -104,6 +104,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..blas import single_threaded
 from .model import Linear, Motion, Vibration
 from .periodic import periodic_component
 
@@ -937,6 +938,11 @@ def estimate_motion(
        mathematical models and statistical measures." Pattern Recognit. 40 (2007):
        1946-1957.
     """
+    with single_threaded():
+        return _estimate_motion(frame, exposure, vibration, max_length)
+
+
+def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
     te = _number("exposure", exposure)
     if not (math.isfinite(te) and te > 0):
         raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")

@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..blas import single_threaded
 from .model import Jitter, Linear, Motion, Vibration
 from .system import Detector, DiffractionOptics, GaussianOptics, System
 
@@ -593,6 +594,15 @@ def fit_motion(
     .. [1] Xu, Y., et al., "Analysis of Dynamic Modulation Transfer Function for Complex
        Image Motion", Sensors 19 (2019) 5142.
     """
+    with single_threaded():
+        return _fit_motion(
+            edges, exposure, vibrations, jitter, fmax, simplify, optics, detector, free
+        )
+
+
+def _fit_motion(
+    edges, exposure, vibrations, jitter, fmax, simplify, optics, detector, free
+) -> MotionFit:
     many = isinstance(edges, list | tuple) or hasattr(edges, "__next__")
     edges = list(edges) if many else [edges]
     if not edges:

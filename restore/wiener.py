@@ -38,6 +38,7 @@ References
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numba
@@ -45,6 +46,7 @@ import numpy as np
 from scipy import fft as sfft
 from scipy import optimize
 
+from ..blas import single_threaded
 from ..jit import kernel
 from ..mtf.periodic import smooth_at, smooth_factors
 from .boundary import extend
@@ -68,12 +70,17 @@ _BETA_MAX = 3.5
 _MIN_FIT_PIXELS = 16
 
 
+@functools.lru_cache(maxsize=16)
 def _sample_index(shape: tuple[int, int], n: int) -> np.ndarray:
+    """The fit's fixed subset of a grid's flat indices (read-only, cached per shape: its
+    ``unique`` cost 4 ms at 2048^2, every frame of a batch)."""
     size = shape[0] * shape[1]
     if size - 1 <= n:
-        return np.arange(1, size)
-    rng = np.random.default_rng(12345)
-    return np.unique(rng.integers(1, size, n))
+        idx = np.arange(1, size)
+    else:
+        idx = np.unique(np.random.default_rng(12345).integers(1, size, n))
+    idx.flags.writeable = False
+    return idx
 
 
 def fit_prior(
@@ -187,7 +194,8 @@ def fit_prior(
     if free_s:
         th0.append(math.log(s0))
         bounds.append((math.log(s0) - 30, math.log(s0) + 15))
-    res = optimize.minimize(nll, np.array(th0), jac=True, method="L-BFGS-B", bounds=bounds)
+    with single_threaded():  # see dynmtf.blas: OpenBLAS's pool would spin on the cores
+        res = optimize.minimize(nll, np.array(th0), jac=True, method="L-BFGS-B", bounds=bounds)
     la, b, ls = unpack(res.x)
     a = math.exp(la) * scale
     s2 = math.exp(ls) * scale if noise_sigma is None else noise_sigma**2

@@ -18,6 +18,7 @@ import dynmtf
 
 MODULES = [
     "dynmtf",
+    "dynmtf.blas",
     "dynmtf.jit",
     *sorted(
         info.name

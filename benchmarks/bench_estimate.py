@@ -3,6 +3,7 @@ cepstral method alone.
 
     python benchmarks/bench_estimate.py            # 3 sizes x 3 noises x 4 drifts (~3 min)
     python benchmarks/bench_estimate.py --quick    # 256 px, 1 % noise, 4 drifts (~20 s)
+    python benchmarks/bench_estimate.py --vibration  # 16 frames, vibration=True (~10 min)
 
 The frames are scikit-image's camera and astronaut (grey), blurred by
 ``dynmtf.restore.simulate`` (the scene averaged along the path on a fine canvas and binned;
@@ -22,6 +23,12 @@ For each case it prints the drift's length error (%) and its axis error (degrees
 
 with the wall time of one call of estimate_motion (the cepstrum costs a few ms). ``none``
 is printed where estimate_motion finds no blur.
+
+``--vibration``: ``estimate_motion(frame, vibration=True)`` on the frames of
+``tests/test_estimate.py`` (the whole camera and astronaut, 1 % noise) blurred by a drift
+and one vibration, each motion at two phases, and two pure drifts; it prints the estimate,
+the restoration's PSNR against the true motion's (``restore.deconvolve`` with each, both
+after sub-pixel registration, a 16 px border left out) and the time.
 """
 
 from __future__ import annotations
@@ -30,7 +37,10 @@ import argparse
 import math
 import time
 
+import numpy as np
+from scipy import ndimage
 from skimage import data, transform
+from skimage.registration import phase_cross_correlation
 
 from dynmtf import mtf, restore
 from dynmtf.mtf import estimate as E
@@ -74,10 +84,74 @@ def _cepstrum(g):
     return length, math.degrees(angle)
 
 
+def _vibrations():
+    """(label, scene, motion): drift (px, deg) + vibration (px, cycles, phase rad, deg)."""
+    cases = [
+        ("camera", (12, 20), (1.5, 1.0, 0.0, 110)),
+        ("camera", (12, 20), (1.5, 1.0, 1.0, 110)),
+        ("camera", (12, 20), (3.0, 1.0, 0.0, 110)),
+        ("camera", (12, 20), (3.0, 1.0, 2.0, 110)),
+        ("camera", (14, -30), (2.0, 3.0, 0.0, -30)),
+        ("camera", (14, -30), (2.0, 3.0, 2.0, -30)),
+        ("camera", (10, 60), (4.0, 2.0, 1.0, 60)),
+        ("camera", (10, 60), (4.0, 2.0, 2.5, 60)),
+        ("astronaut", (9, 150), (2.0, 1.5, 0.0, 60)),
+        ("astronaut", (9, 150), (2.0, 1.5, 1.0, 60)),
+        ("astronaut", (9, 150), (2.0, 1.5, 2.0, 60)),
+        ("astronaut", (16, 45), (3.0, 2.5, 0.0, 45)),
+        ("astronaut", (16, 45), (3.0, 2.5, 1.5, 45)),
+        ("astronaut", (8, -70), (2.5, 2.0, 0.5, 20)),
+        ("camera", (12, 33), None),
+        ("camera", (20, -60), None),
+    ]
+    for name, (length, deg), vib in cases:
+        vibs = []
+        label = f"{length}px@{deg}"
+        if vib is not None:
+            a, c, ph, vdeg = vib
+            vibs = [mtf.Vibration(a, c, ph, math.radians(vdeg))]
+            label += f" + {a}px {c}c ph{ph} @{vdeg}"
+        yield f"{name} {label}", name, mtf.Motion(1.0, mtf.Linear(length, math.radians(deg)), vibs)
+
+
+def _registered_psnr(ref, img, crop=16):
+    shift, _, _ = phase_cross_correlation(ref, img, upsample_factor=20, normalization=None)
+    moved = ndimage.shift(np.asarray(img, float), shift, order=3, mode="nearest")
+    a, b = ref[crop:-crop, crop:-crop], moved[crop:-crop, crop:-crop]
+    return 10 * math.log10(1.0 / np.mean((a - b) ** 2))
+
+
+def vibration_table():
+    """The vibration search on the tests' frames: the estimate and the restoration's loss."""
+    print(f"{'frame':<44} {'estimate':<50} {'loss dB':>8} {'s':>6}")
+    losses = []
+    for label, name, m in _vibrations():
+        sim = restore.simulate(_scene(name), m, oversample=2, photons=None, read_noise=0.01, seed=1)
+        t0 = time.perf_counter()
+        est = E.estimate_motion(sim.blurred, vibration=True)
+        dt = time.perf_counter() - t0
+        true = _registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
+        blind = _registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
+        p = est.parameters
+        desc = f"{est.kind}: {p.get('drift_px', 0):.2f}px@{p.get('drift_deg', 0):.1f}"
+        if "vibration_px" in p:
+            desc += (
+                f" + {p['vibration_px']:.2f}px {p['vibration_hz']:.2f}c @{p['vibration_deg']:.1f}"
+            )
+        losses.append(blind - true)
+        print(f"{label:<44} {desc:<50} {blind - true:>+8.2f} {dt:>6.1f}", flush=True)
+    inside = sum(x > -1.0 for x in losses)
+    print(f"\n{inside} of {len(losses)} frames restore within 1 dB of the true motion")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--vibration", action="store_true", help="the vibration search's table")
     args = ap.parse_args(argv)
+    if args.vibration:
+        vibration_table()
+        return
     sizes = [256] if args.quick else [128, 256, 512]
     noises = [0.01] if args.quick else [0.003, 0.01, 0.03]
     head = f"{'size':>5} {'noise':>6} {'drift':>12} | {'whittle dL%':>11} {'d deg':>6} {'s':>5}"

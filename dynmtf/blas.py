@@ -5,10 +5,10 @@ edges, the edge's own fit) run scipy's L-BFGS-B and least squares on a handful o
 parameters. Their BLAS calls are tiny, but OpenBLAS hands them to its thread pool, whose
 threads then spin for a while on the cores. On this 2-core machine that took the cores
 from the FFTs and numba kernels that ran next, and from any other process: a fitted
-one-shot Wiener filter of a 512 x 512 frame took 71 ms against 31 ms with one BLAS thread,
-and two blind estimates of a drift run at once took 4.2 s each against 0.67 s
-(``benchmarks/bench_blas.py``). The fits gain nothing from BLAS threads (the same estimate
-alone: 0.68 s either way).
+one-shot Wiener filter of a 512 x 512 frame took 72 ms against 29 ms with one BLAS thread,
+and two blind estimates of a drift run at once took 3.1 s each against 0.66 s
+(``benchmarks/bench_blas.py``, ``docs/bench_blas.txt``). The fits gain nothing from BLAS
+threads (the same estimate alone: 0.66-0.68 s either way).
 
 :func:`single_threaded` limits every loaded BLAS to one thread (threadpoolctl, which knows
 each vendor's C API; numpy and scipy each ship their own OpenBLAS) for the length of a fit,

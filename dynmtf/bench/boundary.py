@@ -6,6 +6,7 @@ Usage::
     python benchmarks/bench_boundary.py --quick    # 1024^2, one scene, one noise level
     python benchmarks/bench_boundary.py --size 2048  # one of the sizes
     python benchmarks/bench_boundary.py --long       # long drifts: loss against iterations
+    python benchmarks/bench_boundary.py --fit-cost   # the default with its prior fitted
 
 Each frame is simulated with :func:`dynmtf.restore.simulate` (time-integrated path,
 'valid' convolution, Poisson-Gaussian noise) from the round-trip motions (the paper's
@@ -39,6 +40,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 
 import numpy as np
 from scipy import fft as sfft
@@ -249,6 +251,54 @@ def run_long(n: int = 1024) -> list[dict]:
     return rows
 
 
+def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
+    """The default as a user calls it (the prior fitted on the frame) against the table's
+    (the prior given), and the one-shot ``reflect`` with its fit, on the cameraman at 4000
+    photons: the medians of ``repeats`` interleaved runs, in pairs measured in between.
+    Rows {panel, given, fitted, reflect_fitted} (pairs); prints a table."""
+    x = np.random.default_rng(0).random((n, n), dtype=np.float32)
+
+    def pair():
+        return sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1)
+
+    def clock(fn) -> float:
+        t0 = time.perf_counter()
+        fn()
+        return time.perf_counter() - t0
+
+    sc = _scene("camera", n)
+    rows = []
+    print(f"{n}^2, camera, 4000 photons (pairs: the median of one pair timed before each run)")
+    print(f"{'motion':<10}{'prior given':>13}{'prior fitted':>14}{'reflect, fitted':>17}")
+    for name in ("drift30", "paper", "twovib"):
+        motion = MOTIONS[name]
+        sim = simulate(sc, motion, oversample=1, photons=4000.0, read_noise=2.0, seed=1)
+        g = sim.blurred
+        tr = otf_for(motion, g.shape)
+        fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
+        kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+        runs = {
+            "given": lambda g=g, tr=tr, kw=kw: wiener(g, tr, **kw),
+            "fitted": lambda g=g, tr=tr: wiener(g, tr),
+            "reflect_fitted": lambda g=g, tr=tr: wiener(g, tr, boundary="reflect"),
+        }
+        for fn in runs.values():
+            fn()  # warm
+        times: dict[str, list[float]] = {k: [] for k in ("pair", *runs)}
+        for _ in range(repeats):
+            times["pair"].append(clock(pair))
+            for k, fn in runs.items():
+                times[k].append(clock(fn))
+        unit = float(np.median(times["pair"]))
+        row = {"panel": name, **{k: float(np.median(times[k])) / unit for k in runs}}
+        rows.append(row)
+        print(
+            f"{name:<10}{row['given']:>13.1f}{row['fitted']:>14.1f}{row['reflect_fitted']:>17.1f}",
+            flush=True,
+        )
+    return rows
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="1024^2, one scene, one noise level")
@@ -258,9 +308,16 @@ def main(argv: list[str] | None = None) -> None:
         action="store_true",
         help="long drifts (40-90 px) at 1024^2: the loss against the CG's iterations",
     )
+    ap.add_argument(
+        "--fit-cost",
+        action="store_true",
+        help="2048^2: the default with the prior fitted (as called) against the prior given",
+    )
     args = ap.parse_args(argv)
     if args.long:
         run_long()
+    elif args.fit_cost:
+        run_fit_cost()
     else:
         run(args.quick, args.size)
 

@@ -34,13 +34,15 @@ def _reference_periodic(u):
 
 @pytest.mark.parametrize("shape", [(64, 64), (63, 80), (17, 5), (2, 9), (256, 256)])
 def test_the_periodic_component_is_moisan_s(shape):
-    """Measured: within 4e-11 of the reference on values up to 300 (a ramp plus noise)."""
+    """Measured, relative to the largest value (a ramp plus noise, up to 332): the float64
+    component within 1.2e-13 of the reference (256^2; 1e-16 to 6e-15 on the smaller grids),
+    the complex64 spectrum's within 1.3e-7 (float32 rounding)."""
     rng = np.random.default_rng(0)
     u = rng.random(shape) + np.add.outer(np.arange(shape[0]), 0.3 * np.arange(shape[1]))
     p = periodic_component(u)
-    assert np.abs(p - _reference_periodic(u)).max() < 1e-12 * np.abs(u).max() * u.size**0.5
+    assert np.abs(p - _reference_periodic(u)).max() < 1e-12 * np.abs(u).max()
     s = np.fft.irfft2(smooth_component_spectrum(u), s=shape)  # complex64: float32 rounding
-    assert np.abs(u - s - p).max() < 1e-5 * np.abs(u).max()
+    assert np.abs(u - s - p).max() < 1e-6 * np.abs(u).max()
 
 
 def test_a_plane_s_jumps_are_taken_out():

@@ -72,6 +72,11 @@ def _scene(name: str, n: int) -> np.ndarray:
     return np.clip(ndimage.zoom(base, n / base.shape[0], order=1), 0.0, 1.0)
 
 
+def _pair(x: np.ndarray) -> np.ndarray:
+    """The unit of ``pairs``: one float32 ``scipy.fft`` rfft2 + irfft2 of ``x`` on all cores."""
+    return sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1)
+
+
 def _plain(tr: Transfer) -> Transfer:
     """The same Transfer with the plain mirror (its matched mirror's skews set to 0)."""
     twin = Transfer(tr.mean, tr.power, tr.shape, tr.frame_shape, tr.kernel)
@@ -109,11 +114,8 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
         x = np.random.default_rng(0).random((n, n), dtype=np.float32)
         units: list[float] = []  # the unit, measured before each panel: the machine drifts
 
-        def pair(x=x):
-            return sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1)
-
-        def unit(units=units) -> None:
-            units.append(median_time(pair, 7)[0])
+        def unit(units=units, x=x) -> None:
+            units.append(median_time(lambda: _pair(x), 7)[0])
 
         unit()
         t_split, _ = median_time(lambda x=x: irfft2(rfft2(x), x.shape), 7)
@@ -209,9 +211,7 @@ def run_long(n: int = 1024) -> list[dict]:
     does not cover (blurs over 32 px, :data:`dynmtf.restore.wiener._ERROR_RULE_MAX_LENGTH`):
     the curve says how many iterations a given loss costs there."""
     x = np.random.default_rng(0).random((n, n), dtype=np.float32)
-    t_pair = median_time(lambda: sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1), 7)[
-        0
-    ]
+    t_pair = median_time(lambda: _pair(x), 7)[0]
     print(f"{n}^2: one scipy.fft rfft2 + irfft2 pair {t_pair * 1e3:.1f} ms (the unit of 'pairs')")
     print(f"{'case':<30}{'iterations':>11}{'pairs':>8}{'loss dB':>9}")
     rows: list[dict] = []
@@ -258,9 +258,6 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
     Rows {panel, given, fitted, reflect_fitted} (pairs); prints a table."""
     x = np.random.default_rng(0).random((n, n), dtype=np.float32)
 
-    def pair():
-        return sfft.irfft2(sfft.rfft2(x, workers=-1), s=x.shape, workers=-1)
-
     def clock(fn) -> float:
         t0 = time.perf_counter()
         fn()
@@ -286,7 +283,7 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
             fn()  # warm
         times: dict[str, list[float]] = {k: [] for k in ("pair", *runs)}
         for _ in range(repeats):
-            times["pair"].append(clock(pair))
+            times["pair"].append(clock(lambda: _pair(x)))
             for k, fn in runs.items():
                 times[k].append(clock(fn))
         unit = float(np.median(times["pair"]))

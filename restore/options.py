@@ -101,7 +101,7 @@ class WienerOptions:
     ``reg > 0``, ``beta > 0``, ``noise_sigma >= 0`` (None: fitted); ``prior`` in
     :data:`PRIORS`; ``boundary`` in :data:`BOUNDARIES`; ``pad >= 0`` pixels (None: the
     PSF's half span + 4); ``cg_iterations`` in 1..100000 and ``0 < cg_rtol < 1`` or None
-    (the masked solver's conjugate gradients; None: stop on the expected error);
+    (the masked solver's conjugate gradients; None: stop on the noise, see ``wiener``);
     ``saturation`` a number or None.
 
     Examples

@@ -27,7 +27,7 @@ from scipy import fft as sfft
 
 from ..jit import kernel
 
-__all__ = ["PRIORS", "prior_beta", "prior_grid", "prior_log_slope", "prior_values"]
+__all__ = ["PRIORS", "PowerLawSlope", "prior_beta", "prior_grid", "prior_log_slope", "prior_values"]
 
 #: The prior shapes the Wiener filter knows.
 PRIORS = ("spectrum", "laplacian")
@@ -131,12 +131,38 @@ def prior_log_slope(fx, fy, work: tuple[int, int], beta: float) -> tuple[np.ndar
     >>> round(float(q[0]), 6)  # |f|^2 + f0^2 = 0.25 + 0.01
     0.26
     """
-    f0 = _floor(work)
-    log_f = 0.5 * np.log(np.asarray(fx, np.float64) ** 2 + np.asarray(fy, np.float64) ** 2)
-    e1 = np.exp(beta * log_f)
-    e0 = f0**beta
-    q = e1 + e0
-    return q, (e1 * log_f + e0 * math.log(f0)) / q
+    return PowerLawSlope(fx, fy, work)(beta)
+
+
+class PowerLawSlope:
+    """:func:`prior_log_slope` at fixed frequencies for many ``beta``: ``ln|f|`` is taken
+    once (the fit evaluates the prior at the same frequencies at every step).
+
+    Parameters
+    ----------
+    fx, fy : array_like
+        Nonzero frequencies, cycles per pixel.
+    work : (int, int)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> q, s = PowerLawSlope(np.array([0.3]), np.array([0.4]), (10, 10))(2.0)
+    >>> round(float(q[0]), 6), round(float(s[0]), 4)  # (0.25 ln 0.5 + 0.01 ln 0.1) / 0.26
+    (0.26, -0.755)
+    """
+
+    def __init__(self, fx, fy, work: tuple[int, int]) -> None:
+        self.f0 = _floor(work)
+        fx = np.asarray(fx, np.float64)
+        fy = np.asarray(fy, np.float64)
+        self.log_f = 0.5 * np.log(fx * fx + fy * fy)
+
+    def __call__(self, beta: float) -> tuple[np.ndarray, np.ndarray]:
+        e1 = np.exp(beta * self.log_f)
+        e0 = self.f0**beta
+        q = e1 + e0
+        return q, (e1 * self.log_f + e0 * math.log(self.f0)) / q
 
 
 def prior_grid(

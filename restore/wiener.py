@@ -20,14 +20,17 @@ Automatic regularisation
 prior, with ``A``, ``beta`` and the noise variance ``sigma^2`` fitted to the
 frame's own periodogram by maximum likelihood (the Whittle likelihood of
 ``E|G(f)|^2 / N = P(f) A / Q(f) + sigma^2``; the noise level comes from the
-frequencies where the blur has removed the signal). The periodogram is that of the
-frame alone (its periodic component, Moisan 2011), on the frame's grid, with ``P``
-interpolated bilinearly from the working grid: the mirrored extension is blurred by the
-mirrored PSF, a different blur for an oblique drift, and fitting it misled the prior
-(``beta`` at its bound, -14 dB ISNR on 60 px oblique drifts). ``beta`` is fitted in
-``[0.5, 3.5]``. An explicit ``reg``, ``beta`` or ``noise_sigma`` overrides the fitted
-value. This is the marginal likelihood (type-II ML, "evidence") rule; unlike GCV it does
-not chase the fit of the data and stays stable on high-contrast scenes.
+frequencies where the blur has removed the signal). The periodogram is the periodic
+component's (Moisan 2011): for blurs up to 32 px on frames whose border band is at most
+10 % of the pixels, that of the working domain (the frame and its mirror matched to the
+blur), which the filter transforms anyway; otherwise that of the frame alone, with ``P``
+interpolated bilinearly from the working grid, because a long blur's seams are
+inconsistent with the blur and misled the prior (``beta`` at its bound, -14 dB ISNR on
+60 px oblique drifts with the plain mirror). ``beta`` is fitted in ``[0.5, 3.5]``, by
+Fisher scoring on a random subset of the frequencies (see :func:`fit_prior`). An explicit ``reg``,
+``beta`` or ``noise_sigma`` overrides the fitted value. This is the marginal likelihood
+(type-II ML, "evidence") rule; unlike GCV it does not chase the fit of the data and stays
+stable on high-contrast scenes.
 
 References
 ----------
@@ -44,7 +47,6 @@ import math
 import numba
 import numpy as np
 from scipy import fft as sfft
-from scipy import optimize
 
 from ..blas import single_threaded
 from ..jit import kernel
@@ -53,13 +55,18 @@ from .boundary import extend
 from .fft import irfft2, rfft2, scratch, spatial_rows
 from .frame import as_frame, finish
 from .options import validate
-from .prior import PRIORS, prior_beta, prior_grid, prior_log_slope, prior_values
+from .prior import PRIORS, PowerLawSlope, prior_beta, prior_grid, prior_values
 from .result import Restoration
 from .transfer import Transfer, get_transfer
 
 __all__ = ["PRIORS", "fit_prior", "wiener"]
 
-_N_FIT = 1 << 15  # frequencies used by the likelihood fit (a fixed random subset)
+#: The likelihood fit uses a fixed random subset of the grid's frequencies: 1/64 of them,
+#: at least 32768 and at most 262144. The fitted ``reg`` varies between subsets, and on
+#: smooth scenes the PSNR with it: the cameraman at 4096^2 (two vibrations) spanned
+#: 46.66-46.96 dB over four subsets of 32768, 46.73-46.87 over subsets of 131072, against
+#: 46.80 with every frequency; at 2048^2, 32768 stayed within 0.021 dB of the full fit.
+_N_FIT_MIN, _N_FIT_MAX, _N_FIT_FRACTION = 1 << 15, 1 << 18, 64
 #: The prior exponent's range in the fit: natural scenes have power spectra ~|f|^-beta
 #: with beta of 1.5-3.5; fits steeper than 3.5 appeared only on frames dominated by their
 #: border band (a 60 px blur on a 200 px frame), where they cost up to 2.5 dB.
@@ -92,6 +99,7 @@ def fit_prior(
     beta: float | None = None,
     noise_sigma: float | None = None,
     smooth=None,
+    samples: int | None = None,
 ) -> dict:
     """Maximum-likelihood fit of the image-spectrum prior and the noise to one frame.
 
@@ -104,11 +112,27 @@ def fit_prior(
     prior, beta, noise_sigma : see :func:`wiener`; given values are held fixed.
     smooth : factors from :func:`dynmtf.mtf.periodic.smooth_factors`, optional
         Subtracted from ``spectrum`` (the periodogram of the periodic component).
+    samples : int, optional
+        How many frequencies the likelihood samples (a fixed random subset; all of them when
+        the grid has no more). Default: 1/64 of the grid, 32768 to 262144 (Notes).
 
     Returns
     -------
     dict with ``A`` (prior scale, intensity^2), ``beta``, ``sigma`` (noise standard
     deviation in the frame's units) and ``reg = sigma^2 / A``.
+
+    Notes
+    -----
+    The Whittle likelihood ``sum log m + I / m`` of the periodogram ``I`` at a fixed random
+    subset of the frequencies (1/64 of them, 32768 to 262144; all of them on grids of fewer
+    than 32768), ``m = P A / Q + sigma^2``,
+    is minimised over ``(log A, beta, log sigma^2)`` by Fisher scoring (:func:`_fisher_scoring`):
+    4-15 evaluations on the round-trip frames, against L-BFGS-B's 13-22 for the same optimum
+    (``reg`` within 0.3 %). A frame whose likelihood sees no signal has its ``reg`` capped
+    where the filter passes at most 1e-6 of any frequency (the mean alone).
+    The subset's size: over six random subsets of the round-trip frames at 2048^2, the PSNR
+    was within 0.021 dB of the fit on every frequency with 32768 (0.029 with 16384, 0.079
+    with 8192); smooth scenes on larger grids need more (:data:`_N_FIT_FRACTION`).
 
     Examples
     --------
@@ -121,7 +145,12 @@ def fit_prior(
     True
     """
     npix = float(work[0] * work[1])
-    idx = _sample_index(spectrum.shape, _N_FIT)
+    size = spectrum.shape[0] * spectrum.shape[1]
+    if samples is None:
+        samples = min(max(size // _N_FIT_FRACTION, _N_FIT_MIN), _N_FIT_MAX)
+    elif not (isinstance(samples, int | np.integer) and samples >= 3):
+        raise ValueError(f"fit_prior: samples must be an integer >= 3, got {samples!r}")
+    idx = _sample_index(spectrum.shape, int(samples))
     vals = spectrum.ravel()[idx].astype(np.complex128)
     if smooth is not None:
         qi, ri = np.divmod(idx, spectrum.shape[1])
@@ -134,22 +163,26 @@ def fit_prior(
         pw = power.ravel()[idx]
     pw = (np.abs(pw) ** 2 if np.iscomplexobj(pw) else pw).astype(np.float64)
     fx_s, fy_s = sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]
-    fixed_q = prior_values(fx_s, fy_s, work, prior) if prior == "laplacian" else None
+    if prior == "laplacian":
+        fixed_q = prior_values(fx_s, fy_s, work, prior)
+        slope = None
+    else:
+        fixed_q = None
+        slope = PowerLawSlope(fx_s, fy_s, work)
     scale = float(np.mean(per)) + 1e-30  # work in units of the mean periodogram
     per = per / scale
     # initial values: noise from the frequencies with the least signal, A from the rest
     low = pw < np.quantile(pw, 0.2) + 1e-12
     s0 = float(np.median(per[low])) / math.log(2) if noise_sigma is None else 0.0
     if noise_sigma is not None:
-        s_fixed = noise_sigma**2 / scale
-        s0 = s_fixed
+        s0 = noise_sigma**2 / scale
     s0 = max(s0, 1e-12)
     b0 = 2.0 if beta is None else float(beta)
 
     def qv(b):  # Q and d log Q / d beta at the sampled frequencies
         if fixed_q is not None:
             return fixed_q, np.zeros_like(fixed_q)
-        return prior_log_slope(fx_s, fy_s, work, b)
+        return slope(b)
 
     qq0, _ = qv(b0)
     k0 = pw / qq0
@@ -158,33 +191,30 @@ def fit_prior(
     free_s = noise_sigma is None
 
     def unpack(th):
-        i = 0
-        la = th[i]
-        i += 1
-        b = b0
+        la, b, ls = th[0], b0, math.log(s0)
         if free_b:
-            b = th[i]
-            i += 1
-        ls = math.log(s0)
+            b = th[1]
         if free_s:
-            ls = th[i]
+            ls = th[-1]
         return la, b, ls
 
-    def nll(th):
+    def parts(th):  # the likelihood, its gradient and its Fisher information
         la, b, ls = unpack(th)
         qq, dlq = qv(b)
-        a, s = math.exp(la), math.exp(ls)
-        sig = a * pw / qq
-        m = sig + s
+        sig = math.exp(la) * pw / qq
+        m = sig + math.exp(ls)
         r = per / m
-        val = float(np.sum(np.log(m) + r))
-        dm = (1.0 - r) / m
-        g = [float(np.sum(dm * sig))]
+        dm = [sig]  # d m / d theta, per parameter
         if free_b:
-            g.append(float(np.sum(dm * (-sig * dlq))))
+            dm.append(-sig * dlq)
         if free_s:
-            g.append(float(np.sum(dm * s)))
-        return val, np.array(g)
+            dm.append(np.full_like(m, math.exp(ls)))
+        w = (1.0 - r) / m
+        im = 1.0 / m
+        d = [v * im for v in dm]  # d log m / d theta
+        grad = np.array([float(np.sum(w * v)) for v in dm])
+        fisher = np.array([[float(np.sum(di * dj)) for dj in d] for di in d])
+        return float(np.sum(np.log(m) + r)), grad, fisher
 
     th0 = [math.log(a0)]
     bounds = [(math.log(a0) - 40, math.log(a0) + 40)]
@@ -195,10 +225,16 @@ def fit_prior(
         th0.append(math.log(s0))
         bounds.append((math.log(s0) - 30, math.log(s0) + 15))
     with single_threaded():  # see dynmtf.blas: OpenBLAS's pool would spin on the cores
-        res = optimize.minimize(nll, np.array(th0), jac=True, method="L-BFGS-B", bounds=bounds)
-    la, b, ls = unpack(res.x)
+        th = _fisher_scoring(parts, np.array(th0), np.array(bounds))
+    la, b, ls = unpack(th)
     a = math.exp(la) * scale
     s2 = math.exp(ls) * scale if noise_sigma is None else noise_sigma**2
+    # a frame without signal the likelihood can see (noise alone) takes A to its bound:
+    # beyond _REG_MAX_GAIN the filter passes no frequency anyway, and reg 1e22 overflowed
+    # the float32 solver
+    f0 = 1.0 / max(work)
+    reg_max = 1.0 / (_REG_MAX_GAIN * float(prior_values(f0, 0.0, work, prior, b)))
+    a = max(a, s2 / reg_max)
     return {
         "A": a,
         "beta": prior_beta(prior, b),
@@ -206,6 +242,58 @@ def fit_prior(
         "reg": s2 / a,
         "prior": prior,
     }
+
+
+#: The fitted ``reg`` at most ``1 / (_REG_MAX_GAIN Q(f0))``: the filter's gain then stays
+#: below ``_REG_MAX_GAIN`` at every frequency but 0 (``|H| <= 1``).
+_REG_MAX_GAIN = 1e-6
+
+
+#: Fisher scoring stops when the Newton step's predicted decrease of the likelihood is below
+#: this (in log-likelihood units): the parameters are then within sqrt(2 * 1e-3) = 4.5 % of
+#: their statistical standard errors of the optimum, whatever the number of frequencies.
+_SCORING_TOL = 1e-3
+_SCORING_MAX_STEPS = 100
+
+
+def _fisher_scoring(parts, th0: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """Minimise a Whittle negative log-likelihood by Fisher scoring in a box.
+
+    ``parts(th)`` returns the value, its gradient and the Fisher information (the expected
+    Hessian, ``sum d log m / d th_j d log m / d th_k`` for the Whittle likelihood of
+    ``sum log m + I / m``); ``bounds`` is ``(n, 2)``. Each step solves the information
+    against the gradient on the parameters not held at a bound (a bound holds one whose
+    gradient points out of the box), with Armijo backtracking; the information is positive
+    definite, so each step descends. The method of scoring converges about quadratically
+    near the optimum: 4-8 evaluations on the round-trip frames, against L-BFGS-B's 13-22
+    for the same optimum (its parameters within 1e-3 of these).
+    """
+    lo, hi = bounds[:, 0], bounds[:, 1]
+    th = np.clip(th0, lo, hi)
+    val, grad, fisher = parts(th)
+    for _ in range(_SCORING_MAX_STEPS):
+        held = ((th <= lo) & (grad > 0)) | ((th >= hi) & (grad < 0))
+        free = ~held
+        if not free.any():
+            break
+        f = fisher[np.ix_(free, free)]
+        f = f + 1e-12 * np.trace(f) * np.eye(f.shape[0])  # a flat direction stays finite
+        step = np.zeros_like(th)
+        step[free] = -np.linalg.solve(f, grad[free])
+        decrease = -float(grad[free] @ step[free])  # the step's predicted decrease, x 2
+        if not decrease > 2.0 * _SCORING_TOL:
+            break
+        t = 1.0
+        while True:
+            cand = np.clip(th + t * step, lo, hi)
+            v, g, fi = parts(cand)
+            if v <= val - 1e-4 * t * decrease or t < 1e-8:
+                break
+            t *= 0.5
+        if not v < val:
+            break  # no descent left (rounding): th is the optimum to the likelihood's precision
+        th, val, grad, fisher = cand, v, g, fi
+    return th
 
 
 def wiener(
@@ -255,15 +343,15 @@ def wiener(
     cg_iterations, cg_rtol : int, float or None
         With ``boundary="masked"`` or missing pixels: the cap on the preconditioned
         conjugate gradients that solve the masked problem, and their tolerance. Default
-        (None): on frames much larger than a blur of up to 32 px, stop when the last step
-        is below 0.2 of the restoration's own expected RMS error (the noise decides how
-        exact the boundary must be: 1-3 iterations on the round-trip motions at 2048^2,
-        within 0.16 dB of the converged solution); on longer blurs, smaller frames and
-        frames with missing pixels the residual rule at ``2e-5``. A number: the relative
-        residual, and
-        15 ``cg_rtol`` on the last step's size relative to the estimate (``1e-7``: the
-        converged solution). See :func:`_masked_pcg`. (Richardson–Lucy's ``iterations``
-        and ``rtol`` are its own iteration count and relative change.)
+        (None): on frames much larger than a blur of up to 32 px, stop when the last step,
+        blurred, changed the frame's pixels by at most 0.15 of the noise's standard
+        deviation (RMS; the noise decides how exact the boundary must be: 1-2 iterations on
+        the round-trip motions at 1024^2-4096^2, within 0.14 dB of the converged solution);
+        on longer blurs, smaller frames and frames with missing pixels the residual rule at
+        ``2e-5``. A number: the relative residual, and 15 ``cg_rtol`` on the last step's
+        size relative to the estimate (``1e-7``: the converged solution). See
+        :func:`_masked_pcg`. (Richardson–Lucy's ``iterations`` and ``rtol`` are its own
+        iteration count and relative change.)
     return_info : bool
         Return a :class:`dynmtf.restore.result.Restoration` (the image, the options, and
         per channel ``reg``, ``beta``, ``sigma``, the CG ``iterations``, whether they
@@ -341,18 +429,17 @@ def wiener(
         spec = rfft2(u)
         sf = smooth_factors(u) if boundary != "periodic" else None
         if reg is None:
-            # fitted on the frame itself (its periodic component, Moisan): the mirrored
-            # extension is blurred by the mirrored PSF, a different blur for an oblique drift,
-            # and misled the fit (beta at its bound, -14 dB on 60 px oblique drifts)
-            fr = np.ascontiguousarray(u[top : top + shape[0], left : left + shape[1]])
+            f_spec, f_power, f_work, f_smooth = _periodogram(
+                spec, sf, u, tr, shape, (top, left), boundary
+            )
             fit = fit_prior(
-                rfft2(fr),
-                _power_at(tr),
-                shape,
+                f_spec,
+                f_power,
+                f_work,
+                smooth=f_smooth,
                 prior=prior,
                 beta=beta,
                 noise_sigma=noise_sigma,
-                smooth=smooth_factors(fr),
             )
             r, b = fit["reg"], fit["beta"]
             info["sigma"].append(fit["sigma"])
@@ -365,9 +452,9 @@ def wiener(
         del spec
         if masked:
             rtol = o.cg_rtol
-            if rtol is None and (missing or not _error_rule_applies(tr.blur_length, shape)):
+            if rtol is None and (missing or not _short_blur(tr.blur_length, shape)):
                 # a long blur, a small frame or missing pixels (holes inside the frame are
-                # unknowns the error rule was not sized on): the residual rule
+                # unknowns the noise rule was not sized on): the residual rule
                 rtol = _DEFAULT_RTOL
             x_hat, n_it, done = _masked_pcg(
                 x_hat,
@@ -399,6 +486,27 @@ def wiener(
     if not return_info:
         return result
     return Restoration.from_lists(result, "wiener", o, info, work, prior=prior)
+
+
+def _periodogram(spec, sf, u, tr: Transfer, shape, offset, boundary: str) -> tuple:
+    """What the prior is fitted to: ``(spectrum, power, work, smooth)``, the arguments of
+    :func:`fit_prior`.
+
+    For a short blur on a large frame (:func:`_short_blur`): the working domain's own
+    spectrum ``spec`` (the frame and its matched mirror; the smooth component, factors
+    ``sf``, subtracted) and the OTF's grid, at no transform of its own. Otherwise the frame
+    alone (its periodic component, Moisan), with ``|H|^2`` interpolated from the working
+    grid: a long blur's seams, a blur-length wide and inconsistent with it, misled the fit
+    (-0.4 to -1.6 dB on a 60 px drift at 35 degrees at 2048^2, -14 dB on 60 px oblique
+    drifts with the plain mirror), and a small frame's extension is much of its domain.
+    Measured on the round-trip motions at 2048^2 (``reflect``): the two fits within 0.03 dB.
+    """
+    if boundary != "periodic" and _short_blur(tr.blur_length, shape):
+        power = tr.mean if tr.power is None else tr.power  # sampled where it is used
+        return spec, power, tr.shape, sf
+    top, left = offset
+    fr = np.ascontiguousarray(u[top : top + shape[0], left : left + shape[1]])
+    return rfft2(fr), _power_at(tr), shape, smooth_factors(fr)
 
 
 #: The conjugate gradients stop when the preconditioned residual is below ``rtol`` and the
@@ -544,18 +652,23 @@ def _k_mask(y, mask):  # pragma: no cover - compiled
 
 
 def _apply_small(y, h, diag, p, wts):
+    seen = _wsum(wts, _abs2(y))
     y *= np.conj(h)
     y += diag * p
-    return _wsum(wts, p.real * y.real + p.imag * y.imag)
+    return _wsum(wts, p.real * y.real + p.imag * y.imag), seen
 
 
 @kernel(fastmath=True, small=_apply_small)
 def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
-    """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``."""
+    """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``
+    (the new ``y``) and ``<y, y>`` (the old: ``F[M h * p]``, the blurred direction on the
+    valid pixels)."""
     m, n = y.shape
     acc = np.zeros(m)
+    acc_seen = np.zeros(m)
     for i in numba.prange(m):
         s = 0.0
+        s_seen = 0.0
         for j in range(n):
             hr = h[i, j].real
             hi = h[i, j].imag
@@ -566,8 +679,10 @@ def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
             ai = hr * yi - hi * yr + d * p[i, j].imag
             y[i, j] = complex(ar, ai)
             s += wts[j] * (p[i, j].real * ar + p[i, j].imag * ai)
+            s_seen += wts[j] * (yr * yr + yi * yi)
         acc[i] = s
-    return acc.sum()
+        acc_seen[i] = s_seen
+    return acc.sum(), acc_seen.sum()
 
 
 def _step_small(x, r, p, ap, pinv, alpha, wts):
@@ -639,10 +754,10 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     pixels; the masked data need no transform of their own.
 
     Stopping rule. With ``rtol`` None (the default) and the noise ``sigma`` known: when
-    the last step's RMS over the working domain is at most :data:`_STEP_OF_ERROR` times
-    the restoration's own expected RMS error ``eps = sigma sqrt(mean 1 / (P + reg Q))``
-    (the Wiener filter's minimum mean-square error under the fitted prior); the boundary's
-    correction then changes the frame by far less than its noise. With ``rtol``: when
+    the last step, blurred, changed the valid pixels by at most
+    :data:`_BLURRED_STEP_OF_NOISE` times ``sigma`` (RMS, ``|alpha| ||M h * p|| / sqrt(n)``,
+    from the transform the iteration made anyway): the data cannot tell what the next
+    steps would add from their noise. With ``rtol``: when
     ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 = conj(H) U``, the unmasked right-hand
     side) and the last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`).
     Either stops at the cap ``iterations``.
@@ -665,9 +780,10 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     r = np.empty_like(x_hat)
     wts = _half_weights(work)
     # pinv, D, and r = H x0 (the start's image, transformed below)
-    pinv_sum = _k_setup(h, tr.power, q, np.float32(reg), wts, x_hat, pinv, diag, r)
+    _k_setup(h, tr.power, q, np.float32(reg), x_hat, pinv, diag, r)
     npix = float(work[0]) * float(work[1])
     rows, (c0, c1) = box[:2], box[2:]
+    nframe = float(box[1] - box[0]) * float(box[3] - box[2])
 
     def masked(y, i0, i1):  # y <- M y
         if holes:
@@ -684,8 +800,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             masked(y, i0, i1)
 
     if rtol is None and sigma is not None and sigma > 0:
-        eps = sigma * math.sqrt(pinv_sum / npix)
-        rule = ("error", _STEP_OF_ERROR * eps, 0.0)
+        rule = ("noise", _BLURRED_STEP_OF_NOISE * sigma, 0.0)
     else:
         rtol = _DEFAULT_RTOL if rtol is None else rtol
         rule = ("rtol", rtol, _k_rhs_norm(x_hat, h, pinv, _smooth32(sf), wts))
@@ -696,21 +811,22 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     rz = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
     it = 0
     finite = True
-    step = math.inf  # the last step: RMS per pixel (rule "error") or relative to ||x||
+    step = math.inf  # the last step: blurred, RMS per valid pixel (rule "noise"), or relative
 
     def met():
-        if rule[0] == "error":
+        if rule[0] == "noise":
             return step <= rule[1]
         return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
 
     while it < iterations:
         ap = spatial_rows(t, work, masked, rows)  # F[M h * p], in t's place
-        pap = _k_apply(ap, h, diag, p, wts)  # A p = conj(H) F[M h * p] + D p
+        # A p = conj(H) F[M h * p] + D p, <p, A p> and ||F[M h * p]||^2
+        pap, seen = _k_apply(ap, h, diag, p, wts)
         alpha = rz / max(pap, 1e-300)
         rz_new, pp, xx = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
         it += 1
-        if rule[0] == "error":
-            step = abs(alpha) * math.sqrt(pp) / npix
+        if rule[0] == "noise":  # the step's RMS on the frame's pixels, blurred (Parseval)
+            step = abs(alpha) * math.sqrt(seen / (npix * nframe))
         else:
             step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
@@ -729,38 +845,46 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     return x_hat, it, done
 
 
-#: The default stopping rule of the masked solver: the last step's RMS, over the working
-#: domain, at most this fraction of the restoration's expected RMS error. Measured on the
-#: round-trip motions (mosaic, 1000 and 4000 photons, from the matched mirror), the frame's
-#: PSNR is then within 0.16 dB of the converged solution: after 1-4 iterations at 1024^2,
-#: 1-3 at 2048^2 (``benchmarks/bench_boundary.py``). Long blurs and small frames get the
-#: residual rule instead (:func:`_error_rule_applies`).
-_STEP_OF_ERROR = 0.2
+#: The default stopping rule of the masked solver: the last step, blurred, changes the
+#: frame's pixels by at most this fraction of the noise's standard deviation (RMS). Sized
+#: on the round-trip motions (mosaic at 1000 and 4000 photons, cameraman at 4000) at 1024^2
+#: and 2048^2, against the converged solution (``benchmarks/bench_boundary.py``): after one
+#: iteration the blurred step was 0.03-0.35 sigma, the loss about 2-12 times its square;
+#: every frame whose first step was below 0.178 sigma lost at most 0.071 dB, and those above
+#: 0.16 (two at 1024^2 lost 0.28 dB) stop after the second, 0.009-0.047 sigma, at most
+#: 0.133 dB. The former rule (the step's RMS over the working domain against the
+#: restoration's expected error) ran 1-4 iterations, to 0.16 dB: it counted the unknowns of
+#: the extension, which move most and weigh nothing in the frame. Long blurs and small
+#: frames get the residual rule instead (:func:`_short_blur`).
+_BLURRED_STEP_OF_NOISE = 0.15
 #: The residual rule's tolerance when the noise is unknown (``reg`` given without it) or the
 #: blur is long (below).
 _DEFAULT_RTOL = 2e-5
-#: The error rule is used for blurs up to this equivalent length (pixels,
+#: The noise rule is used for blurs up to this equivalent length (pixels,
 #: :attr:`dynmtf.restore.Transfer.blur_length`): on longer ones the CG's convergence is slow
-#: and its small last steps say nothing of what remains. Measured: equivalent lengths of
+#: and its small last steps say nothing of what remains. Measured with the rule before it
+#: (the step against the expected error, which stopped later than this one): lengths of
 #: 16-23 px (the round-trip motions) stop within 0.16 dB of the converged solution; 40 and
 #: 60 px drifts stopped 0.5-2 dB short at 2048^2, and -4.3 dB ISNR (worse than the blurred
 #: frame) for a 60 px drift on a 160 px frame. Those get the residual rule, at its cost.
-_ERROR_RULE_MAX_LENGTH = 32.0
+_NOISE_RULE_MAX_LENGTH = 32.0
 #: ... and for frames whose border band (a blur length wide) holds at most this fraction
-#: of the pixels: the rule was sized on 1024^2-4096^2 frames (bands of 4-9 %); on a 250 px
+#: of the pixels: the rules were sized on 1024^2-4096^2 frames (bands of 4-9 %); on a 250 px
 #: frame (a 29 % band) it stopped 0.6 dB short. Small frames cost little to converge.
-_ERROR_RULE_MAX_BAND = 0.1
+_NOISE_RULE_MAX_BAND = 0.1
 
 
-def _error_rule_applies(length: float | None, shape: tuple[int, int]) -> bool:
-    """Whether the masked CG may stop on the expected error (else: the residual rule)."""
-    if length is None or length > _ERROR_RULE_MAX_LENGTH:
+def _short_blur(length: float | None, shape: tuple[int, int]) -> bool:
+    """A blur of equivalent ``length`` up to 32 px whose border band holds at most 10 % of
+    the frame: the masked CG may stop on the noise (else: the residual rule), and the prior
+    is fitted on the working domain (:func:`_periodogram`)."""
+    if length is None or length > _NOISE_RULE_MAX_LENGTH:
         return False
     inner = max(0.0, 1.0 - 2.0 * length / shape[0]) * max(0.0, 1.0 - 2.0 * length / shape[1])
-    return 1.0 - inner <= _ERROR_RULE_MAX_BAND
+    return 1.0 - inner <= _NOISE_RULE_MAX_BAND
 
 
-def _setup_small(h, power, q, reg, wts, x, pinv, diag, t):
+def _setup_small(h, power, q, reg, x, pinv, diag, t):
     h2 = _abs2(h)
     rq = reg * q
     p = h2 if power is None else power
@@ -769,30 +893,22 @@ def _setup_small(h, power, q, reg, wts, x, pinv, diag, t):
     np.subtract(p, h2, out=diag)
     diag += rq
     np.multiply(h, x, out=t)
-    return _wsum(wts, pinv)
 
 
 @kernel(fastmath=True, small=_setup_small)
-def _k_setup(h, power, q, reg, wts, x, pinv, diag, t):  # pragma: no cover - compiled
+def _k_setup(h, power, q, reg, x, pinv, diag, t):  # pragma: no cover - compiled
     """The masked solver's set-up, one pass: the preconditioner ``pinv <- 1 / (P + reg Q)``,
     the operator's diagonal term ``diag <- P - |H|^2 + reg Q`` (``reg Q`` for a known
-    motion) and ``t <- H x`` (the start blurred); returns the sum of ``pinv`` over the full
-    grid (from its rfft2 half grid, column weights ``wts``)."""
+    motion) and ``t <- H x`` (the start blurred)."""
     m, n = q.shape
-    acc = np.zeros(m)
     for i in numba.prange(m):
-        s = 0.0
         for j in range(n):
             h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
             rq = reg * q[i, j]
             p = _power_ij(h, power, i, j)
-            w = np.float32(1.0) / (p + rq)
-            pinv[i, j] = w
+            pinv[i, j] = np.float32(1.0) / (p + rq)
             diag[i, j] = (p - h2) + rq
             t[i, j] = h[i, j] * x[i, j]
-            s += wts[j] * w
-        acc[i] = s
-    return acc.sum()
 
 
 def _smooth32(sf):

@@ -70,13 +70,13 @@ def test_the_environment_can_turn_it_off(two_threads, monkeypatch):
 def test_the_wiener_prior_is_fitted_on_one_blas_thread(two_threads, monkeypatch):
     wiener_mod = importlib.import_module("dynmtf.restore.wiener")
     seen = []
-    real = wiener_mod.optimize.minimize
+    real = wiener_mod._fisher_scoring
 
     def recording(*args, **kwargs):
         seen.append(_blas_threads())
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(wiener_mod.optimize, "minimize", recording)
+    monkeypatch.setattr(wiener_mod, "_fisher_scoring", recording)
     g = np.random.default_rng(0).random((64, 64))
     fit = wiener_mod.fit_prior(np.fft.rfft2(g), np.ones((64, 33)), (64, 64))
     assert fit["sigma"] > 0 and seen == [{1}]

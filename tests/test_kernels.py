@@ -199,10 +199,11 @@ def test_spatial_rows_is_the_transform_of_the_rows_map(monkeypatch, block_bytes)
 
 @pytest.mark.usefixtures("both_versions")
 def test_cg_reductions_are_their_formulas():
-    """The masked solver's reductions against numpy on the full grid (fft2, complex128): the
-    preconditioner's sum of ``1 / (P + reg Q)`` and the noise gain's ``|H|^2 / (P + reg Q)^2``
-    from the rfft2 half grid, and the unmasked right-hand side's norm recovered from the
-    start."""
+    """The masked solver's passes and reductions against numpy (complex128): the set-up, the
+    noise gain's ``|H|^2 / (P + reg Q)^2`` on the full grid (fft2) from the rfft2 half grid,
+    the unmasked right-hand side's norm recovered from the start, the start, the operator's
+    last half with ``<p, A p>`` and the blurred direction's ``||F[M h * p]||^2``, and the
+    last step."""
     import importlib
 
     from dynmtf.restore.prior import prior_grid
@@ -225,9 +226,8 @@ def test_cg_reductions_are_their_formulas():
     diag = np.empty(q.shape, np.float32)
     x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
     t = np.empty_like(x)
-    total = w._k_setup(h, None, q, np.float32(reg), wts, x, pinv, diag, t)
+    w._k_setup(h, None, q, np.float32(reg), x, pinv, diag, t)
     den = np.abs(hf) ** 2 + reg * qf
-    assert total == pytest.approx(float(np.sum(1 / den)), rel=1e-6)
     assert np.allclose(pinv, 1 / den[:, :6], rtol=1e-6) and np.allclose(diag, reg * qf[:, :6])
     assert np.allclose(t, hf[:, :6] * x, rtol=0, atol=1e-6 * np.abs(x).max())
     gain = w._k_gain(h, None, q, np.float32(reg), wts)
@@ -235,9 +235,9 @@ def test_cg_reductions_are_their_formulas():
     # a second moment (vibrations of unknown phase): P = E|H|^2 >= |E[H]|^2
     pf = np.abs(hf) ** 2 + 0.05 * np.abs(np.fft.fft2(rng.random(work))) / work[0] / work[1]
     power = np.ascontiguousarray(pf[:, :6], dtype=np.float32)
-    total = w._k_setup(h, power, q, np.float32(reg), wts, x, pinv, diag, t)
+    w._k_setup(h, power, q, np.float32(reg), x, pinv, diag, t)
     den = pf + reg * qf
-    assert total == pytest.approx(float(np.sum(1 / den)), rel=1e-6)
+    assert np.allclose(pinv, 1 / den[:, :6], rtol=1e-6)
     assert np.allclose(diag, (pf - np.abs(hf) ** 2 + reg * qf)[:, :6], rtol=1e-5, atol=1e-7)
     gain = w._k_gain(h, power, q, np.float32(reg), wts)
     assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
@@ -257,6 +257,14 @@ def test_cg_reductions_are_their_formulas():
     assert np.allclose(r, r0, rtol=0, atol=tol) and np.allclose(p, pinv * r0, rtol=0, atol=tol)
     assert np.allclose(t, h * pinv * r0, rtol=0, atol=2 * tol)
     assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
+    # the operator's last half: y <- conj(H) y + D p, <p, y> and the old ||y||^2
+    y = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    y_new = np.conj(h.astype(complex)) * y + d * p
+    seen_want = float(np.sum(wts[None, :] * np.abs(y.astype(complex)) ** 2))
+    pap, seen = w._k_apply(y, h, d, p, wts)
+    assert np.allclose(y, y_new, rtol=0, atol=1e-6 * np.abs(y_new).max())
+    assert pap == pytest.approx(float(np.sum(wts[None, :] * (np.conj(p) * y_new).real)), rel=1e-6)
+    assert seen == pytest.approx(seen_want, rel=1e-6)
     # the last step: x += pinv r
     want = x.astype(complex) + pinv * r.astype(complex)
     w._k_polish(x, r, pinv)
@@ -293,42 +301,43 @@ def test_filter_with_a_smooth_component_is_its_formula():
         assert np.allclose(got, want, rtol=1e-5, atol=1e-5 * np.abs(want).max())
 
 
-def _error_rule_frame(length=5.0, n=520):
+def _noise_rule_frame(length=5.0, n=520):
     """A frame of about n/2 pixels (the simulation bins a 2x canvas) blurred by a drift."""
     model = mtf.Motion(1.0, mtf.Linear(length, math.radians(30)))
     sim = simulate(images.mosaic((n, n), scale=1.0), model, oversample=2, photons=4000, seed=2)
     return sim, otf_for(model, sim.blurred.shape)
 
 
-def test_the_error_rule_stops_early_within_a_fifth_of_a_db():
-    """The default stop (the last step below 0.2 of the expected error) on a frame 50x its
-    blur: within 0.2 dB of the converged masked solution (itself the dense least-squares
-    solution, tests above), in fewer iterations than the residual rule at 2e-5."""
-    sim, tr = _error_rule_frame()
+def test_the_noise_rule_stops_early_within_a_fifth_of_a_db():
+    """The default stop (the last step, blurred, below 0.15 of the noise on the frame) on a
+    frame 50x its blur: within 0.2 dB of the converged masked solution (itself the dense
+    least-squares solution, tests above), in fewer iterations than the residual rule at
+    2e-5."""
+    sim, tr = _noise_rule_frame()
     g, ref = sim.blurred, sim.sharp
     fast = wiener(g, tr, return_info=True)
     exact = wiener(g, tr, cg_rtol=1e-7, cg_iterations=5000, return_info=True)
     slow = wiener(g, tr, cg_rtol=2e-5, return_info=True)
     p_fast = quality.psnr(ref, fast.image, data_range=1.0)
     p_exact = quality.psnr(ref, exact.image, data_range=1.0)
-    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.05 dB: 4 it. against 163
+    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.07 dB: 2 it. against 132
     assert fast.converged and fast.channels[0]["iterations"] < slow.channels[0]["iterations"]
 
 
 @pytest.mark.parametrize("case", ["long blur", "small frame", "missing pixels"])
-def test_the_error_rule_is_not_used_where_it_was_not_sized(case):
+def test_the_noise_rule_is_not_used_where_it_was_not_sized(case):
     """Blurs over 32 px, frames whose border band holds > 10 % of the pixels, and frames with
     missing pixels run the residual rule at 2e-5: the same iterates as asking for it."""
     if case == "long blur":
         import importlib
 
-        applies = importlib.import_module("dynmtf.restore.wiener")._error_rule_applies
+        applies = importlib.import_module("dynmtf.restore.wiener")._short_blur
         assert applies(31.0, (4000, 4000)) and not applies(33.0, (4000, 4000))  # length alone
-        sim, tr = _error_rule_frame(length=40.0, n=600)
+        sim, tr = _noise_rule_frame(length=40.0, n=600)
     elif case == "small frame":
-        sim, tr = _error_rule_frame(n=180)
+        sim, tr = _noise_rule_frame(n=180)
     else:
-        sim, tr = _error_rule_frame()
+        sim, tr = _noise_rule_frame()
     g = sim.blurred.copy()
     if case == "missing pixels":
         g[40:44, 50:53] = np.nan

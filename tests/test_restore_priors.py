@@ -37,6 +37,83 @@ def test_fit_prior_recovers_a_power_law_field(a, beta, sigma, seed):
     assert fit["reg"] == pytest.approx(fit["sigma"] ** 2 / fit["A"])
 
 
+def _whittle_reference(per, pw, fx, fy, work, fixed_beta=None):
+    """The Whittle fit written out from its formula: ``sum log m + I / m`` with
+    ``m = A |H|^2 / (|f|^beta + f0^beta) + sigma^2``, minimised by Nelder-Mead (no gradient,
+    no Fisher information) in (log A, beta, log sigma^2), beta within [0.5, 3.5]."""
+    from scipy import optimize
+
+    f0 = 1 / max(work)
+    absf = np.hypot(fx, fy)
+
+    def nll(th):
+        la, b, ls = th if fixed_beta is None else (th[0], fixed_beta, th[1])
+        b = min(max(b, 0.5), 3.5)
+        m = np.exp(la) * pw / (absf**b + f0**b) + np.exp(ls)
+        return float(np.sum(np.log(m) + per / m))
+
+    start = [np.log(np.mean(per)), 2.0, np.log(np.median(per))]
+    if fixed_beta is not None:
+        start = [start[0], start[2]]
+    res = optimize.minimize(
+        nll, start, method="Nelder-Mead", options={"xatol": 1e-7, "fatol": 1e-9, "maxiter": 20000}
+    )
+    return res.x, nll
+
+
+@pytest.mark.parametrize(("beta", "seed"), [(2.2, 0), (4.2, 1)])  # free, and held at 3.5
+def test_fisher_scoring_reaches_the_whittle_optimum(beta, seed):
+    """The fit's optimiser (Fisher scoring with bounds) against a derivative-free minimiser
+    of the likelihood written out here, on a field whose beta is inside the box and on one
+    beyond it (the fit holds beta at 3.5). Small enough (48^2) that every frequency is used.
+    The likelihoods agree to 1e-3, the optimiser's stop (the Newton step's predicted
+    decrease), and the parameters to 0.2 % (measured: 1.3e-4 and 0.05 % at worst)."""
+    work = (48, 48)
+    rng = np.random.default_rng(seed)
+    fy = np.fft.fftfreq(work[0])[:, None]
+    fx = np.fft.rfftfreq(work[1])[None, :]
+    q = (fx**2 + fy**2) ** (beta / 2) + (1 / max(work)) ** beta
+    x = np.fft.rfft2(rng.standard_normal(work)) * np.sqrt(1e-3 / q)
+    x[0, 0] = 0.0
+    h = BLUR.otf_grid(work)
+    g = np.fft.irfft2(x * h, s=work) + 0.01 * rng.standard_normal(work)
+    spec = np.fft.rfft2(g)
+    fit = fit_prior(spec, np.abs(h) ** 2, work)
+    # the fit samples all but DC when there are few frequencies; the reference does the same
+    keep = np.ones(spec.shape, bool)
+    keep[0, 0] = False
+    fxx, fyy = np.broadcast_arrays(fx, fy)
+    per = np.abs(spec[keep]) ** 2 / (work[0] * work[1])
+    (la, b, ls), nll = _whittle_reference(per, np.abs(h[keep]) ** 2, fxx[keep], fyy[keep], work)
+    b = min(max(b, 0.5), 3.5)
+    ours = nll([np.log(fit["A"]), fit["beta"], np.log(fit["sigma"] ** 2)])
+    assert ours <= nll([la, b, ls]) + 1e-3
+    assert fit["beta"] == pytest.approx(b, abs=2e-3)
+    assert fit["A"] == pytest.approx(np.exp(la), rel=2e-3)
+    assert fit["sigma"] == pytest.approx(np.exp(ls / 2), rel=2e-3)
+
+
+def test_a_frame_of_noise_alone_keeps_a_finite_filter():
+    """White noise has no signal the likelihood can see, and its optimum takes A to 0; the
+    fitted reg stops where the filter's gain is about 1e-6 at the lowest frequency, and the
+    restoration is the frame's mean, finite and without a warning (reg 1e22 once overflowed
+    the float32 solver)."""
+    import warnings
+
+    from dynmtf.restore import wiener
+
+    g = np.random.default_rng(1).uniform(0.3, 0.6, (1, 64))
+    model = mtf.Motion(1.0, mtf.Linear(12.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = wiener(g, model, return_info=True)
+    reg, beta, work = r.channels[0]["reg"], r.channels[0]["beta"], r.info["work_shape"]
+    f0 = 1 / max(work)
+    gain_f0 = 1 / (1 + reg * 2 * f0**beta)  # |H| <= 1 at the lowest frequency
+    assert 1e-6 <= gain_f0 <= 2e-6  # 1e-6 on the fit's grid (the frame's), whose f0 is >= this one
+    np.testing.assert_allclose(r.image, g.mean(), atol=1e-4 * g.mean())
+
+
 @pytest.mark.parametrize("sigma", [0.005, 0.02])
 @pytest.mark.parametrize("smooth", [True, False])
 def test_estimate_noise_recovers_sigma(sigma, smooth):

@@ -7,6 +7,7 @@ Usage::
     python benchmarks/bench_boundary.py --size 2048  # one of the sizes
     python benchmarks/bench_boundary.py --long       # long drifts: loss against iterations
     python benchmarks/bench_boundary.py --fit-cost   # the default with its prior fitted
+    python benchmarks/bench_boundary.py --fit-cost --size 4096
 
 Each frame is simulated with :func:`dynmtf.restore.simulate` (time-integrated path,
 'valid' convolution, Poisson-Gaussian noise) from the round-trip motions (the paper's
@@ -22,7 +23,7 @@ fitted prior by every approach:
 * ``masked, plain mirror, rtol 2e-5``: the former default (conjugate gradients from the
   plain mirror to a relative residual of 2e-5);
 * ``masked`` (the default): conjugate gradients from the matched mirror, stopped when the
-  last step is below 0.2 of the restoration's expected error;
+  last step, blurred, changed the frame by at most 0.15 of the noise (RMS);
 * ``masked, converged``: ``cg_rtol=1e-7`` (the reference of the PSNR loss).
 
 Times are medians of repeats (wall clock, this machine), divided by the median of one
@@ -31,8 +32,9 @@ before each case and taken as the median of those (a shared machine's speed drif
 measurement at the start put the unit anywhere in 33-48 ms at 2048^2). ``loss``
 is the PSNR against the converged masked solution (negative: worse). The approaches
 rejected while designing the default (filling the extension with the blurred estimate,
-EM-style, or with the blurred mirror of the estimate; fitting the prior on the extended
-frame) lost more than the plain mirror and are not repeated here.
+EM-style, or with the blurred mirror of the estimate) lost more than the plain mirror and
+are not repeated here. The prior is fitted as the default fits it (on the working domain
+for these short blurs, on the frame alone for the long one).
 """
 
 from __future__ import annotations
@@ -207,8 +209,8 @@ LONG_ITERATIONS = (1, 2, 4, 8, 16, 32, 64, 128, 256)
 def run_long(n: int = 1024) -> list[dict]:
     """Long drifts (the default's residual rule): the PSNR loss against the conjugate
     gradients' iterations, each cap timed in FFT pairs, beside the default's. Rows {panel,
-    iterations, pairs, loss_db, default}; prints a table. This is the case the error rule
-    does not cover (blurs over 32 px, :data:`dynmtf.restore.wiener._ERROR_RULE_MAX_LENGTH`):
+    iterations, pairs, loss_db, default}; prints a table. This is the case the noise rule
+    does not cover (blurs over 32 px, :data:`dynmtf.restore.wiener._NOISE_RULE_MAX_LENGTH`):
     the curve says how many iterations a given loss costs there."""
     x = np.random.default_rng(0).random((n, n), dtype=np.float32)
     t_pair = median_time(lambda: _pair(x), 7)[0]
@@ -255,7 +257,11 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
     """The default as a user calls it (the prior fitted on the frame) against the table's
     (the prior given), and the one-shot ``reflect`` with its fit, on the cameraman at 4000
     photons: the medians of ``repeats`` interleaved runs, in pairs measured in between.
-    Rows {panel, given, fitted, reflect_fitted} (pairs); prints a table."""
+    ``loss``: the default as called against the converged masked solution with the prior
+    fitted on the frame alone at every frequency (the reference fit, :func:`_frame_fit`),
+    so that it holds the shortcuts of both the fit (its subset, the working domain's
+    periodogram) and the solver. Rows {panel, given, fitted, reflect_fitted,
+    loss_db, iterations}; prints a table."""
     x = np.random.default_rng(0).random((n, n), dtype=np.float32)
 
     def clock(fn) -> float:
@@ -266,11 +272,14 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
     sc = _scene("camera", n)
     rows = []
     print(f"{n}^2, camera, 4000 photons (pairs: the median of one pair timed before each run)")
-    print(f"{'motion':<10}{'prior given':>13}{'prior fitted':>14}{'reflect, fitted':>17}")
+    print(
+        f"{'motion':<10}{'prior given':>13}{'prior fitted':>14}{'reflect, fitted':>17}"
+        f"{'loss dB':>9}{'it':>4}"
+    )
     for name in ("drift30", "paper", "twovib"):
         motion = MOTIONS[name]
         sim = simulate(sc, motion, oversample=1, photons=4000.0, read_noise=2.0, seed=1)
-        g = sim.blurred
+        g, ref = sim.blurred, sim.sharp
         tr = otf_for(motion, g.shape)
         fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
         kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
@@ -287,13 +296,37 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
             for k, fn in runs.items():
                 times[k].append(clock(fn))
         unit = float(np.median(times["pair"]))
-        row = {"panel": name, **{k: float(np.median(times[k])) / unit for k in runs}}
+        called = wiener(g, tr, return_info=True)
+        conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **_frame_fit(g, tr))
+        loss = quality.psnr(ref, called.image, data_range=1.0) - quality.psnr(
+            ref, conv, data_range=1.0
+        )
+        its = int(called.channels[0]["iterations"])
+        row = {
+            "panel": name,
+            **{k: float(np.median(times[k])) / unit for k in runs},
+            "loss_db": loss,
+            "iterations": its,
+        }
         rows.append(row)
         print(
-            f"{name:<10}{row['given']:>13.1f}{row['fitted']:>14.1f}{row['reflect_fitted']:>17.1f}",
+            f"{name:<10}{row['given']:>13.1f}{row['fitted']:>14.1f}{row['reflect_fitted']:>17.1f}"
+            f"{loss:>+9.3f}{its:>4d}",
             flush=True,
         )
     return rows
+
+
+def _frame_fit(g: np.ndarray, tr: Transfer) -> dict:
+    """The prior fitted on the frame alone (its periodic component; the fit of long blurs) at
+    every frequency (no subset's variance), as keyword arguments of
+    :func:`dynmtf.restore.wiener`."""
+    from dynmtf.mtf.periodic import smooth_factors
+    from dynmtf.restore.wiener import _power_at, fit_prior
+
+    fr = np.asarray(g, np.float32)
+    fit = fit_prior(rfft2(fr), _power_at(tr), fr.shape, smooth=smooth_factors(fr), samples=fr.size)
+    return {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -308,13 +341,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument(
         "--fit-cost",
         action="store_true",
-        help="2048^2: the default with the prior fitted (as called) against the prior given",
+        help="the default with the prior fitted (as called) against the prior given "
+        "(2048^2, or --size)",
     )
     args = ap.parse_args(argv)
     if args.long:
         run_long()
     elif args.fit_cost:
-        run_fit_cost()
+        for n in (args.size,) if args.size else (2048,):
+            run_fit_cost(n)
     else:
         run(args.quick, args.size)
 

@@ -4,6 +4,7 @@ cepstral method alone.
     python benchmarks/bench_estimate.py            # 3 sizes x 3 noises x 4 drifts (~3 min)
     python benchmarks/bench_estimate.py --quick    # 256 px, 1 % noise, 4 drifts (~20 s)
     python benchmarks/bench_estimate.py --vibration  # 16 frames, vibration=True (~10 min)
+    python benchmarks/bench_estimate.py --beyond     # 6 motions the search was not sized on
 
 The frames are scikit-image's camera and astronaut (grey), blurred by
 ``dynmtf.restore.simulate`` (the scene averaged along the path on a fine canvas and binned;
@@ -29,6 +30,11 @@ is printed where estimate_motion finds no blur.
 and one vibration, each motion at two phases, and two pure drifts; it prints the estimate,
 the restoration's PSNR against the true motion's (``restore.deconvolve`` with each, both
 after sub-pixel registration, a 16 px border left out) and the time.
+
+``--beyond``: the same table for motions outside what the estimate models or was sized on:
+vibrations of 6 px and of 5-6 cycles in the exposure (the search's grid reaches 5 px and 4
+cycles; the polish that follows is not bounded there), and two vibrations at once (it
+estimates one).
 """
 
 from __future__ import annotations
@@ -84,6 +90,28 @@ def _cepstrum(g):
     return length, math.degrees(angle)
 
 
+#: Motions beyond the search's model or range: scene, drift (px, deg), vibrations.
+BEYOND = [
+    ("camera", (12, 20), [(6.0, 1.0, 0.5, 110)]),
+    ("astronaut", (10, 60), [(6.0, 2.0, 1.0, 150)]),
+    ("camera", (14, -30), [(2.0, 5.0, 1.0, -30)]),
+    ("astronaut", (9, 150), [(1.5, 6.0, 0.5, 60)]),
+    ("camera", (12, 20), [(2.0, 1.0, 0.0, 110), (1.5, 4.0, 1.0, 20)]),
+    ("astronaut", (12, 45), [(2.5, 1.5, 0.5, 135), (1.0, 5.0, 2.0, 45)]),
+]
+
+
+def _motions(cases):
+    """(label, scene, motion) from (scene, (px, deg), [(px, cycles, phase rad, deg)] or None)."""
+    for name, (length, deg), vibs in cases:
+        label = f"{length}px@{deg}"
+        parts = []
+        for a, c, ph, vdeg in vibs or []:
+            parts.append(mtf.Vibration(a, c, ph, math.radians(vdeg)))
+            label += f" + {a}px {c}c ph{ph} @{vdeg}"
+        yield f"{name} {label}", name, mtf.Motion(1.0, mtf.Linear(length, math.radians(deg)), parts)
+
+
 def _vibrations():
     """(label, scene, motion): drift (px, deg) + vibration (px, cycles, phase rad, deg)."""
     cases = [
@@ -104,14 +132,7 @@ def _vibrations():
         ("camera", (12, 33), None),
         ("camera", (20, -60), None),
     ]
-    for name, (length, deg), vib in cases:
-        vibs = []
-        label = f"{length}px@{deg}"
-        if vib is not None:
-            a, c, ph, vdeg = vib
-            vibs = [mtf.Vibration(a, c, ph, math.radians(vdeg))]
-            label += f" + {a}px {c}c ph{ph} @{vdeg}"
-        yield f"{name} {label}", name, mtf.Motion(1.0, mtf.Linear(length, math.radians(deg)), vibs)
+    yield from _motions([(n, d, None if v is None else [v]) for n, d, v in cases])
 
 
 def _registered_psnr(ref, img, crop=16):
@@ -121,11 +142,12 @@ def _registered_psnr(ref, img, crop=16):
     return 10 * math.log10(1.0 / np.mean((a - b) ** 2))
 
 
-def vibration_table():
-    """The vibration search on the tests' frames: the estimate and the restoration's loss."""
+def vibration_table(motions=None):
+    """The vibration search on the tests' frames (or ``motions``, from :func:`_motions`): the
+    estimate and the restoration's loss."""
     print(f"{'frame':<44} {'estimate':<50} {'loss dB':>8} {'s':>6}")
     losses = []
-    for label, name, m in _vibrations():
+    for label, name, m in _vibrations() if motions is None else motions:
         sim = restore.simulate(_scene(name), m, oversample=2, photons=None, read_noise=0.01, seed=1)
         t0 = time.perf_counter()
         est = E.estimate_motion(sim.blurred, vibration=True)
@@ -148,9 +170,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--vibration", action="store_true", help="the vibration search's table")
+    ap.add_argument("--beyond", action="store_true", help="motions beyond the search's model")
     args = ap.parse_args(argv)
     if args.vibration:
         vibration_table()
+        return
+    if args.beyond:
+        vibration_table(_motions(BEYOND))
         return
     sizes = [256] if args.quick else [128, 256, 512]
     noises = [0.01] if args.quick else [0.003, 0.01, 0.03]

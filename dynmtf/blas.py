@@ -1,8 +1,8 @@
 """BLAS on one thread while dynmtf fits a model.
 
 dynmtf's fits (the Wiener prior's likelihood, the blind estimate, the motion fitted to
-edges, the edge's own fit) run scipy's L-BFGS-B and least squares on a handful of
-parameters. Their BLAS calls are tiny, but OpenBLAS hands them to its thread pool, whose
+edges, the edge's own fit) run scipy's L-BFGS-B and least squares, or Fisher scoring, on a
+handful of parameters. Their BLAS calls are tiny, but OpenBLAS hands them to its thread pool, whose
 threads then spin for a while on the cores. On this 2-core machine that took the cores
 from the FFTs and numba kernels that ran next, and from any other process: a fitted
 one-shot Wiener filter of a 512 x 512 frame took 72 ms against 29 ms with one BLAS thread,

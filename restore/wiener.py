@@ -127,9 +127,9 @@ def fit_prior(
     subset of the frequencies (1/64 of them, 32768 to 262144; all of them on grids of fewer
     than 32768), ``m = P A / Q + sigma^2``,
     is minimised over ``(log A, beta, log sigma^2)`` by Fisher scoring (:func:`_fisher_scoring`):
-    4-15 evaluations on the round-trip frames, against L-BFGS-B's 13-22 for the same optimum
+    7-15 evaluations on the round-trip frames, against L-BFGS-B's 13-22 for the same optimum
     (``reg`` within 0.3 %). A frame whose likelihood sees no signal has its ``reg`` capped
-    where the filter passes at most 1e-6 of any frequency (the mean alone).
+    where the filter passes 1e-6 of the fit grid's lowest frequency (the mean alone).
     The subset's size: over six random subsets of the round-trip frames at 2048^2, the PSNR
     was within 0.021 dB of the fit on every frequency with 32768 (0.029 with 16384, 0.079
     with 8192); smooth scenes on larger grids need more (:data:`_N_FIT_FRACTION`).
@@ -244,8 +244,9 @@ def fit_prior(
     }
 
 
-#: The fitted ``reg`` at most ``1 / (_REG_MAX_GAIN Q(f0))``: the filter's gain then stays
-#: below ``_REG_MAX_GAIN`` at every frequency but 0 (``|H| <= 1``).
+#: The fitted ``reg`` at most ``1 / (_REG_MAX_GAIN Q(f0))``, ``f0`` the fit grid's lowest
+#: frequency: the filter's gain there is then at most ``_REG_MAX_GAIN`` (``|H| <= 1``), and
+#: less at every other frequency but 0.
 _REG_MAX_GAIN = 1e-6
 
 
@@ -265,8 +266,8 @@ def _fisher_scoring(parts, th0: np.ndarray, bounds: np.ndarray) -> np.ndarray:
     against the gradient on the parameters not held at a bound (a bound holds one whose
     gradient points out of the box), with Armijo backtracking; the information is positive
     definite, so each step descends. The method of scoring converges about quadratically
-    near the optimum: 4-8 evaluations on the round-trip frames, against L-BFGS-B's 13-22
-    for the same optimum (its parameters within 1e-3 of these).
+    near the optimum: 7-15 evaluations (the backtracking's included) on the round-trip
+    frames, against L-BFGS-B's 13-22 for the same optimum (``reg`` within 0.3 %).
     """
     lo, hi = bounds[:, 0], bounds[:, 1]
     th = np.clip(th0, lo, hi)

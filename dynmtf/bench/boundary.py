@@ -6,6 +6,7 @@ Usage::
     python benchmarks/bench_boundary.py --quick    # 1024^2, one scene, one noise level
     python benchmarks/bench_boundary.py --size 2048  # one of the sizes
     python benchmarks/bench_boundary.py --long       # long drifts: loss against iterations
+    python benchmarks/bench_boundary.py --rule       # the data of the stopping rule
     python benchmarks/bench_boundary.py --fit-cost   # the default with its prior fitted
     python benchmarks/bench_boundary.py --fit-cost --size 4096
 
@@ -317,6 +318,58 @@ def run_fit_cost(n: int = 2048, repeats: int = 9) -> list[dict]:
     return rows
 
 
+#: The iteration caps of :func:`run_rule`.
+RULE_ITERATIONS = (1, 2, 3)
+
+
+def run_rule(sizes: tuple[int, ...] = (1024, 2048)) -> list[dict]:
+    """The data that sized the masked solver's stopping rule: on the round-trip matrix
+    (mosaic at 4000 and 1000 photons, cameraman at 4000), the loss against the converged
+    solution after 1, 2 and 3 iterations (each then the last preconditioned step), beside
+    the default's iterations and loss; the same fitted prior throughout. Rows {panel, n,
+    losses, iterations, loss_db}; prints a table."""
+    rows: list[dict] = []
+    caps = "".join(f"{f'{k} it.':>9}" for k in RULE_ITERATIONS)
+    print(f"{'case':<30}{caps}{'default':>13}")
+    for n in sizes:
+        for scene_name, ph in (("mosaic", 4000.0), ("camera", 4000.0), ("mosaic", 1000.0)):
+            sc = _scene(scene_name, n)
+            for name in ("drift30", "paper", "twovib"):
+                motion = MOTIONS[name]
+                sim = simulate(sc, motion, oversample=1, photons=ph, read_noise=2.0, seed=1)
+                g, ref = sim.blurred, sim.sharp
+                tr = otf_for(motion, g.shape)
+                fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
+                kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+                conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **kw)
+                p_ref = quality.psnr(ref, conv, data_range=1.0)
+                losses = [
+                    quality.psnr(
+                        ref, wiener(g, tr, cg_rtol=1e-12, cg_iterations=k, **kw), data_range=1.0
+                    )
+                    - p_ref
+                    for k in RULE_ITERATIONS
+                ]
+                r = wiener(g, tr, return_info=True, **kw)
+                row = {
+                    "panel": f"{name} {scene_name} {n}^2 {ph:g} ph",
+                    "n": n,
+                    "losses": losses,
+                    "iterations": int(r.channels[0]["iterations"]),
+                    "loss_db": quality.psnr(ref, r.image, data_range=1.0) - p_ref,
+                }
+                rows.append(row)
+                cells = "".join(f"{v:>+9.3f}" for v in losses)
+                print(
+                    f"{row['panel']:<30}{cells}{row['loss_db']:>+8.3f} ({row['iterations']})",
+                    flush=True,
+                )
+    worst = min(r["loss_db"] for r in rows)
+    its = sorted({r["iterations"] for r in rows})
+    print(f"default: {its[0]}-{its[-1]} iterations, loss at worst {worst:+.3f} dB")
+    return rows
+
+
 def _frame_fit(g: np.ndarray, tr: Transfer) -> dict:
     """The prior fitted on the frame alone (its periodic component; the fit of long blurs) at
     every frequency (no subset's variance), as keyword arguments of
@@ -339,6 +392,11 @@ def main(argv: list[str] | None = None) -> None:
         help="long drifts (40-90 px) at 1024^2: the loss against the CG's iterations",
     )
     ap.add_argument(
+        "--rule",
+        action="store_true",
+        help="1024^2 and 2048^2: the loss after 1-3 iterations beside the default's (the rule)",
+    )
+    ap.add_argument(
         "--fit-cost",
         action="store_true",
         help="the default with the prior fitted (as called) against the prior given "
@@ -347,6 +405,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     if args.long:
         run_long()
+    elif args.rule:
+        run_rule()
     elif args.fit_cost:
         for n in (args.size,) if args.size else (2048,):
             run_fit_cost(n)

@@ -201,6 +201,19 @@ def _summary(rows: list[dict]) -> None:
         )
 
 
+def _converged(scene: np.ndarray, motion, photons: float):
+    """A frame of ``scene`` blurred by ``motion`` and the loss's reference: ``(g, sharp,
+    transfer, prior, psnr)``, the prior fitted once (the keywords every run is given) and
+    the PSNR of the converged masked solution (``cg_rtol=1e-7``) with it."""
+    sim = simulate(scene, motion, oversample=1, photons=photons, read_noise=2.0, seed=1)
+    g, ref = sim.blurred, sim.sharp
+    tr = otf_for(motion, g.shape)
+    fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
+    kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+    conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **kw)
+    return g, ref, tr, kw, quality.psnr(ref, conv, data_range=1.0)
+
+
 #: The long blurs of :func:`run_long`: (length px, angle deg).
 LONG_DRIFTS = ((40.0, 35.0), (60.0, 35.0), (60.0, 80.0), (90.0, 20.0))
 #: The iteration caps of :func:`run_long`'s curve.
@@ -222,13 +235,7 @@ def run_long(n: int = 1024) -> list[dict]:
         sc = _scene(scene_name, n)
         for length, deg in LONG_DRIFTS:
             motion = mtf.Motion(1.0, mtf.Linear(length, math.radians(deg)))
-            sim = simulate(sc, motion, oversample=1, photons=4000.0, read_noise=2.0, seed=1)
-            g, ref = sim.blurred, sim.sharp
-            tr = otf_for(motion, g.shape)
-            fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
-            kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
-            conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **kw)
-            p_ref = quality.psnr(ref, conv, data_range=1.0)
+            g, ref, tr, kw, p_ref = _converged(sc, motion, 4000.0)
             panel = f"{length:g} px at {deg:g} deg, {scene_name}"
             runs = [({"cg_rtol": 1e-12, "cg_iterations": k}, False) for k in LONG_ITERATIONS]
             runs.append(({}, True))
@@ -335,14 +342,7 @@ def run_rule(sizes: tuple[int, ...] = (1024, 2048)) -> list[dict]:
         for scene_name, ph in (("mosaic", 4000.0), ("camera", 4000.0), ("mosaic", 1000.0)):
             sc = _scene(scene_name, n)
             for name in ("drift30", "paper", "twovib"):
-                motion = MOTIONS[name]
-                sim = simulate(sc, motion, oversample=1, photons=ph, read_noise=2.0, seed=1)
-                g, ref = sim.blurred, sim.sharp
-                tr = otf_for(motion, g.shape)
-                fit = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
-                kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
-                conv = wiener(g, tr, cg_rtol=1e-7, cg_iterations=1000, **kw)
-                p_ref = quality.psnr(ref, conv, data_range=1.0)
+                g, ref, tr, kw, p_ref = _converged(sc, MOTIONS[name], ph)
                 losses = [
                     quality.psnr(
                         ref, wiener(g, tr, cg_rtol=1e-12, cg_iterations=k, **kw), data_range=1.0

@@ -27,7 +27,7 @@ from scipy import fft as sfft
 
 from ..jit import kernel
 
-__all__ = ["PRIORS", "PowerLawSlope", "prior_beta", "prior_grid", "prior_log_slope", "prior_values"]
+__all__ = ["PRIORS", "PowerLawSlope", "prior_beta", "prior_grid", "prior_values"]
 
 #: The prior shapes the Wiener filter knows.
 PRIORS = ("spectrum", "laplacian")
@@ -108,35 +108,12 @@ def prior_values(fx, fy, work: tuple[int, int], prior: str = "spectrum", beta=No
     return np.where((fx == 0) & (fy == 0), 0.0, q)
 
 
-def prior_log_slope(fx, fy, work: tuple[int, int], beta: float) -> tuple[np.ndarray, np.ndarray]:
-    """``Q`` of the power law and ``d log Q / d beta`` at the given (nonzero) frequencies.
-
-    For the likelihood fit of ``beta``: ``dQ/dbeta = |f|^beta ln|f| + f0^beta ln f0``.
-
-    Parameters
-    ----------
-    fx, fy : array_like
-        Nonzero frequencies.
-    work : (int, int)
-    beta : float
-
-    Returns
-    -------
-    q, dlogq : ndarray of float64
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> q, s = prior_log_slope(np.array([0.3]), np.array([0.4]), (10, 10), 2.0)
-    >>> round(float(q[0]), 6)  # |f|^2 + f0^2 = 0.25 + 0.01
-    0.26
-    """
-    return PowerLawSlope(fx, fy, work)(beta)
-
-
 class PowerLawSlope:
-    """:func:`prior_log_slope` at fixed frequencies for many ``beta``: ``ln|f|`` is taken
-    once (the fit evaluates the prior at the same frequencies at every step).
+    """``Q`` of the power law and ``d log Q / d beta`` at fixed (nonzero) frequencies, for
+    many ``beta`` (the likelihood fit of ``beta``): ``Q = |f|^beta + f0^beta`` and
+    ``dQ/dbeta = |f|^beta ln|f| + f0^beta ln f0``; ``ln|f|`` is taken once (the fit
+    evaluates the prior at the same frequencies at every step). Called with ``beta``, it
+    returns ``(q, dlogq)`` in float64.
 
     Parameters
     ----------

@@ -151,18 +151,14 @@ def fit_prior(
     elif not (isinstance(samples, int | np.integer) and samples >= 3):
         raise ValueError(f"fit_prior: samples must be an integer >= 3, got {samples!r}")
     idx = _sample_index(spectrum.shape, int(samples))
+    qi, ri = np.divmod(idx, spectrum.shape[1])
+    fx_s, fy_s = sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]
     vals = spectrum.ravel()[idx].astype(np.complex128)
     if smooth is not None:
-        qi, ri = np.divmod(idx, spectrum.shape[1])
         vals = vals - smooth_at(smooth, qi, ri)
     per = (np.abs(vals) ** 2) / npix
-    qi, ri = np.divmod(idx, spectrum.shape[1])
-    if callable(power):
-        pw = np.asarray(power(sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]))
-    else:
-        pw = power.ravel()[idx]
+    pw = np.asarray(power(fx_s, fy_s)) if callable(power) else power.ravel()[idx]
     pw = (np.abs(pw) ** 2 if np.iscomplexobj(pw) else pw).astype(np.float64)
-    fx_s, fy_s = sfft.rfftfreq(work[1])[ri], sfft.fftfreq(work[0])[qi]
     if prior == "laplacian":
         fixed_q = prior_values(fx_s, fy_s, work, prior)
         slope = None

@@ -27,6 +27,7 @@ __all__ = [
     "fast_len",
     "fft_seconds",
     "irfft2",
+    "irfft2_box",
     "rfft2",
     "row_otf",
     "scratch",
@@ -202,7 +203,9 @@ def irfft2(spec: np.ndarray, s: tuple[int, int]) -> np.ndarray:
 _ROW_BLOCK_BYTES = 1 << 21
 
 
-def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.ndarray:
+def spatial_rows(
+    spec: np.ndarray, s: tuple[int, int], visit, rows=None, *, proceed=None
+) -> np.ndarray | None:
     """``rfft2(g(irfft2(spec, s)))`` for a map ``g`` that changes each row of the real image by
     itself (a mask, a data misfit), in place on ``spec``, without the image in memory.
 
@@ -224,10 +227,16 @@ def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.n
     rows : (int, int), optional
         ``(r0, r1)``: ``g`` makes the rows outside ``r0 .. r1 - 1`` zero; they are set so
         without transforms or a visit. Default: all rows are visited.
+    proceed : callable ``proceed() -> bool``, optional
+        Asked once every row has been visited, for a caller that decides from what
+        ``visit`` saw whether it needs the result: False skips the forward transforms and
+        returns None (``spec`` is then garbage). The visited rows wait in ``spec``'s own
+        memory meanwhile (a real row fits in its half spectrum), so the forward transforms
+        read them from memory rather than the cache.
 
     Returns
     -------
-    ndarray, complex, (H, W // 2 + 1)
+    ndarray, complex, (H, W // 2 + 1), or None (``proceed`` said False)
 
     Examples
     --------
@@ -237,6 +246,8 @@ def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.n
     ...     y *= 0.5
     >>> bool(np.allclose(spatial_rows(np.fft.rfft2(x), x.shape, halve), np.fft.rfft2(x / 2)))
     True
+    >>> spatial_rows(np.fft.rfft2(x), x.shape, halve, proceed=lambda: False) is None
+    True
     """
     r0, r1 = (0, s[0]) if rows is None else (max(0, rows[0]), min(s[0], rows[1]))
     if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
@@ -245,6 +256,8 @@ def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.n
         y[r1:] = 0
         if r0 < r1:
             visit(y[r0:r1], r0, r1)
+        if proceed is not None and not proceed():
+            return None
         return rfft2(y)
     with _clocked():
         w = workers()
@@ -252,12 +265,64 @@ def spatial_rows(spec: np.ndarray, s: tuple[int, int], visit, rows=None) -> np.n
         t[:r0] = 0
         t[r1:] = 0
         step = max(8, _ROW_BLOCK_BYTES // (t.shape[1] * t.itemsize))
+        if proceed is None:
+            for i0 in range(r0, r1, step):
+                i1 = min(i0 + step, r1)
+                y = sfft.irfft(t[i0:i1], n=s[1], axis=1, workers=w)
+                visit(y, i0, i1)
+                t[i0:i1] = sfft.rfft(y, axis=1, workers=w)
+        else:
+            real = t.view(t.real.dtype)  # (H, 2 (W // 2 + 1)): a real row in each half row
+            for i0 in range(r0, r1, step):
+                i1 = min(i0 + step, r1)
+                y = sfft.irfft(t[i0:i1], n=s[1], axis=1, workers=w)
+                visit(y, i0, i1)
+                real[i0:i1, : s[1]] = y
+            if not proceed():
+                return None
+            for i0 in range(r0, r1, step):
+                i1 = min(i0 + step, r1)
+                t[i0:i1] = sfft.rfft(real[i0:i1, : s[1]], axis=1, workers=w)
+        return sfft.fft(t, axis=0, workers=w, overwrite_x=True)
+
+
+def irfft2_box(spec: np.ndarray, s: tuple[int, int], box: tuple[int, int, int, int]) -> np.ndarray:
+    """``irfft2(spec, s)[r0:r1, c0:c1]`` as a compact array of its own, ``spec`` consumed: the
+    column transform in place, then the real inverse of the box's rows only, one block at a
+    time (no image of the whole domain, no copy of the crop).
+
+    Parameters
+    ----------
+    spec : ndarray, complex, (H, W // 2 + 1)
+        Overwritten.
+    s : (int, int)
+        The real shape ``(H, W)``.
+    box : (int, int, int, int)
+        ``(r0, r1, c0, c1)``.
+
+    Returns
+    -------
+    ndarray, real, ``(r1 - r0, c1 - c0)``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> x = np.random.default_rng(0).random((6, 8))
+    >>> bool(np.allclose(irfft2_box(np.fft.rfft2(x), x.shape, (1, 4, 2, 7)), x[1:4, 2:7]))
+    True
+    """
+    r0, r1, c0, c1 = box
+    if spec.ndim != 2 or spec.shape[0] != s[0] or min(spec.shape) < 2:
+        return np.ascontiguousarray(irfft2(spec, s)[r0:r1, c0:c1])
+    with _clocked():
+        w = workers()
+        t = sfft.ifft(spec, axis=0, workers=w, overwrite_x=True)
+        out = np.empty((r1 - r0, c1 - c0), t.real.dtype)
+        step = max(8, _ROW_BLOCK_BYTES // (t.shape[1] * t.itemsize))
         for i0 in range(r0, r1, step):
             i1 = min(i0 + step, r1)
-            y = sfft.irfft(t[i0:i1], n=s[1], axis=1, workers=w)
-            visit(y, i0, i1)
-            t[i0:i1] = sfft.rfft(y, axis=1, workers=w)
-        return sfft.fft(t, axis=0, workers=w, overwrite_x=True)
+            out[i0 - r0 : i1 - r0] = sfft.irfft(t[i0:i1], n=s[1], axis=1, workers=w)[:, c0:c1]
+        return out
 
 
 def fast_len(n: int) -> int:

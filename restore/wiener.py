@@ -52,7 +52,7 @@ from ..blas import single_threaded
 from ..jit import kernel
 from ..mtf.periodic import smooth_at, smooth_factors
 from .boundary import extend
-from .fft import irfft2, rfft2, scratch, spatial_rows
+from .fft import irfft2_box, rfft2, scratch, spatial_rows
 from .frame import as_frame, finish
 from .options import validate
 from .prior import PRIORS, PowerLawSlope, prior_beta, prior_grid, prior_values
@@ -185,6 +185,11 @@ def fit_prior(
     a0 = max(float(np.sum(np.maximum(per - s0, 0) * k0) / np.sum(k0 * k0)), 1e-12)
     free_b = beta is None and fixed_q is None
     free_s = noise_sigma is None
+    free = np.array([True, free_b, free_s])
+    # the compiled pass on the subsets of large frames (cached once compiled), numpy on the
+    # small grids of small frames (nothing to compile for a first run)
+    sums_of = _k_whittle.parallel if per.size >= _WHITTLE_COMPILED_FROM else _k_whittle.small
+    m = np.empty_like(per)
 
     def unpack(th):
         la, b, ls = th[0], b0, math.log(s0)
@@ -197,20 +202,11 @@ def fit_prior(
     def parts(th):  # the likelihood, its gradient and its Fisher information
         la, b, ls = unpack(th)
         qq, dlq = qv(b)
-        sig = math.exp(la) * pw / qq
-        m = sig + math.exp(ls)
-        r = per / m
-        dm = [sig]  # d m / d theta, per parameter
-        if free_b:
-            dm.append(-sig * dlq)
-        if free_s:
-            dm.append(np.full_like(m, math.exp(ls)))
-        w = (1.0 - r) / m
-        im = 1.0 / m
-        d = [v * im for v in dm]  # d log m / d theta
-        grad = np.array([float(np.sum(w * v)) for v in dm])
-        fisher = np.array([[float(np.sum(di * dj)) for dj in d] for di in d])
-        return float(np.sum(np.log(m) + r)), grad, fisher
+        sums = sums_of(per, pw, qq, dlq, math.exp(la), math.exp(ls), m)
+        up = sums[4:]  # the information's upper triangle: 00 01 02 11 12 22
+        fisher = np.array([[up[0], up[1], up[2]], [up[1], up[3], up[4]], [up[2], up[4], up[5]]])
+        value = float(np.sum(np.log(m))) + float(sums[0])  # (numpy's log: vectorised)
+        return value, sums[1:4][free], fisher[np.ix_(free, free)]
 
     th0 = [math.log(a0)]
     bounds = [(math.log(a0) - 40, math.log(a0) + 40)]
@@ -238,6 +234,75 @@ def fit_prior(
         "reg": s2 / a,
         "prior": prior,
     }
+
+
+#: Subsets of at least this many frequencies take :func:`_k_whittle`'s compiled parallel
+#: version (16384 and more: frames of about 180^2 and larger), the rest its numpy version.
+_WHITTLE_COMPILED_FROM = 1 << 14
+_WHITTLE_CHUNK = 4096
+
+
+def _whittle_small(per, pw, q, dlq, a, s2, m):
+    sig = a * pw / q
+    np.add(sig, s2, out=m)
+    r = per / m
+    w = (1.0 - r) / m
+    dm = (sig, -sig * dlq, np.full_like(m, s2))
+    d = [v / m for v in dm]
+    out = [np.sum(r)] + [np.sum(w * v) for v in dm]
+    out += [np.sum(d[i] * d[j]) for i in range(3) for j in range(i, 3)]
+    return np.array(out, dtype=np.float64)
+
+
+@kernel(fastmath=True, small=_whittle_small)
+def _k_whittle(per, pw, q, dlq, a, s2, m):  # pragma: no cover - compiled
+    """The Whittle likelihood's sums, one pass over the sampled frequencies: the model
+    ``m <- a pw / q + s2`` (written out: its logarithm's sum is left to numpy, vectorised),
+    ``r = per / m``, ``dm = (a pw / q, -(a pw / q) dlq, s2)`` (the derivatives by
+    ``ln A``, ``beta`` and ``ln sigma^2``; ``dlq = d ln Q / d beta``). Returns ``[sum r,
+    sum (1 - r) / m dm_k (k = 0..2), sum dm_k dm_l / m^2 (the upper triangle by rows: 00
+    01 02 11 12 22)]``: with ``sum ln m``, the likelihood, its gradient and its Fisher
+    information."""
+    n = per.size
+    chunks = (n + _WHITTLE_CHUNK - 1) // _WHITTLE_CHUNK
+    acc = np.zeros((chunks, 10))
+    for c in numba.prange(chunks):
+        sr = g0 = g1 = g2 = f00 = f01 = f02 = f11 = f12 = f22 = 0.0
+        for k in range(c * _WHITTLE_CHUNK, min(n, (c + 1) * _WHITTLE_CHUNK)):
+            sig = a * pw[k] / q[k]
+            mk = sig + s2
+            m[k] = mk
+            im = 1.0 / mk
+            r = per[k] * im
+            w = (1.0 - r) * im
+            db = -sig * dlq[k]
+            sr += r
+            g0 += w * sig
+            g1 += w * db
+            g2 += w * s2
+            d0 = sig * im
+            d1 = db * im
+            d2 = s2 * im
+            f00 += d0 * d0
+            f01 += d0 * d1
+            f02 += d0 * d2
+            f11 += d1 * d1
+            f12 += d1 * d2
+            f22 += d2 * d2
+        acc[c, 0] = sr
+        acc[c, 1] = g0
+        acc[c, 2] = g1
+        acc[c, 3] = g2
+        acc[c, 4] = f00
+        acc[c, 5] = f01
+        acc[c, 6] = f02
+        acc[c, 7] = f11
+        acc[c, 8] = f12
+        acc[c, 9] = f22
+    out = np.zeros(10)
+    for c in range(chunks):
+        out += acc[c]
+    return out
 
 
 #: The fitted ``reg`` at most ``1 / (_REG_MAX_GAIN Q(f0))``, ``f0`` the fit grid's lowest
@@ -474,9 +539,8 @@ def wiener(
         info["converged"].append(done)
         if return_info:
             info["noise_gain"].append(_noise_gain(tr, q, r, work))
-        est = irfft2(x_hat, work)
+        chans.append(irfft2_box(x_hat, work, (top, top + shape[0], left, left + shape[1])))
         del x_hat
-        chans.append(est[top : top + shape[0], left : left + shape[1]])
         info["reg"].append(float(r))
         info["beta"].append(float(b))
     result = finish(chans, frame)
@@ -634,64 +698,17 @@ def _half_weights(work: tuple[int, int]) -> np.ndarray:
     return wts
 
 
-def _mask_small(y, mask):
-    np.copyto(y, 0.0, where=~mask)
-
-
-@kernel(fastmath=True, small=_mask_small)
-def _k_mask(y, mask):  # pragma: no cover - compiled
-    """``y *= mask`` (real, in place)."""
-    m, n = y.shape
-    for i in numba.prange(m):
-        for j in range(n):
-            if not mask[i, j]:
-                y[i, j] = 0.0
-
-
-def _apply_small(y, h, diag, p, wts):
-    seen = _wsum(wts, _abs2(y))
-    y *= np.conj(h)
-    y += diag * p
-    return _wsum(wts, p.real * y.real + p.imag * y.imag), seen
-
-
-@kernel(fastmath=True, small=_apply_small)
-def _k_apply(y, h, diag, p, wts):  # pragma: no cover - compiled
-    """``y <- conj(h) y + diag p`` in place (the operator's last half); returns ``<p, y>``
-    (the new ``y``) and ``<y, y>`` (the old: ``F[M h * p]``, the blurred direction on the
-    valid pixels)."""
-    m, n = y.shape
-    acc = np.zeros(m)
-    acc_seen = np.zeros(m)
-    for i in numba.prange(m):
-        s = 0.0
-        s_seen = 0.0
-        for j in range(n):
-            hr = h[i, j].real
-            hi = h[i, j].imag
-            yr = y[i, j].real
-            yi = y[i, j].imag
-            d = diag[i, j]
-            ar = hr * yr + hi * yi + d * p[i, j].real
-            ai = hr * yi - hi * yr + d * p[i, j].imag
-            y[i, j] = complex(ar, ai)
-            s += wts[j] * (p[i, j].real * ar + p[i, j].imag * ai)
-            s_seen += wts[j] * (yr * yr + yi * yi)
-        acc[i] = s
-        acc_seen[i] = s_seen
-    return acc.sum(), acc_seen.sum()
-
-
-def _step_small(x, r, p, ap, pinv, alpha, wts):
+def _update_small(x, r, p, y, h, diag, pinv, alpha, wts):
     x += alpha * p
-    r -= alpha * ap
+    r -= alpha * (np.conj(h) * y + diag * p)
     return _wsum(wts, pinv * _abs2(r)), _wsum(wts, _abs2(p)), _wsum(wts, _abs2(x))
 
 
-@kernel(fastmath=True, small=_step_small)
-def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
-    """``x += alpha p``, ``r -= alpha ap``; returns ``<r, pinv r>``, ``<p, p>`` and
-    ``<x, x>`` (the last two for the size of the step relative to the estimate)."""
+@kernel(fastmath=True, small=_update_small)
+def _k_update(x, r, p, y, h, diag, pinv, alpha, wts):  # pragma: no cover - compiled
+    """The iteration's step, one pass: ``x += alpha p`` and ``r -= alpha A p``, with
+    ``A p = conj(H) y + D p`` from ``y = F[M h * p]``; returns ``<r, pinv r>``, ``<p, p>``
+    and ``<x, x>`` (the last two for the residual rule's relative step)."""
     m, n = x.shape
     acc = np.zeros((m, 3))
     for i in numba.prange(m):
@@ -699,13 +716,23 @@ def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
         sp = 0.0
         sx = 0.0
         for j in range(n):
+            hr = h[i, j].real
+            hi = h[i, j].imag
+            yr = y[i, j].real
+            yi = y[i, j].imag
+            pr = p[i, j].real
+            pi = p[i, j].imag
+            d = diag[i, j]
+            ar = hr * yr + hi * yi + d * pr  # (A p), conj(H) y + D p
+            ai = hr * yi - hi * yr + d * pi
             xx = x[i, j] + alpha * p[i, j]
             x[i, j] = xx
-            rr = r[i, j] - alpha * ap[i, j]
-            r[i, j] = rr
+            rr = r[i, j].real - alpha * ar
+            ri = r[i, j].imag - alpha * ai
+            r[i, j] = complex(rr, ri)
             w = wts[j]
-            s += w * pinv[i, j] * (rr.real * rr.real + rr.imag * rr.imag)
-            sp += w * (p[i, j].real * p[i, j].real + p[i, j].imag * p[i, j].imag)
+            s += w * pinv[i, j] * (rr * rr + ri * ri)
+            sp += w * (pr * pr + pi * pi)
             sx += w * (xx.real * xx.real + xx.imag * xx.imag)
         acc[i, 0] = s
         acc[i, 1] = sp
@@ -713,21 +740,85 @@ def _k_step(x, r, p, ap, pinv, alpha, wts):  # pragma: no cover - compiled
     return acc[:, 0].sum(), acc[:, 1].sum(), acc[:, 2].sum()
 
 
-def _direction_small(p, r, pinv, beta, h, t):
+def _axpy_small(x, alpha, p):
+    x += alpha * p
+
+
+@kernel(fastmath=True, small=_axpy_small)
+def _k_axpy(x, alpha, p):  # pragma: no cover - compiled
+    """``x += alpha p`` (the noise rule's last step, see :func:`_masked_pcg`)."""
+    m, n = x.shape
+    for i in numba.prange(m):
+        for j in range(n):
+            x[i, j] += alpha * p[i, j]
+
+
+def _box_norm_small(y, c0, c1):
+    y[:, :c0] = 0.0
+    y[:, c1:] = 0.0
+    return float(np.sum(np.square(y[:, c0:c1], dtype=np.float64)))
+
+
+@kernel(fastmath=True, small=_box_norm_small)
+def _k_box_norm(y, c0, c1):  # pragma: no cover - compiled
+    """``y <- 0`` outside the columns ``c0 .. c1 - 1`` (real, in place); returns
+    ``sum y^2`` (float64)."""
+    m, n = y.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(c0):
+            y[i, j] = 0.0
+        for j in range(c1, n):
+            y[i, j] = 0.0
+        for j in range(c0, c1):
+            s += np.float64(y[i, j]) * np.float64(y[i, j])
+        acc[i] = s
+    return acc.sum()
+
+
+def _mask_norm_small(y, mask):
+    np.copyto(y, 0.0, where=~mask)
+    return float(np.sum(np.square(y, dtype=np.float64)))
+
+
+@kernel(fastmath=True, small=_mask_norm_small)
+def _k_mask_norm(y, mask):  # pragma: no cover - compiled
+    """``y *= mask`` (real, in place); returns ``sum y^2`` (float64)."""
+    m, n = y.shape
+    acc = np.zeros(m)
+    for i in numba.prange(m):
+        s = 0.0
+        for j in range(n):
+            v = y[i, j] if mask[i, j] else np.float32(0.0)
+            y[i, j] = v
+            s += np.float64(v) * np.float64(v)
+        acc[i] = s
+    return acc.sum()
+
+
+def _direction_small(p, r, pinv, beta, h, diag, wts, t):
     p *= beta
     p += pinv * r
     np.multiply(h, p, out=t)
+    return _wsum(wts, diag * _abs2(p))
 
 
 @kernel(fastmath=True, small=_direction_small)
-def _k_direction(p, r, pinv, beta, h, t):  # pragma: no cover - compiled
-    """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product)."""
+def _k_direction(p, r, pinv, beta, h, diag, wts, t):  # pragma: no cover - compiled
+    """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product);
+    returns ``<p, D p>`` (the operator's diagonal part)."""
     m, n = p.shape
+    acc = np.zeros(m)
     for i in numba.prange(m):
+        s = 0.0
         for j in range(n):
             pp = pinv[i, j] * r[i, j] + beta * p[i, j]
             p[i, j] = pp
             t[i, j] = h[i, j] * pp
+            s += wts[j] * diag[i, j] * (pp.real * pp.real + pp.imag * pp.imag)
+        acc[i] = s
+    return acc.sum()
 
 
 def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma, box, holes):
@@ -738,35 +829,39 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     are unknowns, not data). The iterate stays in the Fourier domain: per iteration one
     inverse transform of ``H p``, the mask, one forward transform (the rows' transforms and
     the mask fused block by block, :func:`dynmtf.restore.fft.spatial_rows`) and
-    ``conj(H)``, with the vector updates fused in three parallel passes; the preconditioner
-    is the unmasked Wiener filter ``1 / (P + reg Q)`` (diagonal in frequency), the start
-    ``x_hat`` its result on ``u`` (smooth component ``S``, factors ``sf``, added back
-    unfiltered). For ``E|H|^2 > |E[H]|^2`` (unknown phase) the phase variance enters as
-    the diagonal term ``P - |E[H]|^2``. ``box``, ``(r0, r1, c0, c1)``: the frame's rows and
+    ``conj(H)``, with the vector updates fused in two parallel passes (the step, the next
+    direction); the preconditioner is the unmasked Wiener filter ``1 / (P + reg Q)``
+    (diagonal in frequency), the start ``x_hat`` its result on ``u`` (smooth component
+    ``S``, factors ``sf``, added back unfiltered). For ``E|H|^2 > |E[H]|^2`` (unknown
+    phase) the phase variance enters as the diagonal term ``D = P - |E[H]|^2 + reg Q``
+    (``reg Q`` for a known motion). ``box``, ``(r0, r1, c0, c1)``: the frame's rows and
     columns in the working domain, outside which the mask is False; without ``holes``
-    (missing pixels) the mask is that rectangle, applied as slices.
+    (missing pixels) the mask is that rectangle.
 
     The start's residual costs one FFT pair, not two: ``b - A x0 = conj(H) F[M (u - h * x0)]
-    - D x0`` (``D`` the diagonal term) is one transform of the start's misfit on the valid
-    pixels; the masked data need no transform of their own.
+    - D x0`` is one transform of the start's misfit on the valid pixels; the masked data
+    need no transform of their own. The step's curvature ``<p, A p> = ||F[M h * p]||^2 +
+    <p, D p>`` is taken in space, ``npix sum (M h * p)^2`` (Parseval) summed as the mask is
+    applied, plus ``<p, D p>`` from the pass that made ``p``: the step length is known
+    before the forward transforms.
 
     Stopping rule. With ``rtol`` None (the default) and the noise ``sigma`` known: when
-    the last step, blurred, changed the valid pixels by at most
-    :data:`_BLURRED_STEP_OF_NOISE` times ``sigma`` (RMS, ``|alpha| ||M h * p|| / sqrt(n)``,
-    from the transform the iteration made anyway): the data cannot tell what the next
-    steps would add from their noise. With ``rtol``: when
-    ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 = conj(H) U``, the unmasked right-hand
-    side) and the last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`).
-    Either stops at the cap ``iterations``.
+    the step, blurred, changes the valid pixels by at most :data:`_BLURRED_STEP_OF_NOISE`
+    times ``sigma`` (RMS, ``|alpha| ||M h * p|| / sqrt(n)``): the data cannot tell what the
+    next steps would add from their noise. It is decided once the blurred direction has
+    been masked, so the last iteration takes its step ``x += alpha p`` without the forward
+    transforms or the residual's pass (:func:`dynmtf.restore.fft.spatial_rows`'s
+    ``proceed``). With ``rtol``: when ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 =
+    conj(H) U``, the unmasked right-hand side) and the last step ``||alpha p|| <= 15 rtol
+    ||x||`` (see :data:`_STEP_RTOL`). Either stops at the cap ``iterations``.
 
-    The last step. After the last iteration the estimate moves by the preconditioned
-    residual, ``x += pinv r`` (one pass, no transform). The masked operator is below the
-    preconditioner's inverse (``A = P + reg Q - H* (1 - M) H``), so the eigenvalues of
-    ``pinv A`` lie in ``(0, 1]`` and this step never increases the error's A-norm; it takes
-    the interior's remaining error and part of the border's. Measured at 2048^2 after one
-    iteration: -0.201 -> -0.156 dB (20 px oblique drift, cameraman), -0.160 -> -0.106
-    (the same, mosaic), -0.118 -> -0.084 (the paper's scene, mosaic) against the converged
-    solution.
+    The residual rule's last step. After its last iteration the estimate moves by the
+    preconditioned residual, ``x += pinv r`` (one pass, no transform). The masked operator
+    is below the preconditioner's inverse (``A = P + reg Q - H* (1 - M) H``), so the
+    eigenvalues of ``pinv A`` lie in ``(0, 1]`` and this step never increases the error's
+    A-norm. The noise rule does without it: the residual it needs costs the forward
+    transforms (half an FFT pair) and a pass, for 0.01-0.03 dB on the round-trip matrix
+    (``benchmarks/bench_boundary.py --rule``: at worst -0.155 dB without it, -0.134 with).
 
     ``x_hat`` is updated in place. Returns the spectrum of the solution, the number of
     iterations and whether the rule was met (before the last step).
@@ -781,50 +876,77 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     npix = float(work[0]) * float(work[1])
     rows, (c0, c1) = box[:2], box[2:]
     nframe = float(box[1] - box[0]) * float(box[3] - box[2])
+    seen = [0.0]  # sum over the valid pixels of (h * p)^2, accumulated by the visit
 
-    def masked(y, i0, i1):  # y <- M y
+    def masked(y, i0, i1):  # y <- M y, and its sum of squares
         if holes:
-            _k_mask(y, mask[i0:i1])
+            seen[0] += _k_mask_norm(y, mask[i0:i1])
         else:
-            y[:, :c0] = 0.0
-            y[:, c1:] = 0.0
+            seen[0] += _k_box_norm(y, c0, c1)
 
     def misfit(y, i0, i1):  # y <- M (u - y)
         if holes:
             _k_misfit(y, u[i0:i1], mask[i0:i1])
         else:
             np.subtract(u[i0:i1, c0:c1], y[:, c0:c1], out=y[:, c0:c1])
-            masked(y, i0, i1)
+            y[:, :c0] = 0.0
+            y[:, c1:] = 0.0
 
     if rtol is None and sigma is not None and sigma > 0:
         rule = ("noise", _BLURRED_STEP_OF_NOISE * sigma, 0.0)
     else:
         rtol = _DEFAULT_RTOL if rtol is None else rtol
         rule = ("rtol", rtol, _k_rhs_norm(x_hat, h, pinv, _smooth32(sf), wts))
+    noise_rule = rule[0] == "noise"
     r = spatial_rows(r, work, misfit, rows)  # F[M (u - h * x0)]
     p = np.empty_like(r)
     t = np.empty_like(r)  # H p: the next operator's input, overwritten by it
     # r0 = conj(H) F[M (u - h * x0)] - D x0, p = pinv r0, t = H p
-    rz = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
+    rz, pdp = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
     it = 0
     finite = True
+    polish = True  # the residual is current: the last preconditioned step applies
     step = math.inf  # the last step: blurred, RMS per valid pixel (rule "noise"), or relative
 
     def met():
-        if rule[0] == "noise":
+        if noise_rule:
             return step <= rule[1]
         return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
 
+    last = {"alpha": 0.0}
+
+    def proceed():  # after the blurred direction's visit: alpha, and the noise rule's step
+        nonlocal step
+        alpha = rz / max(npix * seen[0] + pdp, 1e-300)
+        last["alpha"] = alpha
+        if not math.isfinite(alpha):
+            return False
+        if noise_rule:  # the step's RMS on the frame's pixels, blurred
+            step = abs(alpha) * math.sqrt(seen[0] / nframe)
+            return not (met() or it >= iterations)
+        return True
+
     while it < iterations:
-        ap = spatial_rows(t, work, masked, rows)  # F[M h * p], in t's place
-        # A p = conj(H) F[M h * p] + D p, <p, A p> and ||F[M h * p]||^2
-        pap, seen = _k_apply(ap, h, diag, p, wts)
-        alpha = rz / max(pap, 1e-300)
-        rz_new, pp, xx = _k_step(x_hat, r, p, ap, pinv, np.float32(alpha), wts)
+        seen[0] = 0.0
         it += 1
-        if rule[0] == "noise":  # the step's RMS on the frame's pixels, blurred (Parseval)
-            step = abs(alpha) * math.sqrt(seen / (npix * nframe))
-        else:
+        # F[M h * p] in t's place; <p, A p> = ||F[M h * p]||^2 + <p, D p>, the first term
+        # npix sum (M h * p)^2 (Parseval)
+        ap = spatial_rows(t, work, masked, rows, proceed=proceed if noise_rule else None)
+        if not noise_rule:  # (the residual rule decides after the step: rows fused)
+            proceed()
+        alpha = last["alpha"]
+        if not math.isfinite(alpha):
+            finite = False
+            it -= 1
+            break
+        if ap is None:
+            # the noise rule's last step: its residual (the forward transforms and a pass)
+            # would serve only the preconditioned step after it, worth <= 0.05 dB here
+            _k_axpy(x_hat, np.float32(alpha), p)
+            polish = False
+            break
+        rz_new, pp, xx = _k_update(x_hat, r, p, ap, h, diag, pinv, np.float32(alpha), wts)
+        if not noise_rule:
             step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
             finite = math.isfinite(rz_new)
@@ -835,9 +957,9 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
         if met() or it >= iterations:
             break  # no next direction: its pass would be wasted
         t = ap  # consumed by the step: the buffer of the next H p
-        _k_direction(p, r, pinv, np.float32(beta), h, t)
+        pdp = _k_direction(p, r, pinv, np.float32(beta), h, diag, wts, t)
     done = met()
-    if finite:  # (a float32 breakdown leaves r unusable)
+    if finite and polish:  # (a float32 breakdown leaves r unusable)
         _k_polish(x_hat, r, pinv)  # the last residual's preconditioned step, no transform
     return x_hat, it, done
 
@@ -845,14 +967,16 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
 #: The default stopping rule of the masked solver: the last step, blurred, changes the
 #: frame's pixels by at most this fraction of the noise's standard deviation (RMS). Sized
 #: on the round-trip motions (mosaic at 1000 and 4000 photons, cameraman at 4000) at 1024^2
-#: and 2048^2, against the converged solution (``benchmarks/bench_boundary.py``): after one
-#: iteration the blurred step was 0.03-0.35 sigma, the loss about 2-12 times its square;
-#: every frame whose first step was below 0.178 sigma lost at most 0.071 dB, and those above
-#: 0.16 (two at 1024^2 lost 0.28 dB) stop after the second, 0.009-0.047 sigma, at most
-#: 0.133 dB. The former rule (the step's RMS over the working domain against the
-#: restoration's expected error) ran 1-4 iterations, to 0.16 dB: it counted the unknowns of
-#: the extension, which move most and weigh nothing in the frame. Long blurs and small
-#: frames get the residual rule instead (:func:`_short_blur`).
+#: and 2048^2, against the converged solution (``benchmarks/bench_boundary.py --rule``):
+#: after one iteration the blurred step was 0.03-0.35 sigma, the loss about 2-12 times its
+#: square; every frame whose first step was below 0.178 sigma lost at most 0.071 dB (with
+#: the residual's preconditioned step after it), and those above 0.16 (two at 1024^2 lost
+#: 0.28 dB) stop after the second, 0.009-0.047 sigma. Without that last step (the rule
+#: stops before its residual, see :func:`_masked_pcg`): 1-2 iterations, at worst -0.155 dB
+#: (the paper's scene, mosaic, 1024^2). The former rule (the step's RMS over the working
+#: domain against the restoration's expected error) ran 1-4 iterations, to 0.16 dB: it
+#: counted the unknowns of the extension, which move most and weigh nothing in the frame.
+#: Long blurs and small frames get the residual rule instead (:func:`_short_blur`).
 _BLURRED_STEP_OF_NOISE = 0.15
 #: The residual rule's tolerance when the noise is unknown (``reg`` given without it) or the
 #: blur is long (below).
@@ -969,18 +1093,19 @@ def _start_small(r, h, diag, x, pinv, wts, p, t):
     r -= diag * x
     np.multiply(pinv, r, out=p)
     np.multiply(h, p, out=t)
-    return _wsum(wts, pinv * _abs2(r))
+    return _wsum(wts, pinv * _abs2(r)), _wsum(wts, diag * _abs2(p))
 
 
 @kernel(fastmath=True, small=_start_small)
 def _k_start(r, h, diag, x, pinv, wts, p, t):  # pragma: no cover - compiled
     """The solver's start from ``r = F[M (u - h * x0)]``, one pass: ``r <- conj(H) r - D x``
     (the start's residual, see :func:`_masked_pcg`), ``p <- pinv r``, ``t <- H p``; returns
-    ``<r, pinv r>``."""
+    ``<r, pinv r>`` and ``<p, D p>``."""
     m, n = r.shape
-    acc = np.zeros(m)
+    acc = np.zeros((m, 2))
     for i in numba.prange(m):
         s = 0.0
+        sd = 0.0
         for j in range(n):
             hr, hi = h[i, j].real, h[i, j].imag
             vr, vi = r[i, j].real, r[i, j].imag
@@ -989,11 +1114,14 @@ def _k_start(r, h, diag, x, pinv, wts, p, t):  # pragma: no cover - compiled
             ri = hr * vi - hi * vr - d * x[i, j].imag
             r[i, j] = complex(rr, ri)
             w = pinv[i, j]
-            p[i, j] = complex(w * rr, w * ri)
+            pr, pi = w * rr, w * ri
+            p[i, j] = complex(pr, pi)
             t[i, j] = h[i, j] * p[i, j]
             s += wts[j] * w * (rr * rr + ri * ri)
-        acc[i] = s
-    return acc.sum()
+            sd += wts[j] * d * (pr * pr + pi * pi)
+        acc[i, 0] = s
+        acc[i, 1] = sd
+    return acc[:, 0].sum(), acc[:, 1].sum()
 
 
 def _gain_small(h, power, q, reg, wts):

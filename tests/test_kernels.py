@@ -40,7 +40,7 @@ ROW = mtf.Motion(1.0, mtf.Linear(6.0), [mtf.Vibration(1.5, 2.0)])
 
 
 def test_kernel_versions_are_picked_by_the_largest_array(monkeypatch):
-    from dynmtf.restore.wiener import _k_mask
+    from dynmtf.restore.wiener import _k_mask_norm as _k_mask
 
     small, big = np.zeros((4, 4), np.complex64), np.zeros((600, 600), np.complex64)
     assert _k_mask.pick((small, np.ones((4, 4), bool))) is _k_mask.small
@@ -195,15 +195,34 @@ def test_spatial_rows_is_the_transform_of_the_rows_map(monkeypatch, block_bytes)
     assert np.allclose(got, want, atol=1e-5 * np.abs(want).max())
     got = fft.spatial_rows(np.fft.rfft2(x).astype(np.complex64), shape, misfit)
     assert np.allclose(got, np.fft.rfft2(np.where(mask, u - x, 0.0)), atol=1e-4)
+    # asked whether to go on once every row was visited: yes gives the same transform (the
+    # rows kept meanwhile in the spectrum's memory), no gives None
+    asked = []
+    spec = np.fft.rfft2(x).astype(np.complex64)
+    got = fft.spatial_rows(spec, shape, misfit, rows, proceed=lambda: asked.append(1) or True)
+    assert asked == [1] and np.allclose(got, want, atol=1e-5 * np.abs(want).max())
+    spec = np.fft.rfft2(x).astype(np.complex64)
+    assert fft.spatial_rows(spec, shape, misfit, rows, proceed=lambda: False) is None
+
+
+@pytest.mark.parametrize("block_bytes", [1 << 21, 8 * 8 * 9])
+def test_irfft2_box_is_the_crop_of_the_inverse(monkeypatch, block_bytes):
+    """``irfft2_box``: the crop of the real inverse transform, compact, in blocks of rows
+    with a short last one, against numpy in float64."""
+    monkeypatch.setattr(fft, "_ROW_BLOCK_BYTES", block_bytes)
+    x = np.random.default_rng(4).random((37, 16))
+    got = fft.irfft2_box(np.fft.rfft2(x).astype(np.complex64), x.shape, (3, 34, 2, 13))
+    assert got.flags.c_contiguous and got.dtype == np.float32 and got.shape == (31, 11)
+    assert np.allclose(got, x[3:34, 2:13], rtol=0, atol=1e-5)
 
 
 @pytest.mark.usefixtures("both_versions")
 def test_cg_reductions_are_their_formulas():
     """The masked solver's passes and reductions against numpy (complex128): the set-up, the
     noise gain's ``|H|^2 / (P + reg Q)^2`` on the full grid (fft2) from the rfft2 half grid,
-    the unmasked right-hand side's norm recovered from the start, the start, the operator's
-    last half with ``<p, A p>`` and the blurred direction's ``||F[M h * p]||^2``, and the
-    last step."""
+    the unmasked right-hand side's norm recovered from the start, the start, the step (the
+    operator's last half fused with the update) and the next direction with their
+    reductions, the two last steps, and the visits' masks with their sums of squares."""
     import importlib
 
     from dynmtf.restore.prior import prior_grid
@@ -247,28 +266,54 @@ def test_cg_reductions_are_their_formulas():
     b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
     want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
     assert w._k_rhs_norm(x, h, pinv, None, wts) == pytest.approx(want, rel=1e-5)
-    # the solver's start: r <- conj(H) r - D x, p <- pinv r, t <- H p, and <r, pinv r>
+    # the solver's start: r <- conj(H) r - D x, p <- pinv r, t <- H p, <r, pinv r>, <p, D p>
     r = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
     d = rng.random((12, 6)).astype(np.float32)
     r0 = np.conj(h.astype(complex)) * r - d * x
     p, t = np.empty_like(r), np.empty_like(r)
-    rz = w._k_start(r, h, d, x, pinv, wts, p, t)
+    rz, pdp = w._k_start(r, h, d, x, pinv, wts, p, t)
     tol = 1e-6 * np.abs(r0).max()  # float32 (fused multiply-adds in the compiled version)
     assert np.allclose(r, r0, rtol=0, atol=tol) and np.allclose(p, pinv * r0, rtol=0, atol=tol)
     assert np.allclose(t, h * pinv * r0, rtol=0, atol=2 * tol)
     assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
-    # the operator's last half: y <- conj(H) y + D p, <p, y> and the old ||y||^2
+    p0 = pinv * r0
+    assert pdp == pytest.approx(float(np.sum(wts[None, :] * d * np.abs(p0) ** 2)), rel=1e-6)
+    # the step from y = F[M h * p]: x += alpha p, r -= alpha (conj(H) y + D p), and
+    # <r, pinv r>, <p, p>, <x, x>
     y = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    y_new = np.conj(h.astype(complex)) * y + d * p
-    seen_want = float(np.sum(wts[None, :] * np.abs(y.astype(complex)) ** 2))
-    pap, seen = w._k_apply(y, h, d, p, wts)
-    assert np.allclose(y, y_new, rtol=0, atol=1e-6 * np.abs(y_new).max())
-    assert pap == pytest.approx(float(np.sum(wts[None, :] * (np.conj(p) * y_new).real)), rel=1e-6)
-    assert seen == pytest.approx(seen_want, rel=1e-6)
-    # the last step: x += pinv r
+    alpha = 0.37
+    x_new = x.astype(complex) + alpha * p
+    r_new = r.astype(complex) - alpha * (np.conj(h.astype(complex)) * y + d * p)
+    got = w._k_update(x, r, p, y, h, d, pinv, np.float32(alpha), wts)
+    assert np.allclose(x, x_new, rtol=0, atol=1e-6 * np.abs(x_new).max())
+    assert np.allclose(r, r_new, rtol=0, atol=1e-6 * np.abs(r_new).max())
+    want = [np.sum(wts[None, :] * v) for v in (pinv * np.abs(r_new) ** 2, np.abs(p) ** 2)]
+    want.append(np.sum(wts[None, :] * np.abs(x_new) ** 2))
+    assert got == pytest.approx([float(v) for v in want], rel=1e-5)
+    # the next direction: p <- pinv r + beta p, t <- H p, and <p, D p>
+    beta = 0.6
+    p_new = pinv * r.astype(complex) + beta * p
+    pdp = w._k_direction(p, r, pinv, np.float32(beta), h, d, wts, t)
+    assert np.allclose(p, p_new, rtol=0, atol=1e-6 * np.abs(p_new).max())
+    assert np.allclose(t, h * p_new, rtol=0, atol=2e-6 * np.abs(h * p_new).max())
+    assert pdp == pytest.approx(float(np.sum(wts[None, :] * d * np.abs(p_new) ** 2)), rel=1e-6)
+    # the noise rule's last step x += alpha p, and the polish x += pinv r
+    want = x.astype(complex) + alpha * p.astype(complex)
+    w._k_axpy(x, np.float32(alpha), p)
+    assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
     want = x.astype(complex) + pinv * r.astype(complex)
     w._k_polish(x, r, pinv)
     assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
+    # the visits' masks and sums of squares on the frame's pixels
+    img = rng.normal(size=(9, 11)).astype(np.float32)
+    keep = rng.random((9, 11)) > 0.4
+    want = float(np.sum(img.astype(float)[keep] ** 2))
+    y = img.copy()
+    assert w._k_mask_norm(y, keep) == pytest.approx(want, rel=1e-6)
+    assert np.array_equal(y, np.where(keep, img, 0.0))
+    y = img.copy()
+    assert w._k_box_norm(y, 3, 8) == pytest.approx(float(np.sum(img[:, 3:8].astype(float) ** 2)))
+    assert not y[:, :3].any() and not y[:, 8:].any() and np.array_equal(y[:, 3:8], img[:, 3:8])
 
 
 @pytest.mark.usefixtures("both_versions")
@@ -730,3 +775,44 @@ def test_import_sets_a_passive_openmp_wait_unless_the_user_did():
     env["OMP_WAIT_POLICY"] = "ACTIVE"
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.stdout.strip() == "ACTIVE", out.stderr
+
+
+@pytest.mark.usefixtures("both_versions")
+def test_whittle_sums_are_the_likelihood_and_its_derivatives():
+    """The prior fit's pass: the model ``m = A P / Q + sigma^2`` it writes, and its sums with
+    numpy's ``sum ln m``, against the Whittle likelihood written from its definition
+    (``Q = |f|^beta + f0^beta``), its gradient by central differences and the Fisher
+    information ``sum d ln m / d theta_k d ln m / d theta_l`` from differenced ``ln m``."""
+    import importlib
+    import math
+
+    from dynmtf.restore.prior import PowerLawSlope
+
+    w = importlib.import_module("dynmtf.restore.wiener")
+    rng = np.random.default_rng(5)
+    n, work = 5000, (64, 64)
+    fx, fy = rng.uniform(-0.5, 0.5, n), rng.uniform(-0.5, 0.5, n)
+    per, pw = rng.exponential(size=n), rng.random(n)
+
+    def model(th):  # m at theta = (ln A, beta, ln sigma^2)
+        q = (fx**2 + fy**2) ** (th[1] / 2) + (1 / 64) ** th[1]
+        return np.exp(th[0]) * pw / q + np.exp(th[2])
+
+    def nll(th):
+        m = model(th)
+        return float(np.sum(np.log(m) + per / m))
+
+    th = np.array([0.3, 2.2, -1.0])
+    q, dlq = PowerLawSlope(fx, fy, work)(th[1])
+    m = np.empty(n)
+    sums = w._k_whittle(per, pw, q, dlq, math.exp(th[0]), math.exp(th[2]), m)
+    assert np.allclose(m, model(th), rtol=1e-14, atol=0)  # measured 9e-16
+    assert float(np.sum(np.log(m))) + sums[0] == pytest.approx(nll(th), rel=1e-13)
+    eps = 1e-5
+    grad = [(nll(th + eps * e) - nll(th - eps * e)) / (2 * eps) for e in np.eye(3)]
+    assert sums[1:4] == pytest.approx(grad, rel=1e-9)  # measured 2.3e-11 (the differences')
+    dlogm = [
+        (np.log(model(th + eps * e)) - np.log(model(th - eps * e))) / (2 * eps) for e in np.eye(3)
+    ]
+    fisher = [float(np.sum(dlogm[i] * dlogm[j])) for i in range(3) for j in range(i, 3)]
+    assert sums[4:] == pytest.approx(fisher, rel=1e-9)  # measured 1.3e-11

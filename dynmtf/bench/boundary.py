@@ -25,6 +25,9 @@ fitted prior by every approach:
   plain mirror to a relative residual of 2e-5);
 * ``masked`` (the default): conjugate gradients from the matched mirror, stopped when the
   last step, blurred, changed the frame by at most 0.15 of the noise (RMS);
+* ``masked (default), as called``: the same with its prior fitted in the call, as a user
+  calls it (the same fit as the others are given: its loss is the default's, its time
+  holds the fit);
 * ``masked, converged``: ``cg_rtol=1e-7`` (the reference of the PSNR loss).
 
 Times are medians of repeats (wall clock, this machine), divided by the median of one
@@ -87,16 +90,23 @@ def _plain(tr: Transfer) -> Transfer:
     return twin
 
 
+#: The label of the default with its prior fitted in the call (as a user calls it).
+AS_CALLED = "masked (default), as called"
+
+
 def _approaches(tr, plain_tr, fit):
+    """(label, transfer, keywords): every approach with the prior ``fit`` given, and the
+    default as a user calls it (its prior fitted in the call); the reference last."""
     kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
     return [
-        ("periodic", tr, {"boundary": "periodic"}),
-        ("reflect, plain mirror", plain_tr, {"boundary": "reflect"}),
-        ("reflect", tr, {"boundary": "reflect"}),
-        ("masked, plain mirror, rtol 2e-5", plain_tr, {"cg_rtol": 2e-5}),
-        ("masked (default)", tr, {}),
-        ("masked, converged", tr, {"cg_rtol": 1e-7, "cg_iterations": 300}),
-    ], kw
+        ("periodic", tr, {"boundary": "periodic", **kw}),
+        ("reflect, plain mirror", plain_tr, {"boundary": "reflect", **kw}),
+        ("reflect", tr, {"boundary": "reflect", **kw}),
+        ("masked, plain mirror, rtol 2e-5", plain_tr, {"cg_rtol": 2e-5, **kw}),
+        ("masked (default)", tr, kw),
+        (AS_CALLED, tr, {}),
+        ("masked, converged", tr, {"cg_rtol": 1e-7, "cg_iterations": 300, **kw}),
+    ]
 
 
 def run(quick: bool = False, size: int | None = None) -> list[dict]:
@@ -134,16 +144,14 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
                 g, ref = sim.blurred, sim.sharp
                 tr = otf_for(motion, g.shape)
                 fitted = wiener(g, tr, boundary="reflect", return_info=True).channels[0]
-                plan, kw = _approaches(tr, _plain(tr), fitted)
+                plan = _approaches(tr, _plain(tr), fitted)
                 panel = f"{name} {scene_name} {n}^2 {ph:g} ph"
                 unit()
                 results = []
                 for label, t, opts in plan:
                     reps = 1 if "converged" in label or "rtol" in label else repeats
                     sec, r = median_time(
-                        lambda g=g, t=t, kw=kw, opts=opts: wiener(
-                            g, t, return_info=True, **kw, **opts
-                        ),
+                        lambda g=g, t=t, opts=opts: wiener(g, t, return_info=True, **opts),
                         reps,
                     )
                     results.append((label, sec, r))
@@ -190,15 +198,16 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
 
 
 def _summary(rows: list[dict]) -> None:
-    default = [r for r in rows if r["method"] == "masked (default)"]
-    matrix = [r for r in default if not r["panel"].startswith("long")]
-    for n in sorted({r["n"] for r in matrix}):
-        sel = [r for r in matrix if r["n"] == n]
-        print(
-            f"default at {n}^2, round-trip matrix: at most {max(r['pairs'] for r in sel):.1f} "
-            f"pairs (median {float(np.median([r['pairs'] for r in sel])):.1f}), loss at worst "
-            f"{min(r['loss_db'] for r in sel):+.2f} dB (target <= 6 pairs, >= -0.2 dB)"
-        )
+    for method, what in (("masked (default)", "prior given"), (AS_CALLED, "as called")):
+        matrix = [r for r in rows if r["method"] == method and not r["panel"].startswith("long")]
+        for n in sorted({r["n"] for r in matrix}):
+            sel = [r for r in matrix if r["n"] == n]
+            print(
+                f"default ({what}) at {n}^2, round-trip matrix: at most "
+                f"{max(r['pairs'] for r in sel):.1f} pairs (median "
+                f"{float(np.median([r['pairs'] for r in sel])):.1f}), loss at worst "
+                f"{min(r['loss_db'] for r in sel):+.2f} dB (target <= 6 pairs, >= -0.2 dB)"
+            )
 
 
 def _converged(scene: np.ndarray, motion, photons: float):

@@ -48,6 +48,7 @@ import numba
 import numpy as np
 from scipy import fft as sfft
 
+from .. import jit
 from ..blas import single_threaded
 from ..jit import kernel
 from ..mtf.periodic import smooth_at, smooth_factors
@@ -186,9 +187,9 @@ def fit_prior(
     free_b = beta is None and fixed_q is None
     free_s = noise_sigma is None
     free = np.array([True, free_b, free_s])
-    # the compiled pass on the subsets of large frames (cached once compiled), numpy on the
-    # small grids of small frames (nothing to compile for a first run)
-    sums_of = _k_whittle.parallel if per.size >= _WHITTLE_COMPILED_FROM else _k_whittle.small
+    # the compiled pass where the frame's own kernels are compiled (its grid as large as
+    # dynmtf.jit's threshold), numpy otherwise: nothing more to compile on a first run
+    sums_of = _k_whittle.parallel if size >= jit.PARALLEL_FROM else _k_whittle.small
     m = np.empty_like(per)
 
     def unpack(th):
@@ -236,9 +237,6 @@ def fit_prior(
     }
 
 
-#: Subsets of at least this many frequencies take :func:`_k_whittle`'s compiled parallel
-#: version (16384 and more: frames of about 180^2 and larger), the rest its numpy version.
-_WHITTLE_COMPILED_FROM = 1 << 14
 _WHITTLE_CHUNK = 4096
 
 

@@ -48,7 +48,7 @@ def _panels(results: dict[str, list[dict]]) -> list[tuple[str, list[dict]]]:
 
 def _plot(path: Path, results: dict[str, list[dict]]) -> None:
     """Speed against error: rows with a ``series`` are drawn as lines (one per series, in row
-    order, with a legend), the others as labelled points."""
+    order), the others as points; each named in the legend."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -76,17 +76,10 @@ def _plot(path: Path, results: dict[str, list[dict]]) -> None:
                 series.setdefault(str(r["series"]), []).append(r)
         for label, pts in series.items():  # in the suite's order (e.g. by iteration count)
             ax.plot([r["seconds"] for r in pts], [yval(r) for r in pts], "o-", ms=3, label=label)
-        for r in rows:
-            if ok(r) and not r.get("series"):
-                ax.scatter([r["seconds"]], [yval(r)], s=30)
-                ax.annotate(
-                    str(r.get("method", "?")),
-                    (r["seconds"], yval(r)),
-                    fontsize=7,
-                    xytext=(3, 3),
-                    textcoords="offset points",
-                )
-        if series:
+        points = [r for r in rows if ok(r) and not r.get("series")]
+        for r in points:  # in the legend, not beside the point: near points' labels collide
+            ax.scatter([r["seconds"]], [yval(r)], s=30, label=str(r.get("method", "?")))
+        if series or points:
             ax.legend(fontsize=7)
         ax.set_xscale("log")
         if ykey == "max_error":

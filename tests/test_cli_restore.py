@@ -400,7 +400,8 @@ def test_psf_simulate_evaluate_roundtrip(tmp_path):
 
 
 def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatch):
-    """dynmtf bench's picture: rows with a series become one line each, per named panel."""
+    """dynmtf bench's picture: rows with a series become one line each, per named panel, and
+    every line and point is named in the panel's legend."""
     from matplotlib.figure import Figure
 
     from dynmtf.cli import bench_cmd
@@ -421,20 +422,23 @@ def test_bench_plot_draws_series_as_lines_and_splits_panels(tmp_path, monkeypatc
     results = {"restore": rows, "otf": [{"method": "s", "seconds": 1.0, "max_error": 1e-15}]}
     panels = bench_cmd._panels(results)
     assert [name for name, _ in panels] == ["restore: Wiener", "restore: RL", "otf"]
-    drawn = {}
+    drawn, named = {}, {}
     real_save = bench_cmd.save_figure
 
     def capture(fig: Figure, path):
         for ax in fig.axes:
             if ax.get_visible():
                 drawn[ax.get_title()] = [ln.get_label() for ln in ax.get_lines()]
+                named[ax.get_title()] = [t.get_text() for t in ax.get_legend().get_texts()]
         real_save(fig, path)
 
     monkeypatch.setattr(bench_cmd, "save_figure", capture)
     bench_cmd._plot(tmp_path / "b.png", results)
     assert (tmp_path / "b.png").stat().st_size > 1000
     assert drawn["restore: RL: speed vs error"] == ["ours", "peer"]  # the 0 s row left out
-    assert drawn["restore: Wiener: speed vs error"] == []  # a labelled point, not a line
+    assert drawn["restore: Wiener: speed vs error"] == []  # a point, not a line
+    assert named["restore: Wiener: speed vs error"] == ["wiener"]  # named in the legend
+    assert named["restore: RL: speed vs error"] == ["ours", "peer"]
 
 
 def test_evaluate_reports_the_restorations_own_nyquist_figures(tmp_path):

@@ -406,7 +406,7 @@ def wiener(
         (None): on frames much larger than a blur of up to 32 px, stop when the last step,
         blurred, changed the frame's pixels by at most 0.15 of the noise's standard
         deviation (RMS; the noise decides how exact the boundary must be: 1-2 iterations on
-        the round-trip motions at 1024^2-4096^2, within 0.14 dB of the converged solution);
+        the round-trip motions at 1024^2-4096^2, within 0.16 dB of the converged solution);
         on longer blurs, smaller frames and frames with missing pixels the residual rule at
         ``2e-5``. A number: the relative residual, and 15 ``cg_rtol`` on the last step's
         size relative to the estimate (``1e-7``: the converged solution). See
@@ -911,18 +911,17 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             return step <= rule[1]
         return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
 
-    last = {"alpha": 0.0}
+    alpha = 0.0
 
-    def proceed():  # after the blurred direction's visit: alpha, and the noise rule's step
-        nonlocal step
+    def step_length():  # alpha = rz / <p, A p>, and the noise rule's step, once p is masked
+        nonlocal alpha, step
         alpha = rz / max(npix * seen[0] + pdp, 1e-300)
-        last["alpha"] = alpha
-        if not math.isfinite(alpha):
-            return False
-        if noise_rule:  # the step's RMS on the frame's pixels, blurred
+        if noise_rule and math.isfinite(alpha):  # the step's RMS on the frame's pixels, blurred
             step = abs(alpha) * math.sqrt(seen[0] / nframe)
-            return not (met() or it >= iterations)
-        return True
+
+    def proceed():  # (the noise rule) asked after the visit: are the forward transforms needed?
+        step_length()
+        return math.isfinite(alpha) and not (met() or it >= iterations)
 
     while it < iterations:
         seen[0] = 0.0
@@ -931,15 +930,14 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
         # npix sum (M h * p)^2 (Parseval)
         ap = spatial_rows(t, work, masked, rows, proceed=proceed if noise_rule else None)
         if not noise_rule:  # (the residual rule decides after the step: rows fused)
-            proceed()
-        alpha = last["alpha"]
+            step_length()
         if not math.isfinite(alpha):
             finite = False
             it -= 1
             break
         if ap is None:
             # the noise rule's last step: its residual (the forward transforms and a pass)
-            # would serve only the preconditioned step after it, worth <= 0.05 dB here
+            # would serve only the preconditioned step after it, worth 0.01-0.03 dB here
             _k_axpy(x_hat, np.float32(alpha), p)
             polish = False
             break

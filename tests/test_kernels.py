@@ -365,7 +365,7 @@ def test_the_noise_rule_stops_early_within_a_fifth_of_a_db():
     slow = wiener(g, tr, cg_rtol=2e-5, return_info=True)
     p_fast = quality.psnr(ref, fast.image, data_range=1.0)
     p_exact = quality.psnr(ref, exact.image, data_range=1.0)
-    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.07 dB: 2 it. against 132
+    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.08 dB: 2 it. against 132
     assert fast.converged and fast.channels[0]["iterations"] < slow.channels[0]["iterations"]
 
 

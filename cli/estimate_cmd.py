@@ -76,7 +76,7 @@ def frame_for_estimate(path: Path):
     "--vibration/--no-vibration",
     default=False,
     show_default=True,
-    help="Also try a drift with one vibration (~35 s more per 256 px frame); it is kept "
+    help="Also try a drift with one vibration (~40 s more per 256 px frame); it is kept "
     "only when the frame supports it.",
 )
 @click.option(

@@ -46,6 +46,19 @@ the frame restored with it keeps the blurred frame's geolocation. A vibration's
 frequency and phase trade against each other over one exposure; a vibration of many
 periods is seen only through its amplitude (``|J0(2 pi D f.u)|``).
 
+The restored frame tells more. With a vibration, the estimate keeps whichever of the PSF
+and its mirror image restores the frame with the sparser gradients, ``||grad r||_1 /
+||grad r||_2`` [4]_ (ghost edges and ringing spread them; ``r`` the Wiener restoration,
+under the fitted scene and noise, of the periodic component of the first tile's centre, at
+most 256 px), then moves the motion by Nelder-Mead to lower that ratio, on a leash to the
+likelihood: a penalty ``(dnll / tau)^2``, ``tau = 0.003 n / m`` (about 95 on a 256 px
+frame). On the 14 frames with a vibration of ``benchmarks/bench_estimate.py --vibration``
+it raised the restoration by 0.0-0.29 dB, never lowered it (the astronaut's vibration
+across its drift from -1.06 to -0.81 dB), in 2-7 s (200-600 restorations); in the trials
+it moved the likelihood by 0.1-2.2, inside the fit's own uncertainty (about 3 for six
+parameters). The same ratio without the leash, choosing among distant candidates, lost up
+to 1.3 dB, and fitting the vibration to it alone up to 5 dB (``docs/estimate.md``).
+
 Model choice and confidence
 ---------------------------
 Natural scenes are not Gaussian, so the likelihood's curvature overstates the
@@ -62,14 +75,13 @@ of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other siz
 noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg, the
 restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
 vibration (drifts of 8-16 px with 1.5-4 px across or along, 1-3 cycles, at several phases,
-on the cameraman and the astronaut): the restoration 0.23-0.74 dB below the true motion's in
-12 of 14 cases, and pure drifts get no vibration. The two others are on the astronaut: a
-vibration across a 9 px drift is found (the drift within 1.1 %, 0.6 deg, the vibration's
-amplitude within 1 %) but restores 1.06 dB below the true motion (its phase, weakly set by
-``|H|``, 0.3 rad off), and a 3 px vibration of 2.5 cycles along a 16 px drift 3.1 dB below
-(along one axis the drift, amplitude, frequency and phase trade). A weak vibration across
-a drift can turn the drift's angle (5.3 deg for 1.5 px at 1 cycle), where it trades with the
-vibration's frequency and phase (``docs/estimate.md``).
+on the cameraman and the astronaut): the restoration 0.20-0.81 dB below the true motion's in
+13 of 14 cases, and pure drifts get no vibration. The 14th is on the astronaut: a 3 px
+vibration of 2.5 cycles along a 16 px drift restores 3.0 dB below (along one axis the
+drift, amplitude, frequency and phase trade, and the likelihood's maximum lies at 2.65
+cycles: ``docs/estimate.md`` traces that to the periodogram of a frame that is not
+periodic). A weak vibration across a drift can turn the drift's angle (4.7 deg for 1.5 px
+at 1 cycle), where it trades with the vibration's frequency and phase.
 
 The vibration's search
 ----------------------
@@ -95,6 +107,8 @@ References
    IEEE Trans. Acoust. Speech Signal Process. 24 (1976): 58-63; Moghaddam, M. E.,
    Jamzad, M. "Motion blur identification in noisy images using mathematical models and
    statistical measures." Pattern Recognit. 40 (2007): 1946-1957.
+.. [4] Krishnan, D., Tay, T., Fergus, R. "Blind deconvolution using a normalized sparsity
+   measure." Proc. IEEE CVPR (2011): 233-240.
 """
 
 from __future__ import annotations
@@ -627,30 +641,87 @@ def _centred(m: Motion) -> Motion:
     return Motion(m.exposure, m.linear, (*m.vibrations, offset), m.jitter)
 
 
-def _mirror(m: Motion) -> Motion:
-    """The path ``-r(t)``: the PSF's mirror image, which has the same ``|H|``."""
-    lin = Linear(m.linear.velocity, m.linear.angle + math.pi) if m.linear is not None else None
-    vibs = [Vibration(v.amplitude, v.frequency, v.phase + math.pi, v.angle) for v in m.vibrations]
-    return Motion(m.exposure, lin, vibs, m.jitter)
+def _mirrored(x) -> np.ndarray:
+    """The parameters of the drift + vibration ``x``'s mirror image: the path ``-r(t)``, the
+    PSF turned by 180 degrees, whose OTF is the conjugate (the same ``|H|``)."""
+    z = np.array(x, float)
+    z[_NUISANCE + 1] += math.pi  # the drift's direction
+    z[_NUISANCE + 4] += math.pi  # the vibration's phase
+    return z
 
 
-def _mirror_restores_better(u: np.ndarray, model: _Model, x, motion: Motion) -> bool:
-    """Whether ``motion``'s mirror image restores ``u`` with less total variation than
-    ``motion`` itself: each Wiener-filters ``u``'s periodic component under the fitted
-    scene and noise, and a wrong phase leaves ghost edges, which add to the variation.
-    The spectrum and the prior are computed once for both."""
+def _restored_sparsity(u: np.ndarray, model: _Model, x):
+    """``motion -> ||grad r||_1 / ||grad r||_2``, the normalised sparsity of the gradients
+    of ``r``, ``u``'s periodic component Wiener-filtered under the motion with ``x``'s scene
+    and noise (computed once). A wrong PSF leaves ghost edges and ringing, which spread the
+    gradients; the ratio does not reward a blurred ``r`` as the total variation does
+    (Krishnan, Tay & Fergus 2011)."""
     h, w = u.shape
     spectrum = _fft().rfft2(periodic_component(u - u.mean()))
     fy, fx = np.broadcast_arrays(_fft().fftfreq(h)[:, None], _fft().rfftfreq(w)[None, :])
     logf2 = np.log(fx**2 + fy**2 + model.spec.f0**2)
     ratio = math.exp(x[_NUISANCE - 1]) / _scene_power(x, logf2, _harmonics(fx, fy, logf2))
 
-    def variation(m: Motion) -> float:
+    def sparsity(m: Motion) -> float:
         otf = m.otf(fx, fy, tol=1e-6)
         r = _fft().irfft2(spectrum * np.conj(otf) / (np.abs(otf) ** 2 + ratio), s=(h, w))
-        return float(np.abs(np.diff(r, axis=0)).sum() + np.abs(np.diff(r, axis=1)).sum())
+        dx, dy = np.diff(r, axis=1), np.diff(r, axis=0)
+        l1 = np.abs(dx).sum() + np.abs(dy).sum()
+        return float(l1 / math.sqrt(np.square(dx).sum() + np.square(dy).sum()))
 
-    return variation(_mirror(motion)) < variation(motion)
+    return sparsity
+
+
+#: The sparsity refinement's leash: the penalty ``(dnll / tau)^2`` on a rise ``dnll`` of the
+#: likelihood (the scene and noise held), ``tau = _LEASH n / m`` (95 on a 256 px frame). In
+#: the trials on the 14 vibration frames the refinement moved the likelihood by 0.1-2.2,
+#: inside the fit's own uncertainty (about 3 for six parameters); a leash 3x longer moved
+#: it by 1-12 and cost two frames 0.03 and 0.12 dB.
+_LEASH = 0.01 / math.sqrt(10.0)
+#: The side of the first tile's centre that the refinement restores, px.
+_SHARPEST_SIDE = 256
+#: Nelder-Mead's first steps in the drift + vibration's parameters: length (px), angle
+#: (rad), amplitude (px), cycles, phase (rad), angle (rad).
+_SIMPLEX = (0.5, 0.03, 0.3, 0.1, 0.3, 0.03)
+
+
+def _sharpest(u: np.ndarray, model: _Model, x) -> np.ndarray:
+    """The drift + vibration ``x`` (or its mirror image) refined to the sharpest restoration of
+    ``u`` within the likelihood's reach.
+
+    ``|H|`` cannot tell a PSF from its mirror image, and sets a vibration's phase against
+    its frequency only weakly; the restored frame can. The mirror image with the sparser
+    restored gradients (:func:`_restored_sparsity`) is kept, then its motion moved by
+    Nelder-Mead to lower the sparsity plus the leash :data:`_LEASH` on the likelihood.
+    Measured on the 14 frames with a vibration of ``benchmarks/bench_estimate.py
+    --vibration``: 0.0-0.29 dB gained on the restoration, never lost, 2-7 s (200-600
+    restorations of ``u``, 256 px); the astronaut's vibration across its drift went from
+    -1.06 to -0.81 dB."""
+    from scipy import optimize
+
+    sparsity = _restored_sparsity(u, model, x)
+    x = np.asarray(x, float)
+    s0, s_mirror = sparsity(model.motion(x)), sparsity(model.motion(_mirrored(x)))
+    if s_mirror < s0:
+        x, s0 = _mirrored(x), s_mirror
+    k = _NUISANCE
+    nll0 = model.nll(x)
+    tau = _LEASH * model.spec.n / model.spec.m
+
+    def objective(p):
+        z = np.concatenate([x[:k], p])
+        rise = max(0.0, model.nll(z) - nll0)
+        return sparsity(model.motion(z)) / s0 + (rise / tau) ** 2
+
+    p0 = x[k:]
+    simplex = np.vstack([p0, p0 + np.diag(_SIMPLEX)])
+    res = optimize.minimize(
+        objective,
+        p0,
+        method="Nelder-Mead",
+        options={"initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-5, "maxfev": 600},
+    )
+    return np.concatenate([x[:k], res.x]) if res.fun < 1.0 else x
 
 
 def _fit_drift(spec: _Spectrum, x_none, te: float, max_length: float):
@@ -894,11 +965,12 @@ def estimate_motion(
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
     vibration : bool
-        Also try a drift with one vibration (~35 s more on a 256 x 256 frame, hence off
-        by default); kept only when the data support it (see the module doc and
-        ``docs/estimate.md``: within 1 dB of the true motion's restoration in 12 of 14
-        cases on the cameraman and the astronaut; 1.06 and 3.1 dB below in two on the
-        astronaut, where the spectrum does not set the vibration's phase).
+        Also try a drift with one vibration (~40 s more on a 256 x 256 frame, hence off
+        by default); kept only when the data support it, its mirror image and phase then
+        chosen by the sparsity of the frame each restores [3]_ (see the module doc and
+        ``docs/estimate.md``: within 1 dB of the true motion's restoration in 13 of 14
+        cases on the cameraman and the astronaut; 3.0 dB below in one on the astronaut, a
+        vibration along the drift).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -913,7 +985,7 @@ def estimate_motion(
     Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
     noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.2 %, angles within
     1.3 deg, the restoration 0.21-0.33 dB below the true motion's. Cost: 3-4 s for a drift
-    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~35 s more with the vibration.
+    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~40 s more with the vibration.
 
     Examples
     --------
@@ -937,6 +1009,8 @@ def estimate_motion(
     .. [2] Moghaddam, M. E., Jamzad, M. "Motion blur identification in noisy images using
        mathematical models and statistical measures." Pattern Recognit. 40 (2007):
        1946-1957.
+    .. [3] Krishnan, D., Tay, T., Fergus, R. "Blind deconvolution using a normalized
+       sparsity measure." Proc. IEEE CVPR (2011): 233-240.
     """
     with single_threaded():
         return _estimate_motion(frame, exposure, vibration, max_length)
@@ -1012,13 +1086,14 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
     if why_none is not None:
         notes.append(why_none)
     phi = model.dispersion(x)
-    mirrored = False
     if kind == "drift+vibration":
-        # |H| cannot tell the PSF from its mirror image; the restored frame can
-        tile = tiles[0]
-        m = model.motion(x)
-        mirrored = _mirror_restores_better(tile, model, x, m)
-    est = _result(model, x, kind, phi, support, notes, tried, mirrored)
+        # |H| cannot tell the PSF from its mirror image, nor set the phase well; the
+        # restored frame can. Its centre: the size the refinement was measured on, and a
+        # 512 px tile's whole took 14 s against 5
+        t = tiles[0]
+        y0, x0 = (max(n - _SHARPEST_SIDE, 0) // 2 for n in t.shape)
+        x = _sharpest(t[y0 : y0 + _SHARPEST_SIDE, x0 : x0 + _SHARPEST_SIDE], model, x)
+    est = _result(model, x, kind, phi, support, notes, tried)
     est.parameters["noise"] *= scale  # the tiles were scaled to unit deviation
     return est
 
@@ -1034,7 +1109,7 @@ def _number(name: str, value) -> float:
 _ALONG = math.radians(10.0)
 
 
-def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> MotionEstimate:
+def _result(model: _Model, x, kind, phi, support, notes, tried) -> MotionEstimate:
     params = {"noise": math.exp(0.5 * x[_NUISANCE - 1]), "beta": float(x[1])}
     sigma: dict[str, float] = {}
     te = model.te
@@ -1044,8 +1119,6 @@ def _result(model: _Model, x, kind, phi, support, notes, tried, mirrored) -> Mot
         steps = [0.05, 0.002] if kind == "drift" else [0.05, 0.002, 0.05, 0.01, 0.01, 0.005]
         errs = _motion_sigma(model, x, phi, steps)
         motion = model.motion(x)
-        if mirrored:
-            motion = _mirror(motion)
         if kind == "drift":  # its sign is not seen: the axis in [0, 180)
             motion = Motion(te, Linear(abs(motion.linear.velocity), motion.linear.angle % math.pi))
         lin = motion.linear

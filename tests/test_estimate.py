@@ -131,13 +131,14 @@ def test_a_narrow_strip_is_said_to_be_short():
 
 
 # Measured (drift px at deg + vibration; the restoration against the true motion's):
-# across: 12.13 px at 19.5 + 2.96 px, 0.98 cycles at 106 deg, -0.54 dB (the drift alone
+# across: 12.08 px at 20.2 + 2.97 px, 0.98 cycles at 107 deg, -0.43 dB (the drift alone
 # fits worse than no blur, and its cepstral peak is turned to 31 deg); 3 cycles along:
-# 13.75 px at -30.3 + 1.91 px, 2.91 cycles at -21.4 deg, -0.64 dB; 2 cycles along: 11.6 px
-# (the vibration trades with the drift's length along one axis) + 3.89 px, 2.15 cycles,
-# -0.71 dB, its mirror image 2.7 dB worse; across at phase 2 rad: 11.96 px at 21.2 +
-# 2.91 px, 1.04 cycles at 104 deg, -0.73 dB (the drift's fit and its cepstral peaks lay at
+# 13.92 px at -30.3 + 1.89 px, 2.95 cycles at -21.1 deg, -0.47 dB; 2 cycles along: 11.3 px
+# (the vibration trades with the drift's length along one axis) + 3.93 px, 2.12 cycles,
+# -0.58 dB, its mirror image 2.7 dB worse; across at phase 2 rad: 12.02 px at 21.5 +
+# 2.89 px, 1.04 cycles at 107 deg, -0.44 dB (the drift's fit and its cepstral peaks lay at
 # 52-72 deg, and before the sweep of directions the estimate was 14.5 px at 64 deg, -7.3 dB).
+# Before the phase was refined by the restored frame's sparsity: -0.54, -0.64, -0.71, -0.73.
 # The bounds: the issue's 5 %, 2 deg and 1 dB.
 VIBRATIONS = {
     "across": mtf.Motion(
@@ -155,6 +156,11 @@ VIBRATIONS = {
 }
 
 
+ASTRONAUT_ACROSS = mtf.Motion(
+    1.0, mtf.Linear(9.0, math.radians(150)), [mtf.Vibration(2.0, 1.5, 0.0, math.radians(60))]
+)
+
+
 @pytest.mark.parametrize("case", list(VIBRATIONS))
 def test_a_vibration_restores_within_1_db(case):
     m = VIBRATIONS[case]
@@ -166,7 +172,7 @@ def test_a_vibration_restores_within_1_db(case):
     if case != "2 cycles along":  # there the vibration trades with the drift's length
         assert est.parameters["drift_px"] == pytest.approx(m.linear.velocity, rel=0.05)
     # the axis of a vibration along the drift: within 2 deg for 4 px, 10 deg for 2 px
-    # (measured 8.6: a small amplitude's direction is weakly determined)
+    # (measured 8.9: a small amplitude's direction is weakly determined)
     bound = {"3 cycles along": 10.0, "2 cycles along": 2.0}.get(case)
     if bound is not None:
         assert _axis_error_deg(est.parameters["vibration_deg"], deg) < bound
@@ -180,13 +186,11 @@ def test_a_vibration_across_a_drift_on_a_natural_frame_is_found():
     """The astronaut, 9 px at 150 deg + 2 px, 1.5 cycles across (at 60 deg). The drift alone
     fits worse than no blur here (the vibration fills its zeros), the cepstrum's peaks lie
     at 135 deg, 9.9 and 7.1 px; the grid held at the peak's 9.9 px missed the truth (7.80 px
-    at 141 deg, -6.58 dB), at 0.9 x its length it finds it. Measured: 8.90 px at 149.4 deg +
-    1.98 px, 1.50 cycles; the restoration -1.06 dB from the true motion's: the vibration's
-    phase, which |H| sets only weakly, is 0.3 rad off (with the true phase -0.06 dB)."""
-    m = mtf.Motion(
-        1.0, mtf.Linear(9.0, math.radians(150)), [mtf.Vibration(2.0, 1.5, 0.0, math.radians(60))]
-    )
-    sim = _frame(m, name="astronaut")
+    at 141 deg, -6.58 dB), at 0.9 x its length it finds it. Measured: 8.92 px at 149.5 deg +
+    1.98 px, 1.50 cycles; the restoration -0.81 dB from the true motion's (-1.06 before the
+    phase was refined by the restored frame's sparsity: the likelihood left it 0.3 rad
+    off)."""
+    sim = _frame(ASTRONAUT_ACROSS, name="astronaut")
     est = estimate_motion(sim.blurred, vibration=True)
     p = est.parameters
     assert est.kind == "drift+vibration"
@@ -194,9 +198,9 @@ def test_a_vibration_across_a_drift_on_a_natural_frame_is_found():
     assert _axis_error_deg(p["drift_deg"], 150.0) < 2.0
     assert p["vibration_px"] == pytest.approx(2.0, rel=0.05)
     assert _axis_error_deg(p["vibration_deg"], 60.0) < 2.0
-    true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
+    true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, ASTRONAUT_ACROSS))
     blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
-    assert blind > true - 1.5, (blind, true)
+    assert blind > true - 1.0, (blind, true)
 
 
 def test_a_pure_drift_gets_no_vibration():
@@ -238,6 +242,61 @@ def test_the_gradient_is_the_likelihoods():
     h = 1e-5
     num = [(model.nll(x + h * e) - model.nll(x - h * e)) / (2 * h) for e in np.eye(x.size)]
     np.testing.assert_allclose(g, num, rtol=1e-5, atol=1e-3)  # measured: 3e-6
+
+
+def _vibration_x(spec, motion):
+    """The drift + vibration parameter vector of ``motion``, the scene fitted to ``spec``
+    with the motion held."""
+    v = motion.vibrations[0]
+    held = [motion.linear.velocity, motion.linear.angle, v.amplitude, v.frequency, v.phase]
+    held.append(v.angle)
+    none = E._Model(spec, "none", 1.0)
+    x_none, _ = E._minimise(none, E._nuisance_start(spec), E._NUISANCE_BOUNDS)
+    model = E._Model(spec, "drift+vibration", 1.0)
+    bounds = E._NUISANCE_BOUNDS + [(a, a) for a in held]
+    x, _ = E._minimise(model, [*x_none, *held], bounds)
+    return model, x
+
+
+def test_the_mirror_image_is_the_conjugate_otf():
+    # the PSF turned by 180 degrees, p(-r): its OTF is conj(H) (p is real)
+    x = np.array([0.0] * E._NUISANCE + [9.0, 2.6, 2.0, 1.5, 0.4, 1.05])
+    model = E._Model(
+        E._Spectrum([np.random.default_rng(0).normal(size=(64, 64))]), "drift+vibration", 2.0
+    )
+    fy, fx = np.meshgrid(np.linspace(-0.5, 0.5, 41), np.linspace(0, 0.5, 21), indexing="ij")
+    h = model.motion(x).otf(fx, fy)
+    hm = model.motion(E._mirrored(x)).otf(fx, fy)
+    np.testing.assert_allclose(hm, np.conj(h), rtol=0, atol=1e-12)  # measured: 3e-16
+    assert np.max(np.abs(h.imag)) > 0.1  # an asymmetric PSF: the two differ
+
+
+@pytest.mark.parametrize("case", ["astronaut across", "camera 2 cycles along"])
+def test_the_true_motion_restores_sparser_than_a_wrong_phase_or_its_mirror(case):
+    """The premise of :func:`E._sharpest`: the normalised sparsity of the restored gradients
+    is least for the true motion. Measured (true; phase -0.4, +0.4 rad; mirror image): the
+    astronaut 9 px at 150 deg + 2 px, 1.5 cycles at 60 deg: 222.6; 226.6, 227.1; 222.2 (at
+    phase 0 this PSF is symmetric along the drift, so its mirror image is its reflection
+    across the drift, which restores 0.2 dB worse: too close to call, and not asserted);
+    the cameraman 10 px + 4 px, 2 cycles along: 210.5; 211.9, 214.8; 222.5."""
+    name, m = (
+        ("astronaut", ASTRONAUT_ACROSS)
+        if case == "astronaut across"
+        else (
+            "camera",
+            VIBRATIONS["2 cycles along"],
+        )
+    )
+    tiles, _, _ = E._tiles(_frame(m, name=name).blurred)
+    model, x = _vibration_x(E._Spectrum(tiles), m)
+    sparsity = E._restored_sparsity(tiles[0], model, x)
+    true = sparsity(model.motion(x))
+    for dphase in (-0.4, 0.4):
+        off = x.copy()
+        off[E._NUISANCE + 4] += dphase
+        assert true < sparsity(model.motion(off)) - 0.5
+    if name == "camera":
+        assert true < sparsity(model.motion(E._mirrored(x))) - 5
 
 
 @pytest.mark.parametrize(

@@ -690,9 +690,10 @@ def _sharpest(u: np.ndarray, model: _Model, x) -> np.ndarray:
     ``u`` within the likelihood's reach.
 
     ``|H|`` cannot tell a PSF from its mirror image, and sets a vibration's phase against
-    its frequency only weakly; the restored frame can. The mirror image with the sparser
-    restored gradients (:func:`_restored_sparsity`) is kept, then its motion moved by
-    Nelder-Mead to lower the sparsity plus the leash :data:`_LEASH` on the likelihood.
+    its frequency only weakly; the restored frame can. Whichever of ``x`` and its mirror
+    image restores ``u`` with the sparser gradients (:func:`_restored_sparsity`) is kept, then
+    its motion moved by Nelder-Mead to lower that ratio plus the leash :data:`_LEASH` on the
+    likelihood.
     Measured on the 14 frames with a vibration of ``benchmarks/bench_estimate.py
     --vibration``: 0.0-0.29 dB gained on the restoration, never lost, 2-7 s (200-600
     restorations of ``u``, 256 px); the astronaut's vibration across its drift went from

@@ -267,7 +267,7 @@ def test_the_mirror_image_is_the_conjugate_otf():
     fy, fx = np.meshgrid(np.linspace(-0.5, 0.5, 41), np.linspace(0, 0.5, 21), indexing="ij")
     h = model.motion(x).otf(fx, fy)
     hm = model.motion(E._mirrored(x)).otf(fx, fy)
-    np.testing.assert_allclose(hm, np.conj(h), rtol=0, atol=1e-12)  # measured: 3e-16
+    np.testing.assert_allclose(hm, np.conj(h), rtol=0, atol=1e-13)  # measured: 3.2e-15
     assert np.max(np.abs(h.imag)) > 0.1  # an asymmetric PSF: the two differ
 
 
@@ -279,14 +279,10 @@ def test_the_true_motion_restores_sparser_than_a_wrong_phase_or_its_mirror(case)
     phase 0 this PSF is symmetric along the drift, so its mirror image is its reflection
     across the drift, which restores 0.2 dB worse: too close to call, and not asserted);
     the cameraman 10 px + 4 px, 2 cycles along: 210.5; 211.9, 214.8; 222.5."""
-    name, m = (
-        ("astronaut", ASTRONAUT_ACROSS)
-        if case == "astronaut across"
-        else (
-            "camera",
-            VIBRATIONS["2 cycles along"],
-        )
-    )
+    name, m = {
+        "astronaut across": ("astronaut", ASTRONAUT_ACROSS),
+        "camera 2 cycles along": ("camera", VIBRATIONS["2 cycles along"]),
+    }[case]
     tiles, _, _ = E._tiles(_frame(m, name=name).blurred)
     model, x = _vibration_x(E._Spectrum(tiles), m)
     sparsity = E._restored_sparsity(tiles[0], model, x)

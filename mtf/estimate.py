@@ -678,7 +678,7 @@ def _restored_sparsity(u: np.ndarray, model: _Model, x):
 #: inside the fit's own uncertainty (about 3 for six parameters); a leash 3x longer moved
 #: it by 1-12 and cost two frames 0.03 and 0.12 dB.
 _LEASH = 0.01 / math.sqrt(10.0)
-#: The side of the first tile's centre that the refinement restores, px.
+#: The side of the tile's centre that :func:`_sharpest` restores, px.
 _SHARPEST_SIDE = 256
 #: Nelder-Mead's first steps in the drift + vibration's parameters: length (px), angle
 #: (rad), amplitude (px), cycles, phase (rad), angle (rad).
@@ -687,7 +687,7 @@ _SIMPLEX = (0.5, 0.03, 0.3, 0.1, 0.3, 0.03)
 
 def _sharpest(u: np.ndarray, model: _Model, x) -> np.ndarray:
     """The drift + vibration ``x`` (or its mirror image) refined to the sharpest restoration of
-    ``u`` within the likelihood's reach.
+    ``u``'s centre (:data:`_SHARPEST_SIDE`) within the likelihood's reach.
 
     ``|H|`` cannot tell a PSF from its mirror image, and sets a vibration's phase against
     its frequency only weakly; the restored frame can. Whichever of ``x`` and its mirror
@@ -696,10 +696,13 @@ def _sharpest(u: np.ndarray, model: _Model, x) -> np.ndarray:
     likelihood.
     Measured on the 14 frames with a vibration of ``benchmarks/bench_estimate.py
     --vibration``: 0.0-0.29 dB gained on the restoration, never lost, 2-7 s (200-600
-    restorations of ``u``, 256 px); the astronaut's vibration across its drift went from
+    restorations of 256 px); the astronaut's vibration across its drift went from
     -1.06 to -0.81 dB."""
     from scipy import optimize
 
+    # u's centre: the size the refinement was measured on (a 512 px tile's whole: 14 s, not 5)
+    y0, x0 = (max(n - _SHARPEST_SIDE, 0) // 2 for n in u.shape)
+    u = u[y0 : y0 + _SHARPEST_SIDE, x0 : x0 + _SHARPEST_SIDE]
     sparsity = _restored_sparsity(u, model, x)
     x = np.asarray(x, float)
     s0, s_mirror = sparsity(model.motion(x)), sparsity(model.motion(_mirrored(x)))
@@ -1089,11 +1092,8 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
     phi = model.dispersion(x)
     if kind == "drift+vibration":
         # |H| cannot tell the PSF from its mirror image, nor set the phase well; the
-        # restored frame can. Its centre: the size the refinement was measured on, and a
-        # 512 px tile's whole took 14 s against 5
-        t = tiles[0]
-        y0, x0 = (max(n - _SHARPEST_SIDE, 0) // 2 for n in t.shape)
-        x = _sharpest(t[y0 : y0 + _SHARPEST_SIDE, x0 : x0 + _SHARPEST_SIDE], model, x)
+        # restored frame can
+        x = _sharpest(tiles[0], model, x)
     est = _result(model, x, kind, phi, support, notes, tried)
     est.parameters["noise"] *= scale  # the tiles were scaled to unit deviation
     return est

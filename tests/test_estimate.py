@@ -248,8 +248,8 @@ def _vibration_x(spec, motion):
     """The drift + vibration parameter vector of ``motion``, the scene fitted to ``spec``
     with the motion held."""
     v = motion.vibrations[0]
-    held = [motion.linear.velocity, motion.linear.angle, v.amplitude, v.frequency, v.phase]
-    held.append(v.angle)
+    lin = motion.linear
+    held = [lin.velocity, lin.angle, v.amplitude, v.frequency, v.phase, v.angle]
     none = E._Model(spec, "none", 1.0)
     x_none, _ = E._minimise(none, E._nuisance_start(spec), E._NUISANCE_BOUNDS)
     model = E._Model(spec, "drift+vibration", 1.0)

@@ -405,8 +405,9 @@ def wiener(
         conjugate gradients that solve the masked problem, and their tolerance. Default
         (None): on frames much larger than a blur of up to 32 px, stop when the last step,
         blurred, changed the frame's pixels by at most 0.15 of the noise's standard
-        deviation (RMS; the noise decides how exact the boundary must be: 1-2 iterations on
-        the round-trip motions at 1024^2-4096^2, within 0.16 dB of the converged solution);
+        deviation (RMS), or by at most 0.22 once one more residual has been taken (the noise
+        decides how exact the boundary must be: 1-2 iterations on the round-trip motions at
+        1024^2-4096^2, within 0.16 dB of the converged solution);
         on longer blurs, smaller frames and frames with missing pixels the residual rule at
         ``2e-5``. A number: the relative residual, and 15 ``cg_rtol`` on the last step's
         size relative to the estimate (``1e-7``: the converged solution). See
@@ -626,6 +627,18 @@ def _power_ij(h, power, i, j):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always")
+def _precond_ij(h, power, q, reg, i, j):  # pragma: no cover - compiled
+    """The preconditioner ``1 / (P + reg Q)`` and the operator's diagonal term ``D = P -
+    |H|^2 + reg Q`` (``reg Q`` for a known motion) at ``(i, j)``: made where each pass uses
+    them, from the OTF and the prior it reads anyway, rather than stored (two grids fewer
+    to fault in, write and read; see :func:`_masked_pcg`)."""
+    h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
+    rq = reg * q[i, j]
+    p = _power_ij(h, power, i, j)
+    return np.float32(1.0) / (p + rq), (p - h2) + rq
+
+
+@numba.njit(inline="always")
 def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
     """The smooth component's spectrum ``S = (dr[j] aq[i] + dc[i] br[j]) / (cq[i] + cr[j])``
     (Moisan's periodic-plus-smooth split, :func:`dynmtf.mtf.periodic.smooth_factors`),
@@ -644,6 +657,16 @@ def _smooth_at(smooth, i, j):  # pragma: no cover - compiled
 
 def _power_small(h, power):
     return h.real * h.real + h.imag * h.imag if power is None else power
+
+
+def _precond_small(h, power, q, reg):
+    """:func:`_precond_ij` on the whole grid."""
+    h2 = _abs2(h)
+    rq = reg * q
+    p = h2 if power is None else power
+    with np.errstate(divide="ignore"):
+        pinv = np.float32(1.0) / (p + rq)
+    return pinv, (p - h2) + rq
 
 
 def _smooth_small(smooth):
@@ -696,17 +719,19 @@ def _half_weights(work: tuple[int, int]) -> np.ndarray:
     return wts
 
 
-def _update_small(x, r, p, y, h, diag, pinv, alpha, wts):
+def _update_small(x, r, p, y, h, power, q, reg, alpha, wts):
+    pinv, diag = _precond_small(h, power, q, reg)
     x += alpha * p
     r -= alpha * (np.conj(h) * y + diag * p)
     return _wsum(wts, pinv * _abs2(r)), _wsum(wts, _abs2(p)), _wsum(wts, _abs2(x))
 
 
 @kernel(fastmath=True, small=_update_small)
-def _k_update(x, r, p, y, h, diag, pinv, alpha, wts):  # pragma: no cover - compiled
+def _k_update(x, r, p, y, h, power, q, reg, alpha, wts):  # pragma: no cover - compiled
     """The iteration's step, one pass: ``x += alpha p`` and ``r -= alpha A p``, with
     ``A p = conj(H) y + D p`` from ``y = F[M h * p]``; returns ``<r, pinv r>``, ``<p, p>``
-    and ``<x, x>`` (the last two for the residual rule's relative step)."""
+    and ``<x, x>`` (the last two for the residual rule's relative step). ``(h, power, q,
+    reg)``: the operator (:func:`_precond_ij`)."""
     m, n = x.shape
     acc = np.zeros((m, 3))
     for i in numba.prange(m):
@@ -720,7 +745,7 @@ def _k_update(x, r, p, y, h, diag, pinv, alpha, wts):  # pragma: no cover - comp
             yi = y[i, j].imag
             pr = p[i, j].real
             pi = p[i, j].imag
-            d = diag[i, j]
+            w, d = _precond_ij(h, power, q, reg, i, j)
             ar = hr * yr + hi * yi + d * pr  # (A p), conj(H) y + D p
             ai = hr * yi - hi * yr + d * pi
             xx = x[i, j] + alpha * p[i, j]
@@ -728,10 +753,10 @@ def _k_update(x, r, p, y, h, diag, pinv, alpha, wts):  # pragma: no cover - comp
             rr = r[i, j].real - alpha * ar
             ri = r[i, j].imag - alpha * ai
             r[i, j] = complex(rr, ri)
-            w = wts[j]
-            s += w * pinv[i, j] * (rr * rr + ri * ri)
-            sp += w * (pr * pr + pi * pi)
-            sx += w * (xx.real * xx.real + xx.imag * xx.imag)
+            c = wts[j]
+            s += c * w * (rr * rr + ri * ri)
+            sp += c * (pr * pr + pi * pi)
+            sx += c * (xx.real * xx.real + xx.imag * xx.imag)
         acc[i, 0] = s
         acc[i, 1] = sp
         acc[i, 2] = sx
@@ -795,7 +820,8 @@ def _k_mask_norm(y, mask):  # pragma: no cover - compiled
     return acc.sum()
 
 
-def _direction_small(p, r, pinv, beta, h, diag, wts, t):
+def _direction_small(p, r, beta, h, power, q, reg, wts, t):
+    pinv, diag = _precond_small(h, power, q, reg)
     p *= beta
     p += pinv * r
     np.multiply(h, p, out=t)
@@ -803,7 +829,7 @@ def _direction_small(p, r, pinv, beta, h, diag, wts, t):
 
 
 @kernel(fastmath=True, small=_direction_small)
-def _k_direction(p, r, pinv, beta, h, diag, wts, t):  # pragma: no cover - compiled
+def _k_direction(p, r, beta, h, power, q, reg, wts, t):  # pragma: no cover - compiled
     """``p <- pinv r + beta p`` and ``t <- h p`` (the next operator's first product);
     returns ``<p, D p>`` (the operator's diagonal part)."""
     m, n = p.shape
@@ -811,10 +837,11 @@ def _k_direction(p, r, pinv, beta, h, diag, wts, t):  # pragma: no cover - compi
     for i in numba.prange(m):
         s = 0.0
         for j in range(n):
-            pp = pinv[i, j] * r[i, j] + beta * p[i, j]
+            w, d = _precond_ij(h, power, q, reg, i, j)
+            pp = w * r[i, j] + beta * p[i, j]
             p[i, j] = pp
             t[i, j] = h[i, j] * pp
-            s += wts[j] * diag[i, j] * (pp.real * pp.real + pp.imag * pp.imag)
+            s += wts[j] * d * (pp.real * pp.real + pp.imag * pp.imag)
         acc[i] = s
     return acc.sum()
 
@@ -843,34 +870,36 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     applied, plus ``<p, D p>`` from the pass that made ``p``: the step length is known
     before the forward transforms.
 
-    Stopping rule. With ``rtol`` None (the default) and the noise ``sigma`` known: when
-    the step, blurred, changes the valid pixels by at most :data:`_BLURRED_STEP_OF_NOISE`
-    times ``sigma`` (RMS, ``|alpha| ||M h * p|| / sqrt(n)``): the data cannot tell what the
-    next steps would add from their noise. It is decided once the blurred direction has
-    been masked, so the last iteration takes its step ``x += alpha p`` without the forward
+    Stopping rule. With ``rtol`` None (the default) and the noise ``sigma`` known, on the
+    step, blurred: its RMS change of the valid pixels, ``|alpha| ||M h * p|| / sqrt(n)``,
+    known once the blurred direction has been masked. Up to
+    :data:`_BLURRED_STEP_OF_NOISE` times ``sigma`` the data cannot tell what the next steps
+    would add from their noise: the step ``x += alpha p`` is taken without the forward
     transforms or the residual's pass (:func:`dynmtf.restore.fft.spatial_rows`'s
-    ``proceed``). With ``rtol``: when ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 =
-    conj(H) U``, the unmasked right-hand side) and the last step ``||alpha p|| <= 15 rtol
-    ||x||`` (see :data:`_STEP_RTOL`). Either stops at the cap ``iterations``.
+    ``proceed``), and the solver stops. Up to :data:`_POLISHED_STEP_OF_NOISE` times
+    ``sigma``, the iteration is finished and the solver stops after the last step below,
+    at half an FFT pair and a pass less than a further iteration. With ``rtol``: when
+    ``<r, M^-1 r> <= rtol^2 <b0, M^-1 b0>`` (``b0 = conj(H) U``, the unmasked right-hand
+    side) and the last step ``||alpha p|| <= 15 rtol ||x||`` (see :data:`_STEP_RTOL`).
+    Either stops at the cap ``iterations``.
 
-    The residual rule's last step. After its last iteration the estimate moves by the
-    preconditioned residual, ``x += pinv r`` (one pass, no transform). The masked operator
-    is below the preconditioner's inverse (``A = P + reg Q - H* (1 - M) H``), so the
-    eigenvalues of ``pinv A`` lie in ``(0, 1]`` and this step never increases the error's
-    A-norm. The noise rule does without it: the residual it needs costs the forward
-    transforms (half an FFT pair) and a pass, for 0.01-0.03 dB on the round-trip matrix
-    (``benchmarks/bench_boundary.py --rule``: at worst -0.155 dB without it, -0.134 with).
+    The last step. After a finished last iteration the estimate moves by the preconditioned
+    residual, ``x += 2 pinv r`` (one pass, no transform; :data:`_POLISH_STEP`). The masked
+    operator is below the preconditioner's inverse (``A = P + reg Q - H* (1 - M) H``), so
+    the eigenvalues of ``pinv A`` lie in ``(0, 1]`` and this step never increases the
+    error's A-norm.
+
+    The preconditioner ``pinv = 1 / (P + reg Q)`` and the diagonal term ``D`` are made in
+    each pass from the OTF and ``Q``, which the passes read anyway (:func:`_precond_ij`).
 
     ``x_hat`` is updated in place. Returns the spectrum of the solution, the number of
     iterations and whether the rule was met (before the last step).
     """
+    op = (tr.mean, tr.power, q, np.float32(reg))  # H, P (None: |H|^2), Q, reg
     h = tr.mean
-    pinv = np.empty(q.shape, np.float32)
-    diag = np.empty(q.shape, np.float32)
     r = np.empty_like(x_hat)
     wts = _half_weights(work)
-    # pinv, D, and r = H x0 (the start's image, transformed below)
-    _k_setup(h, tr.power, q, np.float32(reg), x_hat, pinv, diag, r)
+    _k_blur(h, x_hat, r)  # r = H x0, the start's image (transformed below)
     npix = float(work[0]) * float(work[1])
     rows, (c0, c1) = box[:2], box[2:]
     nframe = float(box[1] - box[0]) * float(box[3] - box[2])
@@ -891,16 +920,16 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             y[:, c1:] = 0.0
 
     if rtol is None and sigma is not None and sigma > 0:
-        rule = ("noise", _BLURRED_STEP_OF_NOISE * sigma, 0.0)
+        rule = ("noise", _BLURRED_STEP_OF_NOISE * sigma, _POLISHED_STEP_OF_NOISE * sigma)
     else:
         rtol = _DEFAULT_RTOL if rtol is None else rtol
-        rule = ("rtol", rtol, _k_rhs_norm(x_hat, h, pinv, _smooth32(sf), wts))
+        rule = ("rtol", rtol, _k_rhs_norm(x_hat, *op, _smooth32(sf), wts))
     noise_rule = rule[0] == "noise"
     r = spatial_rows(r, work, misfit, rows)  # F[M (u - h * x0)]
     p = np.empty_like(r)
     t = np.empty_like(r)  # H p: the next operator's input, overwritten by it
     # r0 = conj(H) F[M (u - h * x0)] - D x0, p = pinv r0, t = H p
-    rz, pdp = _k_start(r, h, diag, x_hat, pinv, wts, p, t)
+    rz, pdp = _k_start(r, x_hat, *op, wts, p, t)
     it = 0
     finite = True
     polish = True  # the residual is current: the last preconditioned step applies
@@ -908,7 +937,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
 
     def met():
         if noise_rule:
-            return step <= rule[1]
+            return step <= rule[2]
         return rz <= (rule[1] ** 2) * rule[2] and step <= _STEP_RTOL * rule[1]
 
     alpha = 0.0
@@ -921,7 +950,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
 
     def proceed():  # (the noise rule) asked after the visit: are the forward transforms needed?
         step_length()
-        return math.isfinite(alpha) and not (met() or it >= iterations)
+        return math.isfinite(alpha) and not (step <= rule[1] or it >= iterations)
 
     while it < iterations:
         seen[0] = 0.0
@@ -941,7 +970,7 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
             _k_axpy(x_hat, np.float32(alpha), p)
             polish = False
             break
-        rz_new, pp, xx = _k_update(x_hat, r, p, ap, h, diag, pinv, np.float32(alpha), wts)
+        rz_new, pp, xx = _k_update(x_hat, r, p, ap, *op, np.float32(alpha), wts)
         if not noise_rule:
             step = abs(alpha) * math.sqrt(pp / max(xx, 1e-300))
         if not (rz_new > 0 and math.isfinite(rz_new)):  # exactly solved, or float32 breakdown
@@ -953,27 +982,40 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
         if met() or it >= iterations:
             break  # no next direction: its pass would be wasted
         t = ap  # consumed by the step: the buffer of the next H p
-        pdp = _k_direction(p, r, pinv, np.float32(beta), h, diag, wts, t)
+        pdp = _k_direction(p, r, np.float32(beta), *op, wts, t)
     done = met()
     if finite and polish:  # (a float32 breakdown leaves r unusable)
-        _k_polish(x_hat, r, pinv)  # the last residual's preconditioned step, no transform
+        # the last residual's preconditioned step, no transform
+        _k_polish(x_hat, r, *op, np.float32(_POLISH_STEP))
     return x_hat, it, done
 
 
-#: The default stopping rule of the masked solver: the last step, blurred, changes the
-#: frame's pixels by at most this fraction of the noise's standard deviation (RMS). Sized
-#: on the round-trip motions (mosaic at 1000 and 4000 photons, cameraman at 4000) at 1024^2
-#: and 2048^2, against the converged solution (``benchmarks/bench_boundary.py --rule``):
-#: after one iteration the blurred step was 0.03-0.35 sigma, the loss about 2-12 times its
-#: square; every frame whose first step was below 0.178 sigma lost at most 0.071 dB (with
-#: the residual's preconditioned step after it), and those above 0.16 (two at 1024^2 lost
-#: 0.28 dB) stop after the second, 0.009-0.047 sigma. Without that last step (the rule
-#: stops before its residual, see :func:`_masked_pcg`): 1-2 iterations, at worst -0.155 dB
-#: (the paper's scene, mosaic, 1024^2). The former rule (the step's RMS over the working
-#: domain against the restoration's expected error) ran 1-4 iterations, to 0.16 dB: it
-#: counted the unknowns of the extension, which move most and weigh nothing in the frame.
-#: Long blurs and small frames get the residual rule instead (:func:`_short_blur`).
+#: The default stopping rule of the masked solver, two thresholds on the last step blurred
+#: (its RMS change of the frame's pixels, in units of the noise's standard deviation),
+#: decided once the blurred direction has been masked (:func:`_masked_pcg`): up to this
+#: one, the step is taken and the solver stops without the forward transforms (half an FFT
+#: pair); up to :data:`_POLISHED_STEP_OF_NOISE`, the iteration is finished (its residual)
+#: and the solver stops after the residual's preconditioned step (:data:`_POLISH_STEP`)
+#: instead of a further iteration; above, it iterates on. Sized on the round-trip motions
+#: (mosaic at 1000 and 4000 photons, cameraman at 4000) at 1024^2 and 2048^2 against the
+#: converged solution (``benchmarks/bench_boundary.py --rule``, 2026-12-22): after one
+#: iteration the blurred step was 0.03-0.35 sigma. Stopping there without the residual
+#: lost at most 0.082 dB on the frames below 0.15 (0.03-0.14 sigma); with the residual's
+#: step, 0.03-0.13 dB on those at 0.16-0.22 (0.162: the oblique drift on the cameraman at
+#: 2048^2, -0.127; a second iteration, -0.105), but up to 0.20 dB on those at 0.25-0.35,
+#: which iterate on (their second step 0.02-0.05 sigma). Long blurs and small frames get
+#: the residual rule instead (:func:`_short_blur`).
 _BLURRED_STEP_OF_NOISE = 0.15
+#: See :data:`_BLURRED_STEP_OF_NOISE`.
+_POLISHED_STEP_OF_NOISE = 0.22
+#: The solver's last step ``x += 2 pinv r`` (the residual rule's, and the noise rule's after
+#: a finished iteration): the eigenvalues of ``pinv A`` lie in ``(0, 1]``
+#: (:func:`_masked_pcg`), so a preconditioned step of up to 2 never increases the error's
+#: A-norm, and the error the iterations leave lies in the small eigenvalues (the
+#: extension's unknowns by the border), where 2 removes twice what 1 does. Measured after
+#: one iteration on the round-trip matrix at 1024^2 and 2048^2: 2 gained 0.001-0.10 dB over
+#: 1 on all 18 frames (1.5 lay between them on each).
+_POLISH_STEP = 2.0
 #: The residual rule's tolerance when the noise is unknown (``reg`` given without it) or the
 #: blur is long (below).
 _DEFAULT_RTOL = 2e-5
@@ -1001,30 +1043,16 @@ def _short_blur(length: float | None, shape: tuple[int, int]) -> bool:
     return 1.0 - inner <= _NOISE_RULE_MAX_BAND
 
 
-def _setup_small(h, power, q, reg, x, pinv, diag, t):
-    h2 = _abs2(h)
-    rq = reg * q
-    p = h2 if power is None else power
-    with np.errstate(divide="ignore"):
-        np.divide(np.float32(1.0), p + rq, out=pinv)
-    np.subtract(p, h2, out=diag)
-    diag += rq
+def _blur_small(h, x, t):
     np.multiply(h, x, out=t)
 
 
-@kernel(fastmath=True, small=_setup_small)
-def _k_setup(h, power, q, reg, x, pinv, diag, t):  # pragma: no cover - compiled
-    """The masked solver's set-up, one pass: the preconditioner ``pinv <- 1 / (P + reg Q)``,
-    the operator's diagonal term ``diag <- P - |H|^2 + reg Q`` (``reg Q`` for a known
-    motion) and ``t <- H x`` (the start blurred)."""
-    m, n = q.shape
+@kernel(fastmath=True, small=_blur_small)
+def _k_blur(h, x, t):  # pragma: no cover - compiled
+    """``t <- H x`` (the start blurred)."""
+    m, n = x.shape
     for i in numba.prange(m):
         for j in range(n):
-            h2 = h[i, j].real * h[i, j].real + h[i, j].imag * h[i, j].imag
-            rq = reg * q[i, j]
-            p = _power_ij(h, power, i, j)
-            pinv[i, j] = np.float32(1.0) / (p + rq)
-            diag[i, j] = (p - h2) + rq
             t[i, j] = h[i, j] * x[i, j]
 
 
@@ -1050,13 +1078,14 @@ def _k_misfit(y, u, mask):  # pragma: no cover - compiled
             y[i, j] = u[i, j] - y[i, j] if mask[i, j] else 0.0
 
 
-def _rhs_norm_small(x, h, pinv, smooth, wts):
+def _rhs_norm_small(x, h, power, q, reg, smooth, wts):
+    pinv, _ = _precond_small(h, power, q, reg)
     sm = _smooth_small(smooth)
     return _wsum(wts, _abs2((x - sm) / pinv + np.conj(h) * sm) * pinv)
 
 
 @kernel(fastmath=True, small=_rhs_norm_small)
-def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
+def _k_rhs_norm(x, h, power, q, reg, smooth, wts):  # pragma: no cover - compiled
     """``<b0, M^-1 b0>`` for ``b0 = conj(H) U = (P + rQ) (x0 - S) + conj(H) S``, recovered
     from the one-shot start ``x0`` (its spectrum ``U`` was overwritten)."""
     m, n = x.shape
@@ -1065,26 +1094,30 @@ def _k_rhs_norm(x, h, pinv, smooth, wts):  # pragma: no cover - compiled
         s = 0.0
         for j in range(n):
             sm = _smooth_at(smooth, i, j)
-            b = (x[i, j] - sm) / pinv[i, j] + np.conj(h[i, j]) * sm  # (P + reg Q)(x0 - S) + H*S
-            s += wts[j] * (b.real * b.real + b.imag * b.imag) * pinv[i, j]
+            w, _ = _precond_ij(h, power, q, reg, i, j)
+            b = (x[i, j] - sm) / w + np.conj(h[i, j]) * sm  # (P + reg Q)(x0 - S) + H*S
+            s += wts[j] * (b.real * b.real + b.imag * b.imag) * w
         acc[i] = s
     return acc.sum()
 
 
-def _polish_small(x, r, pinv):
-    x += pinv * r
+def _polish_small(x, r, h, power, q, reg, omega):
+    pinv, _ = _precond_small(h, power, q, reg)
+    x += omega * (pinv * r)
 
 
 @kernel(fastmath=True, small=_polish_small)
-def _k_polish(x, r, pinv):  # pragma: no cover - compiled
-    """``x += pinv r`` (the solver's last step, see :func:`_masked_pcg`)."""
+def _k_polish(x, r, h, power, q, reg, omega):  # pragma: no cover - compiled
+    """``x += omega pinv r`` (the solver's last step, see :func:`_masked_pcg`)."""
     m, n = x.shape
     for i in numba.prange(m):
         for j in range(n):
-            x[i, j] += pinv[i, j] * r[i, j]
+            w, _ = _precond_ij(h, power, q, reg, i, j)
+            x[i, j] += omega * (w * r[i, j])
 
 
-def _start_small(r, h, diag, x, pinv, wts, p, t):
+def _start_small(r, x, h, power, q, reg, wts, p, t):
+    pinv, diag = _precond_small(h, power, q, reg)
     r *= np.conj(h)
     r -= diag * x
     np.multiply(pinv, r, out=p)
@@ -1093,7 +1126,7 @@ def _start_small(r, h, diag, x, pinv, wts, p, t):
 
 
 @kernel(fastmath=True, small=_start_small)
-def _k_start(r, h, diag, x, pinv, wts, p, t):  # pragma: no cover - compiled
+def _k_start(r, x, h, power, q, reg, wts, p, t):  # pragma: no cover - compiled
     """The solver's start from ``r = F[M (u - h * x0)]``, one pass: ``r <- conj(H) r - D x``
     (the start's residual, see :func:`_masked_pcg`), ``p <- pinv r``, ``t <- H p``; returns
     ``<r, pinv r>`` and ``<p, D p>``."""
@@ -1105,11 +1138,10 @@ def _k_start(r, h, diag, x, pinv, wts, p, t):  # pragma: no cover - compiled
         for j in range(n):
             hr, hi = h[i, j].real, h[i, j].imag
             vr, vi = r[i, j].real, r[i, j].imag
-            d = diag[i, j]
+            w, d = _precond_ij(h, power, q, reg, i, j)
             rr = hr * vr + hi * vi - d * x[i, j].real
             ri = hr * vi - hi * vr - d * x[i, j].imag
             r[i, j] = complex(rr, ri)
-            w = pinv[i, j]
             pr, pi = w * rr, w * ri
             p[i, j] = complex(pr, pi)
             t[i, j] = h[i, j] * p[i, j]

@@ -218,11 +218,12 @@ def test_irfft2_box_is_the_crop_of_the_inverse(monkeypatch, block_bytes):
 
 @pytest.mark.usefixtures("both_versions")
 def test_cg_reductions_are_their_formulas():
-    """The masked solver's passes and reductions against numpy (complex128): the set-up, the
-    noise gain's ``|H|^2 / (P + reg Q)^2`` on the full grid (fft2) from the rfft2 half grid,
-    the unmasked right-hand side's norm recovered from the start, the start, the step (the
-    operator's last half fused with the update) and the next direction with their
-    reductions, the two last steps, and the visits' masks with their sums of squares."""
+    """The masked solver's passes and reductions against numpy (complex128), with a known
+    motion and with a second moment: the start's blur, the noise gain's ``|H|^2 / (P + reg
+    Q)^2`` on the full grid (fft2) from the rfft2 half grid, the unmasked right-hand side's
+    norm recovered from the start, the start, the step (the operator's last half fused with
+    the update) and the next direction with their reductions, the two last steps, and the
+    visits' masks with their sums of squares."""
     import importlib
 
     from dynmtf.restore.prior import prior_grid
@@ -241,69 +242,64 @@ def test_cg_reductions_are_their_formulas():
     h = np.ascontiguousarray(hf[:, :6], dtype=np.complex64)
     q = prior_grid(work, "spectrum", 2.0)
     assert np.allclose(q, qf[:, :6], rtol=1e-6)
-    pinv = np.empty(q.shape, np.float32)
-    diag = np.empty(q.shape, np.float32)
-    x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    t = np.empty_like(x)
-    w._k_setup(h, None, q, np.float32(reg), x, pinv, diag, t)
-    den = np.abs(hf) ** 2 + reg * qf
-    assert np.allclose(pinv, 1 / den[:, :6], rtol=1e-6) and np.allclose(diag, reg * qf[:, :6])
-    assert np.allclose(t, hf[:, :6] * x, rtol=0, atol=1e-6 * np.abs(x).max())
-    gain = w._k_gain(h, None, q, np.float32(reg), wts)
-    assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
-    # a second moment (vibrations of unknown phase): P = E|H|^2 >= |E[H]|^2
+    x0 = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+    t = np.empty_like(x0)
+    w._k_blur(h, x0, t)
+    assert np.allclose(t, hf[:, :6] * x0, rtol=0, atol=1e-6 * np.abs(x0).max())
+    hc = hf[:, :6]
+    # a known motion (P = |H|^2), then a second moment (vibrations of unknown phase):
+    # P = E|H|^2 >= |E[H]|^2; the preconditioner and D are made in each pass from (H, P, Q, reg)
     pf = np.abs(hf) ** 2 + 0.05 * np.abs(np.fft.fft2(rng.random(work))) / work[0] / work[1]
-    power = np.ascontiguousarray(pf[:, :6], dtype=np.float32)
-    w._k_setup(h, power, q, np.float32(reg), x, pinv, diag, t)
-    den = pf + reg * qf
-    assert np.allclose(pinv, 1 / den[:, :6], rtol=1e-6)
-    assert np.allclose(diag, (pf - np.abs(hf) ** 2 + reg * qf)[:, :6], rtol=1e-5, atol=1e-7)
-    gain = w._k_gain(h, power, q, np.float32(reg), wts)
-    assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
-    h = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    pinv = (1.0 / (np.abs(h) ** 2 + 0.3)).astype(np.float32)
-    x = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
-    want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
-    assert w._k_rhs_norm(x, h, pinv, None, wts) == pytest.approx(want, rel=1e-5)
-    # the solver's start: r <- conj(H) r - D x, p <- pinv r, t <- H p, <r, pinv r>, <p, D p>
-    r = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    d = rng.random((12, 6)).astype(np.float32)
-    r0 = np.conj(h.astype(complex)) * r - d * x
-    p, t = np.empty_like(r), np.empty_like(r)
-    rz, pdp = w._k_start(r, h, d, x, pinv, wts, p, t)
-    tol = 1e-6 * np.abs(r0).max()  # float32 (fused multiply-adds in the compiled version)
-    assert np.allclose(r, r0, rtol=0, atol=tol) and np.allclose(p, pinv * r0, rtol=0, atol=tol)
-    assert np.allclose(t, h * pinv * r0, rtol=0, atol=2 * tol)
-    assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
-    p0 = pinv * r0
-    assert pdp == pytest.approx(float(np.sum(wts[None, :] * d * np.abs(p0) ** 2)), rel=1e-6)
-    # the step from y = F[M h * p]: x += alpha p, r -= alpha (conj(H) y + D p), and
-    # <r, pinv r>, <p, p>, <x, x>
-    y = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
-    alpha = 0.37
-    x_new = x.astype(complex) + alpha * p
-    r_new = r.astype(complex) - alpha * (np.conj(h.astype(complex)) * y + d * p)
-    got = w._k_update(x, r, p, y, h, d, pinv, np.float32(alpha), wts)
-    assert np.allclose(x, x_new, rtol=0, atol=1e-6 * np.abs(x_new).max())
-    assert np.allclose(r, r_new, rtol=0, atol=1e-6 * np.abs(r_new).max())
-    want = [np.sum(wts[None, :] * v) for v in (pinv * np.abs(r_new) ** 2, np.abs(p) ** 2)]
-    want.append(np.sum(wts[None, :] * np.abs(x_new) ** 2))
-    assert got == pytest.approx([float(v) for v in want], rel=1e-5)
-    # the next direction: p <- pinv r + beta p, t <- H p, and <p, D p>
-    beta = 0.6
-    p_new = pinv * r.astype(complex) + beta * p
-    pdp = w._k_direction(p, r, pinv, np.float32(beta), h, d, wts, t)
-    assert np.allclose(p, p_new, rtol=0, atol=1e-6 * np.abs(p_new).max())
-    assert np.allclose(t, h * p_new, rtol=0, atol=2e-6 * np.abs(h * p_new).max())
-    assert pdp == pytest.approx(float(np.sum(wts[None, :] * d * np.abs(p_new) ** 2)), rel=1e-6)
-    # the noise rule's last step x += alpha p, and the polish x += pinv r
-    want = x.astype(complex) + alpha * p.astype(complex)
-    w._k_axpy(x, np.float32(alpha), p)
-    assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
-    want = x.astype(complex) + pinv * r.astype(complex)
-    w._k_polish(x, r, pinv)
-    assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
+    for power, p_full in ((None, np.abs(hf) ** 2), (pf[:, :6].astype(np.float32), pf)):
+        op = (h, power, q, np.float32(reg))
+        den = p_full + reg * qf
+        pinv = (1.0 / den)[:, :6]
+        d = (p_full - np.abs(hf) ** 2 + reg * qf)[:, :6]
+        gain = w._k_gain(*op, wts)
+        assert gain == pytest.approx(float(np.sum(np.abs(hf) ** 2 / den**2)), rel=1e-6)
+        x = x0.copy()
+        b0 = x.astype(complex) / pinv  # no smooth component: b0 = (P + reg Q) x0
+        want = float(np.sum(wts[None, :] * np.abs(b0) ** 2 * pinv))
+        assert w._k_rhs_norm(x, *op, None, wts) == pytest.approx(want, rel=1e-5)
+        # the solver's start: r <- conj(H) r - D x, p <- pinv r, t <- H p, <r, pinv r>, <p, D p>
+        r = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+        r0 = np.conj(hc) * r - d * x
+        p, t = np.empty_like(r), np.empty_like(r)
+        rz, pdp = w._k_start(r, x, *op, wts, p, t)
+        tol = 1e-6 * np.abs(r0).max()  # float32 (fused multiply-adds in the compiled version)
+        assert np.allclose(r, r0, rtol=0, atol=tol)
+        p0 = pinv * r0
+        assert np.allclose(p, p0, rtol=0, atol=1e-6 * np.abs(p0).max())
+        assert np.allclose(t, hc * p0, rtol=0, atol=2e-6 * np.abs(hc * p0).max())
+        assert rz == pytest.approx(float(np.sum(wts[None, :] * pinv * np.abs(r0) ** 2)), rel=1e-6)
+        assert pdp == pytest.approx(float(np.sum(wts[None, :] * d * np.abs(p0) ** 2)), rel=1e-6)
+        # the step from y = F[M h * p]: x += alpha p, r -= alpha (conj(H) y + D p), and
+        # <r, pinv r>, <p, p>, <x, x>
+        y = (rng.random((12, 6)) + 1j * rng.random((12, 6))).astype(np.complex64)
+        alpha = 0.37
+        x_new = x.astype(complex) + alpha * p
+        r_new = r.astype(complex) - alpha * (np.conj(hc) * y + d * p)
+        got = w._k_update(x, r, p, y, *op, np.float32(alpha), wts)
+        assert np.allclose(x, x_new, rtol=0, atol=1e-6 * np.abs(x_new).max())
+        assert np.allclose(r, r_new, rtol=0, atol=1e-6 * np.abs(r_new).max())
+        want = [np.sum(wts[None, :] * v) for v in (pinv * np.abs(r_new) ** 2, np.abs(p) ** 2)]
+        want.append(np.sum(wts[None, :] * np.abs(x_new) ** 2))
+        assert got == pytest.approx([float(v) for v in want], rel=1e-5)
+        # the next direction: p <- pinv r + beta p, t <- H p, and <p, D p>
+        beta = 0.6
+        p_new = pinv * r.astype(complex) + beta * p
+        pdp = w._k_direction(p, r, np.float32(beta), *op, wts, t)
+        assert np.allclose(p, p_new, rtol=0, atol=1e-6 * np.abs(p_new).max())
+        assert np.allclose(t, hc * p_new, rtol=0, atol=2e-6 * np.abs(hc * p_new).max())
+        want = float(np.sum(wts[None, :] * d * np.abs(p_new) ** 2))
+        assert pdp == pytest.approx(want, rel=1e-6)
+        # the noise rule's last step x += alpha p, and the polish x += omega pinv r
+        want = x.astype(complex) + alpha * p.astype(complex)
+        w._k_axpy(x, np.float32(alpha), p)
+        assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
+        want = x.astype(complex) + 2.0 * pinv * r.astype(complex)
+        w._k_polish(x, r, *op, np.float32(2.0))
+        assert np.allclose(x, want, rtol=0, atol=1e-6 * np.abs(want).max())
     # the visits' masks and sums of squares on the frame's pixels
     img = rng.normal(size=(9, 11)).astype(np.float32)
     keep = rng.random((9, 11)) > 0.4
@@ -367,6 +363,38 @@ def test_the_noise_rule_stops_early_within_a_fifth_of_a_db():
     p_exact = quality.psnr(ref, exact.image, data_range=1.0)
     assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.08 dB: 2 it. against 132
     assert fast.converged and fast.channels[0]["iterations"] < slow.channels[0]["iterations"]
+
+
+@pytest.mark.parametrize("unknown_phase", [False, True])
+def test_the_doubled_last_step_cannot_raise_the_error(unknown_phase):
+    """The premise of the solver's last step ``x += 2 pinv r`` (``_POLISH_STEP``): the
+    eigenvalues of ``pinv A`` lie in ``(0, 1]``, so ``I - 2 pinv A`` maps the error with
+    eigenvalues in ``[-1, 1)`` and cannot raise its A-norm. Dense matrices written from the
+    formulas: ``A = K^T M K + reg Q`` (``+ P - |H|^2`` for an unknown phase), the
+    preconditioner the unmasked operator ``K^T K + reg Q`` (``+ P - |H|^2``), on a grid with
+    a frame inside a margin as the solver's."""
+    g = _frame((10, 12), seed=5)
+    tr = otf_for(SMALL, g.shape, boundary="masked", unknown_phase=unknown_phase)
+    work = tr.shape
+    reg = 2e-3
+    _, (top, left) = plain.mirror_extend(g, work)  # the frame placed as the solver places it
+    m = plain.frame_mask(np.ones(g.shape, bool), work, top, left).ravel().astype(float)
+    k = plain._circulant(tr.mean.astype(complex), work)
+    r = plain._circulant(reg * plain.spectrum_prior(work, 2.0).astype(complex), work)
+    if unknown_phase:
+        extra = tr.power.astype(float) - np.abs(tr.mean.astype(complex)) ** 2
+        r = r + plain._circulant(extra.astype(complex), work)
+    a = k.T @ (m[:, None] * k) + r
+    pre = k.T @ k + r
+    lam = np.linalg.eigvals(np.linalg.solve(pre, a))
+    assert np.max(np.abs(lam.imag)) < 1e-9  # similar to a symmetric matrix: real
+    assert lam.real.min() > 0 and lam.real.max() <= 1 + 1e-9, (lam.real.min(), lam.real.max())
+    assert np.all(np.abs(1 - 2 * lam.real) <= 1 + 1e-9)
+    # and a step of 2 on a solver's error (mostly in the small eigenvalues) lowers its A-norm
+    rng = np.random.default_rng(0)
+    e = rng.normal(size=a.shape[0])
+    e_new = e - 2 * np.linalg.solve(pre, a @ e)
+    assert e_new @ a @ e_new < e @ a @ e
 
 
 @pytest.mark.parametrize("case", ["long blur", "small frame", "missing pixels"])

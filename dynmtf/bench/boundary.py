@@ -24,7 +24,8 @@ fitted prior by every approach:
 * ``masked, plain mirror, rtol 2e-5``: the former default (conjugate gradients from the
   plain mirror to a relative residual of 2e-5);
 * ``masked`` (the default): conjugate gradients from the matched mirror, stopped when the
-  last step, blurred, changed the frame by at most 0.15 of the noise (RMS);
+  last step, blurred, changed the frame by at most 0.15 of the noise (RMS), or by at most
+  0.22 once its residual is taken (then the doubled preconditioned step on it);
 * ``masked (default), as called``: the same with its prior fitted in the call, as a user
   calls it (the same fit as the others are given: its loss is the default's, its time
   holds the fit);
@@ -120,7 +121,7 @@ def run(quick: bool = False, size: int | None = None) -> list[dict]:
         if quick
         else [("mosaic", 4000.0), ("mosaic", 1000.0), ("camera", 4000.0)]
     )
-    repeats = 3
+    repeats = 7  # the fast approaches (a shared machine: 3 let one burst set a median)
     rows: list[dict] = []
     print(f"{'case':<34}{'approach':<34}{'s':>8}{'pairs':>7}{'PSNR':>8}{'loss':>7}{'it':>5}")
     for n in sizes:

@@ -350,10 +350,10 @@ def _noise_rule_frame(length=5.0, n=520):
 
 
 def test_the_noise_rule_stops_early_within_a_fifth_of_a_db():
-    """The default stop (the last step, blurred, below 0.15 of the noise on the frame) on a
-    frame 50x its blur: within 0.2 dB of the converged masked solution (itself the dense
-    least-squares solution, tests above), in fewer iterations than the residual rule at
-    2e-5."""
+    """The default stop (the last step, blurred, below 0.15 of the noise on the frame, or
+    0.22 with the doubled step on its residual) on a frame 50x its blur: within 0.2 dB of
+    the converged masked solution (itself the dense least-squares solution, tests above),
+    in fewer iterations than the residual rule at 2e-5."""
     sim, tr = _noise_rule_frame()
     g, ref = sim.blurred, sim.sharp
     fast = wiener(g, tr, return_info=True)
@@ -361,7 +361,7 @@ def test_the_noise_rule_stops_early_within_a_fifth_of_a_db():
     slow = wiener(g, tr, cg_rtol=2e-5, return_info=True)
     p_fast = quality.psnr(ref, fast.image, data_range=1.0)
     p_exact = quality.psnr(ref, exact.image, data_range=1.0)
-    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.08 dB: 2 it. against 132
+    assert p_fast >= p_exact - 0.2, (p_fast, p_exact)  # measured -0.083 dB: 2 it. against 132
     assert fast.converged and fast.channels[0]["iterations"] < slow.channels[0]["iterations"]
 
 

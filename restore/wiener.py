@@ -896,10 +896,9 @@ def _masked_pcg(x_hat, u, mask, tr, q, reg, work, iterations, rtol, *, sf, sigma
     iterations and whether the rule was met (before the last step).
     """
     op = (tr.mean, tr.power, q, np.float32(reg))  # H, P (None: |H|^2), Q, reg
-    h = tr.mean
     r = np.empty_like(x_hat)
     wts = _half_weights(work)
-    _k_blur(h, x_hat, r)  # r = H x0, the start's image (transformed below)
+    _k_blur(tr.mean, x_hat, r)  # r = H x0, the start's image (transformed below)
     npix = float(work[0]) * float(work[1])
     rows, (c0, c1) = box[:2], box[2:]
     nframe = float(box[1] - box[0]) * float(box[3] - box[2])

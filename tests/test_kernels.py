@@ -397,6 +397,29 @@ def test_the_doubled_last_step_cannot_raise_the_error(unknown_phase):
     assert e_new @ a @ e_new < e @ a @ e
 
 
+def test_the_noise_rule_s_second_threshold_finishes_the_iteration(monkeypatch):
+    """A first step above the first threshold and under the second: the iteration is
+    finished and the solver stops after the doubled step on its residual, the same iterate
+    as the residual rule capped at one iteration (which ends with that step)."""
+    import importlib
+
+    w = importlib.import_module("dynmtf.restore.wiener")
+    sim, tr = _noise_rule_frame()
+    g = sim.blurred
+    fit = wiener(g, tr, return_info=True).channels[0]
+    kw = {"reg": fit["reg"], "beta": fit["beta"], "noise_sigma": fit["sigma"]}
+    monkeypatch.setattr(w, "_BLURRED_STEP_OF_NOISE", 0.0)
+    monkeypatch.setattr(w, "_POLISHED_STEP_OF_NOISE", 1e9)
+    got = wiener(g, tr, return_info=True, **kw)
+    assert got.channels[0]["iterations"] == 1
+    capped = wiener(g, tr, cg_rtol=1e-12, cg_iterations=1, **kw)
+    np.testing.assert_array_equal(got.image, capped)
+    monkeypatch.setattr(w, "_BLURRED_STEP_OF_NOISE", 1e9)  # stopped before the residual
+    early = wiener(g, tr, return_info=True, **kw)
+    assert early.channels[0]["iterations"] == 1
+    assert not np.array_equal(early.image, capped)
+
+
 @pytest.mark.parametrize("case", ["long blur", "small frame", "missing pixels"])
 def test_the_noise_rule_is_not_used_where_it_was_not_sized(case):
     """Blurs over 32 px, frames whose border band holds > 10 % of the pixels, and frames with

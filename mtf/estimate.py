@@ -25,6 +25,15 @@ over the scene's ten parameters, the noise and the motion's: the drift's length 
 (px over the exposure) and angle, then, when asked, one vibration's amplitude,
 frequency, phase and angle.
 
+The motion the search keeps is polished, with the scene and the noise, by the same
+likelihood of the tiles' periodogram under a Tukey window (a cosine over a quarter of
+each side at each end) [5]_. The periodic component is not the periodic blur of a scene:
+a frame that is not periodic leaks power into the zeros of ``|H|`` and moves the
+likelihood's maximum (a 2.5-cycle vibration along a 16 px drift: 2.65 cycles on the
+periodic component, 2.51 on the tapered periodogram). The window correlates neighbouring
+frequencies, so its curvature overstates the information by ``n sum(w^4) / sum(w^2)^2``
+on each axis (1.83 in all), and the standard errors are scaled by that.
+
 Where the estimate comes from
 -----------------------------
 A drift's OTF ``sinc(L f.u)`` has zeros on lines ``f.u = k / L``; the periodogram dips
@@ -72,16 +81,16 @@ model.
 
 Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural frames
 of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
-noises in ``docs/estimate.md``): drift length within 1.2 %, angle within 1.3 deg, the
-restoration with the estimate 0.21-0.33 dB below the one with the true motion. With one
+noises in ``docs/estimate.md``): drift length within 1.4 %, angle within 1.2 deg, the
+restoration with the estimate 0.19-0.34 dB below the one with the true motion. With one
 vibration (drifts of 8-16 px with 1.5-4 px across or along, 1-3 cycles, at several phases,
-on the cameraman and the astronaut): the restoration 0.20-0.81 dB below the true motion's in
+on the cameraman and the astronaut): the restoration 0.19-0.56 dB below the true motion's in
 13 of 14 cases, and pure drifts get no vibration. The 14th is on the astronaut: a 3 px
-vibration of 2.5 cycles along a 16 px drift restores 3.0 dB below (along one axis the
-drift, amplitude, frequency and phase trade, and the likelihood's maximum lies at 2.65
-cycles: ``docs/estimate.md`` traces that to the periodogram of a frame that is not
-periodic). A weak vibration across a drift can turn the drift's angle (4.7 deg for 1.5 px
-at 1 cycle), where it trades with the vibration's frequency and phase.
+vibration of 2.5 cycles along a 16 px drift restores 1.4 dB below, its phase 0.28 rad off
+(along a drift ``|H|`` barely sets the phase, and the scene's model puts the likelihood's
+maximum there: ``docs/estimate.md``). A weak vibration across a drift can turn the drift's
+angle (3.0 deg for 1.5 px at 1 cycle), where it trades with the vibration's frequency and
+phase.
 
 The vibration's search
 ----------------------
@@ -109,6 +118,9 @@ References
    statistical measures." Pattern Recognit. 40 (2007): 1946-1957.
 .. [4] Krishnan, D., Tay, T., Fergus, R. "Blind deconvolution using a normalized sparsity
    measure." Proc. IEEE CVPR (2011): 233-240.
+.. [5] Harris, F. J. "On the use of windows for harmonic analysis with the discrete
+   Fourier transform." Proc. IEEE 66 (1978): 51-83; Percival, D. B., Walden, A. T.
+   Spectral Analysis for Physical Applications. Cambridge (1993), sec. 6.7.
 """
 
 from __future__ import annotations
@@ -345,16 +357,43 @@ def _tiles(frame, tile: int = TILE):
     return tiles, scale, notes
 
 
+def _tukey(n: int, alpha: float) -> np.ndarray:
+    """The Tukey (tapered cosine) window of ``n`` points, a cosine over ``alpha n / 2`` at
+    each end (Harris 1978)."""
+    x = np.arange(n) / (n - 1)
+    edge = 0.5 * alpha
+    w = np.ones(n)
+    lo, hi = x < edge, x > 1 - edge
+    w[lo] = 0.5 * (1 - np.cos(math.pi * x[lo] / edge))
+    w[hi] = 0.5 * (1 - np.cos(math.pi * (1 - x[hi]) / edge))
+    return w
+
+
+def _inflation(w: np.ndarray) -> float:
+    """``n sum(w^4) / sum(w^2)^2``: how much a taper ``w`` inflates the variance of a
+    periodogram's smoothed values (Percival & Walden 1993, sec. 6.7), so how far a tapered
+    periodogram's Whittle curvature overstates the information (1 untapered)."""
+    return float(w.size * np.sum(w**4) / np.sum(w**2) ** 2)
+
+
 class _Spectrum:
     """The frame's periodogram on the half plane: the mean over up to 16 tiles of their
     periodic components' periodograms, averaged in ``block x block`` bins."""
 
-    def __init__(self, tiles, block: int = 1):
+    def __init__(self, tiles, block: int = 1, taper: float | None = None):
         th, tw = tiles[0].shape
         power = np.zeros((th, tw))
+        if taper is None:
+            window, norm, self.inflation = None, th * tw, 1.0
+        else:
+            wy, wx = _tukey(th, taper), _tukey(tw, taper)
+            window = np.outer(wy, wx)
+            norm = float(np.sum(window * window))
+            self.inflation = _inflation(wy) * _inflation(wx)
         for t in tiles:
-            p = periodic_component(t - t.mean())
-            power += np.abs(_fft().fft2(p)) ** 2 / (th * tw)
+            t = t - t.mean()
+            p = periodic_component(t) if window is None else t * window
+            power += np.abs(_fft().fft2(p)) ** 2 / norm
         self.power = power / len(tiles)  # full plane, for the cepstrum
         self.tiles = len(tiles)
         self.shape = (th, tw)
@@ -384,6 +423,7 @@ class _Spectrum:
         """A copy averaged in ``b x b`` bins (fewer frequencies: a quicker search)."""
         other = object.__new__(_Spectrum)
         other.power, other.tiles, other.shape = self.power, self.tiles, self.shape
+        other.inflation = self.inflation
         other._bin(b)
         return other
 
@@ -973,8 +1013,8 @@ def estimate_motion(
         by default); kept only when the data support it, its mirror image and phase then
         chosen by the sparsity of the frame each restores [3]_ (see the module doc and
         ``docs/estimate.md``: within 1 dB of the true motion's restoration in 13 of 14
-        cases on the cameraman and the astronaut; 3.0 dB below in one on the astronaut, a
-        vibration along the drift).
+        cases on the cameraman and the astronaut; 1.4 dB below in one on the astronaut, a
+        vibration along the drift, its phase off).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -987,9 +1027,10 @@ def estimate_motion(
     Notes
     -----
     Accuracy, measured on natural frames of 256 px blurred by a camera simulation at 1 %
-    noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.2 %, angles within
-    1.3 deg, the restoration 0.21-0.33 dB below the true motion's. Cost: 3-4 s for a drift
-    on a 256 x 256 frame, 2-3 s on a 512 x 512 one (2 x 2 bins), ~40 s more with the vibration.
+    noise (``tests/test_estimate.py``): drift lengths 6-30 px within 1.4 %, angles within
+    1.2 deg, the restoration 0.19-0.34 dB below the true motion's. Cost (this 2-core machine):
+    about 1.2 s for a drift on a 256 x 256 frame, 1.0 s on a 512 x 512 one (2 x 2 bins), ~40 s
+    with the vibration.
 
     Examples
     --------
@@ -1089,6 +1130,8 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
             notes.append("a vibration did not improve the fit enough")
     if why_none is not None:
         notes.append(why_none)
+    if kind != "none" and _POLISH_TAPER is not None:
+        model, x = _tapered_polish(tiles, spec, model, x, max_length)
     phi = model.dispersion(x)
     if kind == "drift+vibration":
         # |H| cannot tell the PSF from its mirror image, nor set the phase well; the
@@ -1099,6 +1142,37 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
     return est
 
 
+#: The final polish's Tukey window: the fraction of each side in its cosine ends (None: no
+#: polish). Chosen by the fit polished from the true motion on the 14 vibration frames
+#: (``docs/estimate.md``): the mean loss -0.51 dB on the periodic component, -0.60 / -0.31 /
+#: -0.26 / -0.25 with 0.1 / 0.25 / 0.5 / 1; the worst -3.05, -3.32 / -1.72 / -1.24 / -0.94.
+#: Hann's (1) inflates the variance 3.8 times against 1.83.
+_POLISH_TAPER = 0.5
+
+
+def _tapered_polish(tiles, spec: _Spectrum, model: _Model, x, max_length: float):
+    """``(model, x)``: ``x`` (its scene, noise and motion) polished by the likelihood of the
+    tiles' Tukey-tapered periodogram, binned as ``spec``, within the search's bounds about
+    its angle. Measured against the periodic component alone (``docs/estimate.md``): on 14
+    vibration frames 11 restored 0.03-1.66 dB better, two 0.03 and 0.08 dB worse; on 36
+    drifts the mean length and angle errors fell by a third at 0.3-1 % noise, the length's
+    rose from 1.06 to 1.26 % at 3 %."""
+    block = round(math.sqrt(spec.m / spec.tiles))
+    tapered = _Spectrum(tiles, block, taper=_POLISH_TAPER)
+    polish = _Model(tapered, model.kind, model.te)
+    angle = x[_NUISANCE + 1]
+    if model.kind == "drift":
+        bounds = [
+            *_NUISANCE_BOUNDS,
+            (1.0, max_length),
+            (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
+        ]
+    else:
+        bounds = _NUISANCE_BOUNDS + _vibration_bounds(angle, max_length)
+    x, _ = _minimise(polish, x, bounds, 200)
+    return polish, x
+
+
 def _number(name: str, value) -> float:
     try:
         return float(value)
@@ -1106,8 +1180,10 @@ def _number(name: str, value) -> float:
         raise ValueError(f"{name} must be a number, got {value!r}") from None
 
 
-#: A vibration within this of the drift's axis (rad) is "along" it (the note on what trades).
-_ALONG = math.radians(10.0)
+#: A vibration within this of the drift's axis (rad) is "along" it (the note on what trades):
+#: a weak one's direction is weakly determined (2 px, 3 cycles along a 14 px drift: fitted
+#: 9.9-10.3 deg off it).
+_ALONG = math.radians(15.0)
 
 
 def _result(model: _Model, x, kind, phi, support, notes, tried) -> MotionEstimate:
@@ -1118,7 +1194,7 @@ def _result(model: _Model, x, kind, phi, support, notes, tried) -> MotionEstimat
         motion = Motion(te)
     else:
         steps = [0.05, 0.002] if kind == "drift" else [0.05, 0.002, 0.05, 0.01, 0.01, 0.005]
-        errs = _motion_sigma(model, x, phi, steps)
+        errs = _motion_sigma(model, x, phi * model.spec.inflation, steps)
         motion = model.motion(x)
         if kind == "drift":  # its sign is not seen: the axis in [0, 180)
             motion = Motion(te, Linear(abs(motion.linear.velocity), motion.linear.angle % math.pi))

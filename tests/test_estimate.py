@@ -49,8 +49,8 @@ def _axis_error_deg(estimated_deg: float, true_deg: float) -> float:
 
 
 # Measured on this code (length error %, angle error deg, PSNR loss dB; docs/estimate.md):
-# 6@10: 0.34, 1.24, 0.21; 6@-80: 0.97, 1.17, 0.31; 12@33: 0.03, 0.35, 0.25;
-# 20@-60: 1.19, 0.13, 0.32; 30@95: 0.55, 0.20, 0.25; 9@150 (astronaut): 0.62, 0.47, 0.28.
+# 6@10: 0.42, 1.16, 0.19; 6@-80: 1.24, 0.40, 0.30; 12@33: 0.08, 0.24, 0.25;
+# 20@-60: 1.39, 0.21, 0.34; 30@95: 0.72, 0.14, 0.25; 9@150 (astronaut): 0.57, 0.39, 0.27.
 # The bounds: the issue's 2 deg for the angle; 2.5 % and 0.6 dB, about twice the worst.
 DRIFTS = [
     (6.0, 10.0, "camera"),
@@ -131,14 +131,15 @@ def test_a_narrow_strip_is_said_to_be_short():
 
 
 # Measured (drift px at deg + vibration; the restoration against the true motion's):
-# across: 12.08 px at 20.2 + 2.97 px, 0.98 cycles at 107 deg, -0.43 dB (the drift alone
+# across: 12.08 px at 19.4 + 2.99 px, 0.98 cycles at 107.5 deg, -0.35 dB (the drift alone
 # fits worse than no blur, and its cepstral peak is turned to 31 deg); 3 cycles along:
-# 13.92 px at -30.3 + 1.89 px, 2.95 cycles at -21.1 deg, -0.47 dB; 2 cycles along: 11.3 px
-# (the vibration trades with the drift's length along one axis) + 3.93 px, 2.12 cycles,
-# -0.58 dB, its mirror image 2.7 dB worse; across at phase 2 rad: 12.02 px at 21.5 +
-# 2.89 px, 1.04 cycles at 107 deg, -0.44 dB (the drift's fit and its cepstral peaks lay at
-# 52-72 deg, and before the sweep of directions the estimate was 14.5 px at 64 deg, -7.3 dB).
-# Before the phase was refined by the restored frame's sparsity: -0.54, -0.64, -0.71, -0.73.
+# 14.07 px at -30.4 + 1.89 px, 2.98 cycles at -20.1 deg, -0.32 dB; 2 cycles along: 10.67 px
+# (the vibration trades with the drift's length along one axis) + 4.00 px, 2.06 cycles,
+# -0.47 dB; across at phase 2 rad: 12.04 px at 20.7 + 2.93 px, 1.03 cycles at 106.8 deg,
+# -0.44 dB (the drift's fit and its cepstral peaks lay at 52-72 deg, and before the sweep
+# of directions the estimate was 14.5 px at 64 deg, -7.3 dB). Before the tapered polish:
+# -0.43, -0.47, -0.58, -0.44; before the phase was refined by the restored frame's
+# sparsity: -0.54, -0.63, -0.71, -0.73.
 # The bounds: the issue's 5 %, 2 deg and 1 dB.
 VIBRATIONS = {
     "across": mtf.Motion(
@@ -171,9 +172,10 @@ def test_a_vibration_restores_within_1_db(case):
     assert _axis_error_deg(est.parameters["drift_deg"], deg) < 2.0
     if case != "2 cycles along":  # there the vibration trades with the drift's length
         assert est.parameters["drift_px"] == pytest.approx(m.linear.velocity, rel=0.05)
-    # the axis of a vibration along the drift: within 2 deg for 4 px, 10 deg for 2 px
-    # (measured 8.9: a small amplitude's direction is weakly determined)
-    bound = {"3 cycles along": 10.0, "2 cycles along": 2.0}.get(case)
+    # the axis of a vibration along the drift: within 2 deg for 4 px, 12 deg for 2 px
+    # (measured 8.9, 9.9 with the tapered polish: a small amplitude's direction is weakly
+    # determined)
+    bound = {"3 cycles along": 12.0, "2 cycles along": 2.0}.get(case)
     if bound is not None:
         assert _axis_error_deg(est.parameters["vibration_deg"], deg) < bound
         assert any("trades with the vibration's amplitude" in n for n in est.notes)
@@ -186,10 +188,10 @@ def test_a_vibration_across_a_drift_on_a_natural_frame_is_found():
     """The astronaut, 9 px at 150 deg + 2 px, 1.5 cycles across (at 60 deg). The drift alone
     fits worse than no blur here (the vibration fills its zeros), the cepstrum's peaks lie
     at 135 deg, 9.9 and 7.1 px; the grid held at the peak's 9.9 px missed the truth (7.80 px
-    at 141 deg, -6.58 dB), at 0.9 x its length it finds it. Measured: 8.92 px at 149.5 deg +
-    1.98 px, 1.50 cycles; the restoration -0.81 dB from the true motion's (-1.06 before the
-    phase was refined by the restored frame's sparsity: the likelihood left it 0.3 rad
-    off)."""
+    at 141 deg, -6.58 dB), at 0.9 x its length it finds it. Measured: 8.90 px at 149.7 deg +
+    1.98 px, 1.49 cycles; the restoration -0.56 dB from the true motion's (-0.81 before the
+    tapered polish, -1.06 before the phase was refined by the restored frame's sparsity:
+    the likelihood left it 0.3 rad off)."""
     sim = _frame(ASTRONAUT_ACROSS, name="astronaut")
     est = estimate_motion(sim.blurred, vibration=True)
     p = est.parameters
@@ -242,6 +244,50 @@ def test_the_gradient_is_the_likelihoods():
     h = 1e-5
     num = [(model.nll(x + h * e) - model.nll(x - h * e)) / (2 * h) for e in np.eye(x.size)]
     np.testing.assert_allclose(g, num, rtol=1e-5, atol=1e-3)  # measured: 3e-6
+
+
+@pytest.mark.parametrize("n", [64, 255, 512])
+@pytest.mark.parametrize("alpha", [0.1, 0.5, 1.0])
+def test_the_taper_is_scipys_tukey_window(n, alpha):
+    from scipy.signal import windows
+
+    np.testing.assert_allclose(E._tukey(n, alpha), windows.tukey(n, alpha), rtol=0, atol=1e-14)
+
+
+def test_a_taper_s_inflation_is_its_closed_form():
+    # Hann's n = N + 1 points sin^2(pi k / N): sum w^2 = 3N/8, sum w^4 = 35N/128 (N >= 5)
+    n = 257
+    assert E._inflation(E._tukey(n, 1.0)) == pytest.approx(n / (n - 1) * 35 / 18, rel=1e-12)
+    assert E._inflation(np.ones(n)) == pytest.approx(1.0, rel=1e-14)
+
+
+def test_the_tapered_periodogram_keeps_white_noise_s_level():
+    # Parseval: the tapered periodogram's mean is sum (t w)^2 / sum w^2, whose expectation
+    # is the noise's variance; 16 tiles of 128^2 give it to 0.3 % (1 sd), so 1.5 %
+    rng = np.random.default_rng(4)
+    tiles = [rng.normal(0.0, 2.0, (128, 128)) for _ in range(16)]
+    spec = E._Spectrum(tiles, taper=0.5)
+    assert spec.power.mean() == pytest.approx(4.0, rel=0.015)
+    assert spec.inflation == pytest.approx(E._inflation(E._tukey(128, 0.5)) ** 2)
+
+
+def test_the_tapered_likelihood_s_maximum_lies_at_a_vibration_along_a_drift():
+    """The astronaut 16 px at 45 deg + 3 px, 2.5 cycles along it: the frame is not periodic,
+    and the likelihood of its periodic component's periodogram peaks at 2.65 cycles (the
+    fit polished from the true motion); the Tukey-tapered one's (the final polish's) at
+    2.51 (measured)."""
+    m = mtf.Motion(
+        1.0, mtf.Linear(16, math.radians(45)), [mtf.Vibration(3.0, 2.5, 0.0, math.radians(45))]
+    )
+    tiles, _, _ = E._tiles(_frame(m, name="astronaut").blurred)
+    bounds = E._NUISANCE_BOUNDS + E._vibration_bounds(m.linear.angle, 64.0)
+    cycles = {}
+    for taper in (None, E._POLISH_TAPER):
+        model, x = _vibration_x(E._Spectrum(tiles, taper=taper), m)
+        x, _ = E._minimise(model, x, bounds, 200)
+        cycles[taper] = x[E._NUISANCE + 3]
+    assert abs(cycles[None] - 2.5) > 0.1  # the bias the taper removes
+    assert abs(cycles[E._POLISH_TAPER] - 2.5) < 0.05
 
 
 def _vibration_x(spec, motion):

@@ -102,9 +102,12 @@ starts on a binned spectrum, and the profile likelihood over a grid of 800 vibra
 at every point, for the drifts that rank best on a coarse grid (each drift also turned by
 +-0.2 rad and its length scaled by 0.9 and 1.1, and the fitted drift's length held at 12
 directions: a vibration across a drift bends its cepstral peaks, as far as 40 deg, and
-blurs their length); the best points are
-polished by the joint fit. A vibration under 3/4 of a cycle is not searched (a curved
-drift), and one is kept only when its scaled BIC gain exceeds 0.03 per frequency.
+blurs their length). At the fitted drift, fast vibrations (5 cycles, whose ``|H|`` is
+close to ``|J0(2 pi a f.w)|`` whatever the phase) are also scanned over 12 directions, their
+amplitude refined to 0.01 px: their zeros lie ``1 / (2a)`` apart, finer than the grid's
+steps. The best points are polished by the joint fit. A vibration under 3/4 of a cycle is
+not searched (a curved drift), and one is kept only when its scaled BIC gain exceeds 0.03
+per frequency (0.01 for 4 cycles or more, which the smooth scene cannot mimic).
 
 References
 ----------
@@ -627,6 +630,12 @@ _DRIFT_BOUNDS = 0.3  # rad either side of a start's angle
 #: against the drift alone's; four true vibrations gained 1804-10006 (0.055-0.3 a
 #: frequency). 0.03 a frequency is about 980 on those frames.
 _VIBRATION_GAIN = 0.03
+#: The same for a fast vibration (at least :data:`_FAST_FROM` cycles): its ``J0`` zeros are
+#: no trade of the smooth scene's, and the best fast vibration on those two pure drifts gained
+#: -31 and -50, where true ones of 1.5-2 px, 5-6 cycles gained 615 and 781 (restored with
+#: them -0.29 and -0.26 dB; with the drift alone -1.37 and -1.11).
+_FAST_VIBRATION_GAIN = 0.01
+_FAST_FROM = 4.0
 
 
 def _support(nll_simple: float, nll_rich: float, extra: int, spec: _Spectrum, phi: float):
@@ -912,13 +921,63 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
     return found[: top[0]], len(found)
 
 
+#: The fast vibrations' stage: many cycles over the exposure, whose ``|H|`` is close to
+#: ``|J0(2 pi a f.w)|`` whatever the phase, at the fitted drift. Its zeros lie ``1 / (2a)``
+#: apart, so the amplitude must be found to ~0.1 px: a scan, then Brent's method about the
+#: best. (The Landsat demo's 2 px, 5 cycles across: at 2.25 px the likelihood was 10 800
+#: worse than at 2.0, and the fine grid's amplitudes missed it.)
+_FAST_CYCLES = 5.0
+_FAST_ANGLES = tuple(k * math.pi / 12 for k in range(12))
+_FAST_STEP = 0.25  # px, the scan's
+#: The scan's amplitudes, px: up to the largest of the benchmarks' vibrations (a scan to the
+#: grid's half of the longest drift, 32 px on a 256 px frame, took 12 s of a 51 s estimate).
+_FAST_AMPLITUDE = (1.0, 6.0)
+_FAST_REFINED = 2  # scan points refined in the amplitude
+
+
+def _fast_vibrations(spec: _Spectrum, x_scene, length, angle, te, amp_max):
+    """The best fast vibrations at the drift held at (``length``, ``angle``): (nll,
+    parameter vector) of the :data:`_FAST_REFINED` best directions, the amplitude refined."""
+    from scipy import optimize
+
+    lo, hi = _FAST_AMPLITUDE
+    amps = tuple(np.arange(lo, max(min(hi, amp_max), lo) + 1e-9, _FAST_STEP))
+    grid = (_FAST_ANGLES, amps, (_FAST_CYCLES,), (0.0,))
+    top, tried = _profile_grid(spec, x_scene, length, angle, te, (_FAST_REFINED, amp_max), grid)
+    lin = Linear(length / te, angle)
+    out = []
+    for f0, x0 in top:
+        a0, vangle = x0[_NUISANCE + 2], x0[_NUISANCE + 5]
+
+        def profile(a, vangle=vangle):
+            vib = Vibration(a, _FAST_CYCLES / te, 0.0, vangle)
+            h = Motion(te, lin, [vib]).otf(spec.fx, spec.fy, tol=1e-6)
+            held = _Held(spec, h.real**2 + h.imag**2)
+            return _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
+
+        res = optimize.minimize_scalar(
+            lambda a: profile(a)[1],
+            bounds=(max(a0 - _FAST_STEP, 0.5), a0 + _FAST_STEP),
+            method="bounded",
+            options={"xatol": 0.01},
+        )
+        xs, f = profile(res.x)
+        if f < f0:
+            out.append((f, [*xs, length, angle, res.x, _FAST_CYCLES, 0.0, vangle]))
+        else:
+            out.append((f0, x0))
+        tried += res.nfev + 1
+    return out, tried
+
+
 def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_length: float):
     """The best drift + one vibration by the profile likelihood: (x, nll, grid points
     tried). Each drift (duplicates dropped), scaled by each of :data:`_DRIFT_SCALES` and
     turned by each of :data:`_DRIFT_OFFSETS`, and the first drift's length at each direction
     of :data:`_DRIFT_SWEEP`, is ranked by its best point of the coarse grid
     :data:`_SCREEN`; the best
-    :data:`_DRIFTS_FINE` are searched on the fine grid (:func:`_profile_grid`), all on the
+    :data:`_DRIFTS_FINE` are searched on the fine grid (:func:`_profile_grid`), and the first
+    drift also for fast vibrations (:func:`_fast_vibrations`), all on the
     spectrum binned 2 x 2; the best :data:`_POLISHED` points of those are polished by the
     joint fit of every parameter there, and the likelihood returned is the full
     spectrum's."""
@@ -951,6 +1010,9 @@ def _fit_vibration_profile(spec: _Spectrum, x_scene, drifts, te: float, max_leng
         top, n = _profile_grid(half.spec, x_scene, length, angle, te, (_POLISHED, amp_max))
         tried += n
         found += [(f, x, angle) for f, x in top]
+    top, n = _fast_vibrations(half.spec, x_scene, *seen[0], te, amp_max)
+    tried += n
+    found += [(f, x, seen[0][1]) for f, x in top]
     found.sort(key=lambda t: t[0])
     best = None
     for _, x0, angle in found[:_POLISHED]:
@@ -1013,8 +1075,9 @@ def estimate_motion(
         by default); kept only when the data support it, its mirror image and phase then
         chosen by the sparsity of the frame each restores [3]_ (see the module doc and
         ``docs/estimate.md``: within 1 dB of the true motion's restoration in 13 of 14
-        cases on the cameraman and the astronaut; 1.4 dB below in one on the astronaut, a
-        vibration along the drift, its phase off).
+        cases on the cameraman and the astronaut, 1.4 dB below in one on the astronaut (a
+        vibration along the drift, its phase off); on the Landsat demo, a 5-cycle
+        vibration across a drift, within 0.3 dB).
     max_length : float, optional
         The longest drift searched, px (default a quarter of the tile's smaller side).
 
@@ -1123,7 +1186,8 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
         phi_v = vib_model.dispersion(x_vib)
         simpler = nll_drift if kind == "drift" else nll_none
         support["vibration"] = _support(simpler, nll_vib, 4 + 2 * (kind == "none"), spec, phi_v)
-        needed = _VIBRATION_GAIN * spec.n / spec.m
+        fast = abs(x_vib[_NUISANCE + 3]) >= _FAST_FROM
+        needed = (_FAST_VIBRATION_GAIN if fast else _VIBRATION_GAIN) * spec.n / spec.m
         if support["vibration"] > needed and abs(x_vib[_NUISANCE + 2]) > 0.1:
             x, kind, model, why_none = x_vib, "drift+vibration", vib_model, None
         else:

@@ -11,6 +11,7 @@ the estimate is centred and the true path starts at 0.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,7 @@ from skimage import data
 from skimage.registration import phase_cross_correlation
 
 from dynmtf import mtf, restore
+from dynmtf.io import read_frame
 from dynmtf.mtf import estimate as E
 from dynmtf.mtf.estimate import estimate_motion
 from dynmtf.mtf.scene import load_scene
@@ -202,6 +204,30 @@ def test_a_vibration_across_a_drift_on_a_natural_frame_is_found():
     assert _axis_error_deg(p["vibration_deg"], 60.0) < 2.0
     true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, ASTRONAUT_ACROSS))
     blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
+    assert blind > true - 1.0, (blind, true)
+
+
+def test_the_landsat_demo_s_fast_vibration_is_found():
+    """A real satellite band (the Landsat demo, 357 x 468: 8 px at 30 deg + 2 px, 5 cycles
+    across at 115 deg, by shift and add, Poisson noise). Before the fast vibrations' stage the
+    search found 1.59 px of 3 cycles along the drift (-2.75 dB; the truth's fit was 11 750
+    better in likelihood). Measured: 7.99 px at 30.0 deg + 2.01 px, 4.995 cycles at 113.4 deg,
+    the restoration -0.24 dB from the true motion's."""
+    root = Path(__file__).resolve().parents[1] / "cli" / "data"
+    sharp = np.asarray(read_frame(root / "landsat_red_sharp.tif").pixels, float)
+    blurred = np.asarray(read_frame(root / "landsat_red_blurred.tif").pixels, float)
+    blurred, sharp = blurred / sharp.max(), sharp / sharp.max()
+    m = load_scene(root / "landsat.toml").for_frame("landsat_red_blurred.tif").motion
+    est = estimate_motion(blurred, vibration=True)
+    p = est.parameters
+    assert est.kind == "drift+vibration"
+    assert p["drift_px"] == pytest.approx(8.0, rel=0.05)
+    assert _axis_error_deg(p["drift_deg"], 30.0) < 2.0
+    assert p["vibration_px"] == pytest.approx(2.0, rel=0.05)
+    assert p["vibration_hz"] == pytest.approx(5.0, rel=0.05)
+    assert _axis_error_deg(p["vibration_deg"], 115.0) < 4.0  # measured 1.6
+    true = registered_psnr(sharp, restore.deconvolve(blurred, m))
+    blind = registered_psnr(sharp, restore.deconvolve(blurred, est.motion))
     assert blind > true - 1.0, (blind, true)
 
 

@@ -403,6 +403,7 @@ class _Spectrum:
         self._bin(block)
 
     def _bin(self, b: int) -> None:
+        self.block = b
         h, w = self.shape
         hb, wb = h // b * b, w // b * b
         fy, fx = _fft().fftfreq(h), _fft().fftfreq(w)
@@ -623,6 +624,11 @@ MARGIN = 25.0
 _DRIFT_BOUNDS = 0.3  # rad either side of a start's angle
 
 
+def _drift_bounds(angle: float, max_length: float) -> list[tuple[float, float]]:
+    """A drift's bounds: its length (px) and its angle about ``angle`` (rad)."""
+    return [(1.0, max_length), (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS)]
+
+
 #: A vibration is kept when its scaled BIC gain over the drift exceeds this much per
 #: frequency of the spectrum, not only the margin: a power-law scene's misfit is structured,
 #: and on two pure drifts (12 and 20 px, 256 px frames of 32768 frequencies) a small
@@ -636,6 +642,15 @@ _VIBRATION_GAIN = 0.03
 #: them -0.29 and -0.26 dB; with the drift alone -1.37 and -1.11).
 _FAST_VIBRATION_GAIN = 0.01
 _FAST_FROM = 4.0
+
+
+def _keeps_vibration(support: float, x, spec: _Spectrum) -> bool:
+    """Whether a vibration of scaled BIC gain ``support`` over the simpler model is kept:
+    over :data:`_VIBRATION_GAIN` (:data:`_FAST_VIBRATION_GAIN` from :data:`_FAST_FROM`
+    cycles) per frequency of ``spec``, its amplitude over 0.1 px."""
+    fast = abs(x[_NUISANCE + 3]) >= _FAST_FROM
+    needed = (_FAST_VIBRATION_GAIN if fast else _VIBRATION_GAIN) * spec.n / spec.m
+    return bool(support > needed and abs(x[_NUISANCE + 2]) > 0.1)
 
 
 def _support(nll_simple: float, nll_rich: float, extra: int, spec: _Spectrum, phi: float):
@@ -786,11 +801,7 @@ def _fit_drift(spec: _Spectrum, x_none, te: float, max_length: float):
         # the cepstrum's grid puts the strongest peak within half a pixel
         for start in (length - 0.5, length, length + 0.5) if i == 0 else (length,):
             start = min(max(start, MIN_DRIFT), max_length)
-            bounds = [
-                *_NUISANCE_BOUNDS,
-                (1.0, max_length),
-                (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
-            ]
+            bounds = _NUISANCE_BOUNDS + _drift_bounds(angle, max_length)
             # the scene first, the drift held: from no blur's scene (a slope steepened to
             # absorb the blur) the first steps in the angle overshoot to a bound
             held = [*_NUISANCE_BOUNDS, (start, start), (angle, angle)]
@@ -898,6 +909,14 @@ _DRIFT_SWEEP = tuple(k * math.pi / 12 for k in range(12))
 _DRIFTS_FINE = 3
 
 
+def _held_fit(spec: _Spectrum, x_scene, motion: Motion):
+    """``(x, nll)``: the scene and the noise refitted (from ``x_scene``'s) to the frame
+    blurred by ``motion`` held fixed, a few L-BFGS iterations (enough to rank motions)."""
+    h = motion.otf(spec.fx, spec.fy, tol=1e-6)
+    held = _Held(spec, h.real**2 + h.imag**2)
+    return _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
+
+
 def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
     """The profile likelihood of a drift + one vibration over ``grid`` (angles from the
     drift's, amplitudes, cycles, phases), the drift held at (``length``, ``angle``): at
@@ -913,9 +932,7 @@ def _profile_grid(spec: _Spectrum, x_scene, length, angle, te, top, grid=_FINE):
             for cycles in cycles_tried:
                 for phase in phases:
                     vib = Vibration(amp, cycles / te, phase, angle + dth)
-                    h = Motion(te, lin, [vib]).otf(spec.fx, spec.fy, tol=1e-6)
-                    held = _Held(spec, h.real**2 + h.imag**2)
-                    xs, f = _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
+                    xs, f = _held_fit(spec, x_scene, Motion(te, lin, [vib]))
                     found.append((f, [*xs, length, angle, amp, cycles, phase, angle + dth]))
     found.sort(key=lambda t: t[0])
     return found[: top[0]], len(found)
@@ -951,9 +968,7 @@ def _fast_vibrations(spec: _Spectrum, x_scene, length, angle, te, amp_max):
 
         def profile(a, vangle=vangle):
             vib = Vibration(a, _FAST_CYCLES / te, 0.0, vangle)
-            h = Motion(te, lin, [vib]).otf(spec.fx, spec.fy, tol=1e-6)
-            held = _Held(spec, h.real**2 + h.imag**2)
-            return _minimise(held, x_scene[:_NUISANCE], _NUISANCE_BOUNDS, _HELD_ITERATIONS)
+            return _held_fit(spec, x_scene, Motion(te, lin, [vib]))
 
         res = optimize.minimize_scalar(
             lambda a: profile(a)[1],
@@ -1033,8 +1048,7 @@ _MIN_CYCLES = 0.75
 
 def _vibration_bounds(angle: float, max_length: float):
     return [
-        (1.0, max_length),
-        (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
+        *_drift_bounds(angle, max_length),
         (0.0, 0.5 * max_length),
         (_MIN_CYCLES, 20.0),
         (-2 * math.pi, 2 * math.pi),
@@ -1186,9 +1200,7 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
         phi_v = vib_model.dispersion(x_vib)
         simpler = nll_drift if kind == "drift" else nll_none
         support["vibration"] = _support(simpler, nll_vib, 4 + 2 * (kind == "none"), spec, phi_v)
-        fast = abs(x_vib[_NUISANCE + 3]) >= _FAST_FROM
-        needed = (_FAST_VIBRATION_GAIN if fast else _VIBRATION_GAIN) * spec.n / spec.m
-        if support["vibration"] > needed and abs(x_vib[_NUISANCE + 2]) > 0.1:
+        if _keeps_vibration(support["vibration"], x_vib, spec):
             x, kind, model, why_none = x_vib, "drift+vibration", vib_model, None
         else:
             notes.append("a vibration did not improve the fit enough")
@@ -1221,16 +1233,11 @@ def _tapered_polish(tiles, spec: _Spectrum, model: _Model, x, max_length: float)
     vibration frames 11 restored 0.03-1.66 dB better, two 0.03 and 0.08 dB worse; on 36
     drifts the mean length and angle errors fell by a third at 0.3-1 % noise, the length's
     rose from 1.06 to 1.26 % at 3 %."""
-    block = round(math.sqrt(spec.m / spec.tiles))
-    tapered = _Spectrum(tiles, block, taper=_POLISH_TAPER)
+    tapered = _Spectrum(tiles, spec.block, taper=_POLISH_TAPER)
     polish = _Model(tapered, model.kind, model.te)
     angle = x[_NUISANCE + 1]
     if model.kind == "drift":
-        bounds = [
-            *_NUISANCE_BOUNDS,
-            (1.0, max_length),
-            (angle - _DRIFT_BOUNDS, angle + _DRIFT_BOUNDS),
-        ]
+        bounds = _NUISANCE_BOUNDS + _drift_bounds(angle, max_length)
     else:
         bounds = _NUISANCE_BOUNDS + _vibration_bounds(angle, max_length)
     x, _ = _minimise(polish, x, bounds, 200)

@@ -330,6 +330,28 @@ def _vibration_x(spec, motion):
     return model, x
 
 
+@pytest.mark.parametrize(
+    ("cycles", "per_frequency", "amplitude", "kept"),
+    [
+        (5.0, 0.02, 2.0, True),  # fast: over 0.01 a frequency
+        (2.5, 0.02, 2.0, False),  # slow: under 0.03
+        (4.0, 0.02, 2.0, True),  # 4 cycles count as fast
+        (3.9, 0.02, 2.0, False),
+        (2.5, 0.04, 2.0, True),
+        (5.0, 0.005, 2.0, False),
+        (-5.0, 0.02, 2.0, True),  # a negative frequency is the same vibration
+        (5.0, 0.04, 0.05, False),  # no amplitude: not a vibration
+    ],
+)
+def test_a_vibration_is_kept_by_its_gain_per_frequency(cycles, per_frequency, amplitude, kept):
+    # on a 256 px frame's 32768 frequencies the thresholds are 328 (fast) and 983: the pure
+    # drifts' best fast vibrations gained -31 and -50, true ones 615 and 781 (module doc)
+    spec = E._Spectrum([np.random.default_rng(0).normal(size=(64, 64))])
+    x = np.zeros(E._NUISANCE + 6)
+    x[E._NUISANCE + 2], x[E._NUISANCE + 3] = amplitude, cycles
+    assert E._keeps_vibration(per_frequency * spec.n / spec.m, x, spec) is kept
+
+
 def test_the_mirror_image_is_the_conjugate_otf():
     # the PSF turned by 180 degrees, p(-r): its OTF is conj(H) (p is real)
     x = np.array([0.0] * E._NUISANCE + [9.0, 2.6, 2.0, 1.5, 0.4, 1.05])

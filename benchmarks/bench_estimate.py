@@ -22,8 +22,9 @@ For each case it prints the drift's length error (%) and its axis error (degrees
   ``u``; Cannon 1976, Moghaddam & Jamzad 2007) on the same periodogram, which is where
   estimate_motion's search starts;
 
-with the wall time of one call of estimate_motion (the cepstrum costs a few ms). ``none``
-is printed where estimate_motion finds no blur.
+with the estimate's own standard errors (``sL%``, ``sdeg``: ``MotionEstimate.sigma``, which
+leaves out the scene model's bias) and the wall time of one call of estimate_motion (the
+cepstrum costs a few ms). ``none`` is printed where estimate_motion finds no blur.
 
 ``--vibration``: ``estimate_motion(frame, vibration=True)`` on the frames of
 ``tests/test_estimate.py`` (the whole camera and astronaut, 1 % noise) blurred by a drift
@@ -180,7 +181,10 @@ def main(argv=None):
         return
     sizes = [256] if args.quick else [128, 256, 512]
     noises = [0.01] if args.quick else [0.003, 0.01, 0.03]
-    head = f"{'size':>5} {'noise':>6} {'drift':>12} | {'whittle dL%':>11} {'d deg':>6} {'s':>5}"
+    head = (
+        f"{'size':>5} {'noise':>6} {'drift':>12} | {'whittle dL%':>11} {'d deg':>6} "
+        f"{'sL%':>5} {'sdeg':>5} {'s':>5}"
+    )
     print(f"{head} | {'cepstrum dL%':>12} {'d deg':>6}")
     worst = {}
     for size in sizes:
@@ -194,12 +198,13 @@ def main(argv=None):
                 c_dl, c_da = 100 * (cl / length - 1), _axis_err(ca, angle)
                 label = f"{length:g}px@{angle:g}"
                 if est.kind == "none":
-                    w = "none".rjust(11) + " " * 7
+                    w = "none".rjust(11) + " " * 19
                     key_w = (math.inf, math.inf)
                 else:
                     dl = 100 * (est.parameters["drift_px"] / length - 1)
                     da = _axis_err(est.parameters["drift_deg"], angle)
-                    w = f"{dl:11.2f} {da:6.2f}"
+                    sl = 100 * est.sigma["drift_px"] / length
+                    w = f"{dl:11.2f} {da:6.2f} {sl:5.2f} {est.sigma['drift_deg']:5.2f}"
                     key_w = (abs(dl), da)
                 print(
                     f"{size:5d} {noise:6.3f} {label:>12} | {w} {dt:5.1f} | {c_dl:12.2f} {c_da:6.2f}"

@@ -76,8 +76,9 @@ dispersion ``phi = mean((P / M - 1)^2) m`` of the fit (1 for a Gaussian scene). 
 is kept when it lowers the scaled ``2 nll`` by more than ``log(n)`` per parameter plus 25
 (the BIC, with a margin for the prior's misfit), a vibration likewise against the drift;
 otherwise the simpler model is returned with a note. ``sigma`` holds each parameter's
-standard error from the scaled curvature, ``support`` the scaled BIC gain of each richer
-model.
+standard error from the scaled expected Fisher information ``m sum (d log M)(d log M)^T``
+over every parameter (the scene's and the noise's profiled out: the drift's angle trades
+with the scene's anisotropy), ``support`` the scaled BIC gain of each richer model.
 
 Units: pixels, seconds, radians (the result also in degrees). Accuracy (natural frames
 of 256 px at 1 % noise, drifts of 6-30 px, ``tests/test_estimate.py``; other sizes and
@@ -163,9 +164,10 @@ class MotionEstimate:
         seen; with a vibration: its direction in ``[0, 360)``, as the mirror test chose),
         ``vibration_px``, ``vibration_hz``, ``vibration_phase_deg``, ``vibration_deg``;
         ``noise`` (the frame's noise, its units) and ``beta`` (the scene's spectral slope).
-        ``sigma`` is the likelihood's own error and leaves out the bias of the scene's
-        model: on natural frames the angle's error was up to 10 sigma (1.2 deg at 6 px),
-        the length's up to 3 sigma (``docs/estimate.md``).
+        ``sigma`` is the likelihood's own error (on frames of the model's own scene, the
+        spread over noise to 5-45 %) and leaves out the bias of the scene's model: on
+        natural frames the angle's error was up to 5.5 sigma (1.2 deg at 6 px), the
+        length's up to 7 sigma (``docs/estimate.md``).
     support : dict
         The scaled BIC gain of each richer model over the simpler one (``"drift"``
         against no blur, ``"vibration"`` against the drift): above 0 the data prefer it.
@@ -658,41 +660,50 @@ def _support(nll_simple: float, nll_rich: float, extra: int, spec: _Spectrum, ph
     return 2.0 * (nll_simple - nll_rich) / phi - extra * math.log(spec.n / spec.m) - MARGIN
 
 
-def _hessian(fun, x, steps) -> np.ndarray:
-    k = len(x)
-    hess = np.empty((k, k))
-    f0 = fun(x)
-    for i in range(k):
-        for j in range(i, k):
-            ei = np.zeros(k)
-            ej = np.zeros(k)
-            ei[i], ej[j] = steps[i], steps[j]
-            if i == j:
-                v = (fun(x + ei) - 2 * f0 + fun(x - ei)) / steps[i] ** 2
-            else:
-                v = (fun(x + ei + ej) - fun(x + ei - ej) - fun(x - ei + ej) + fun(x - ei - ej)) / (
-                    4 * steps[i] * steps[j]
-                )
-            hess[i, j] = hess[j, i] = v
-    return hess
+#: Central-difference steps of ``|H|^2``'s derivatives in a vibration model's motion
+#: parameters (length px, angle rad, amplitude px, cycles, phase rad, angle rad), the OTF
+#: to 1e-9: its error over the step is ~1e-6, the truncation ~1e-7 of the derivative.
+_FISHER_STEPS = (1e-3, 1e-4, 1e-3, 1e-3, 1e-3, 1e-4)
 
 
-def _motion_sigma(model: _Model, x, phi: float, steps) -> np.ndarray:
-    """Standard errors of the motion's parameters (the nuisances held at their fit)."""
-    k0 = _NUISANCE
+def _log_derivatives(model: _Model, x) -> np.ndarray:
+    """``d log M / d x``, one row a parameter, one column a frequency of the spectrum: the
+    expected periodogram's derivatives in every parameter (the scene's, the noise's and the
+    motion's: analytic for a drift, by central differences of ``|H|^2`` for a vibration)."""
+    s = model.spec
+    x = np.asarray(x, float)
+    expected, scene, h2, dh2 = model._parts(x, grad=True)
+    hs = h2 * scene
+    rows = [hs, -0.5 * s.logf2 * hs, *(s.harmonics * hs)]
+    rows.append(np.full_like(expected, math.exp(x[_NUISANCE - 1])))
+    if dh2 is None:  # a vibration's |H|^2 has no analytic derivative here
+        dh2 = []
+        for i in range(_NUISANCE, x.size):
+            up, down = x.copy(), x.copy()
+            step = _FISHER_STEPS[i - _NUISANCE]
+            up[i] += step
+            down[i] -= step
+            h_up = model.motion(up).otf(s.fx, s.fy, tol=1e-9)
+            h_down = model.motion(down).otf(s.fx, s.fy, tol=1e-9)
+            dh2.append((np.abs(h_up) ** 2 - np.abs(h_down) ** 2) / (2 * step))
+    rows += [scene * d for d in dh2]
+    return np.array(rows) / expected
 
-    def fun(y):
-        z = np.array(x, float)
-        z[k0:] = y
-        return model.nll(z) / phi
 
-    hess = _hessian(fun, np.asarray(x[k0:], float), steps)
+def _motion_sigma(model: _Model, x, phi: float) -> np.ndarray:
+    """Standard errors of the motion's parameters: the inverse of the Whittle likelihood's
+    expected Fisher information ``m sum (d log M)(d log M)^T / phi`` over all parameters,
+    so the scene's and the noise's are profiled out (the drift's angle trades with the
+    scene's anisotropy: held at their fit, the 6 px drift's angle error on a camera frame
+    at 3 % noise was 0.36 deg, the spread over noise seeds 0.80, marginal 0.65)."""
+    d = _log_derivatives(model, x)
+    info = model.spec.m * (d @ d.T) / phi
     try:
-        cov = np.linalg.inv(hess)
+        cov = np.linalg.inv(info)
     except np.linalg.LinAlgError:
-        return np.full(len(steps), math.inf)
-    d = np.diag(cov)
-    return np.where(d > 0, np.sqrt(np.abs(d)), math.inf)
+        return np.full(len(x) - _NUISANCE, math.inf)
+    var = np.diag(cov)[_NUISANCE:]
+    return np.where(var > 0, np.sqrt(np.abs(var)), math.inf)
 
 
 def _centred(m: Motion) -> Motion:
@@ -1264,8 +1275,7 @@ def _result(model: _Model, x, kind, phi, support, notes, tried) -> MotionEstimat
     if kind == "none":
         motion = Motion(te)
     else:
-        steps = [0.05, 0.002] if kind == "drift" else [0.05, 0.002, 0.05, 0.01, 0.01, 0.005]
-        errs = _motion_sigma(model, x, phi * model.spec.inflation, steps)
+        errs = _motion_sigma(model, x, phi * model.spec.inflation)
         motion = model.motion(x)
         if kind == "drift":  # its sign is not seen: the axis in [0, 180)
             motion = Motion(te, Linear(abs(motion.linear.velocity), motion.linear.angle % math.pi))

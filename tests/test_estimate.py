@@ -73,12 +73,53 @@ def test_a_drift_is_estimated_to_2_5_percent_and_2_degrees(length, angle, name):
     assert abs(est.parameters["drift_px"] / length - 1) < 0.025
     assert _axis_error_deg(est.parameters["drift_deg"], angle) < 2.0
     assert est.support["drift"] > 0
-    # the statistical errors (measured 0.02-0.05 px, 0.03-0.13 deg) are no bound on the
-    # bias: the angle's error reaches 10 of them (see MotionEstimate)
+    # the statistical errors (measured 0.016-0.070 px, 0.043-0.21 deg) are no bound on the
+    # bias: the angle's error reaches 5.5 of them, the length's 7 (see MotionEstimate)
     assert 0 < est.sigma["drift_px"] < 0.2 and 0 < est.sigma["drift_deg"] < 0.3
     true = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, m))
     blind = registered_psnr(sim.sharp, restore.deconvolve(sim.blurred, est.motion))
     assert blind > true - 0.6, (blind, true)
+
+
+def _power_law_frames(count, size=128, length=8.0, angle_deg=25.0, noise=0.03):
+    """Frames the estimate's model holds for: a Gaussian field of amplitude spectrum
+    ``|f|^-1.2 exp(cos 2(phi - 0.3) / 2)`` (a power law with a second harmonic), blurred by
+    a drift made in numpy (the mean of the field's Fourier shifts over 256 points of the
+    path), cropped so that it is not periodic, white noise of ``noise`` x 3.3 its sd."""
+    big = size + 64
+    fy, fx = np.meshgrid(np.fft.fftfreq(big), np.fft.fftfreq(big), indexing="ij")
+    f = np.maximum(np.hypot(fx, fy), 1.0 / big)
+    shaping = f**-1.2 * np.exp(0.5 * np.cos(2 * (np.arctan2(fy, fx) - 0.3)))
+    a = math.radians(angle_deg)
+    along = fx * math.cos(a) + fy * math.sin(a)
+    path = ((np.arange(256) + 0.5) / 256 - 0.5) * length
+    otf = np.mean([np.exp(-2j * math.pi * d * along) for d in path], axis=0)
+    for seed in range(count):
+        rng = np.random.default_rng(seed)
+        g = np.fft.ifft2(np.fft.fft2(rng.normal(size=(big, big))) * shaping * otf).real
+        g = g[32:-32, 32:-32]
+        yield g + rng.normal(0.0, noise * 3.3 * g.std(), g.shape)
+
+
+def test_the_standard_errors_are_the_spread_over_noise():
+    """On 40 frames of the model's own scene (8 px at 25 deg, 3 % noise) the spread of the
+    estimates is what ``sigma`` says: measured, the angle's rms error 0.444 deg against a
+    mean sigma of 0.464, the length's sd 0.72 % against 0.66 %. With the scene's and the noise's
+    parameters held at their fit (the curvature in the motion's alone) the angle's sigma
+    was 0.318 deg, 1.4 times too small."""
+    errors, sigmas = [], []
+    for g in _power_law_frames(40):
+        est = estimate_motion(g)
+        assert est.kind == "drift"
+        p, s = est.parameters, est.sigma
+        errors.append((_axis_error_deg(p["drift_deg"], 25.0), p["drift_px"] / 8.0 - 1))
+        sigmas.append((s["drift_deg"], s["drift_px"] / 8.0))
+    spread = np.std(errors, axis=0, ddof=1)  # the angle's error is unsigned: its rms then
+    spread[0] = math.sqrt(np.mean(np.square(errors)[:, 0]))
+    ratio = spread / np.mean(sigmas, axis=0)
+    # 40 draws give a spread to ~11 % (1 sd)
+    assert 0.75 < ratio[0] < 1.3, ratio
+    assert 0.75 < ratio[1] < 1.4, ratio
 
 
 def test_the_noise_is_the_frames():
@@ -350,6 +391,18 @@ def test_a_vibration_is_kept_by_its_gain_per_frequency(cycles, per_frequency, am
     x = np.zeros(E._NUISANCE + 6)
     x[E._NUISANCE + 2], x[E._NUISANCE + 3] = amplitude, cycles
     assert E._keeps_vibration(per_frequency * spec.n / spec.m, x, spec) is kept
+
+
+def test_a_vibration_s_finite_differences_are_the_drift_s_analytic_derivatives():
+    # a vibration of 1e-6 px: the drift + vibration model's |H|^2 differenced in the drift's
+    # length and angle against the drift's own analytic sinc^2 derivatives (measured 2e-5
+    # at most, of rows up to 12)
+    spec = E._Spectrum([np.random.default_rng(0).normal(size=(96, 96))])
+    x = np.array([0.0, 2.0] + [0.0] * (E._NUISANCE - 2) + [9.0, 0.4, 1e-6, 1.5, 0.4, 1.05])
+    vib = E._log_derivatives(E._Model(spec, "drift+vibration", 1.0), x)
+    drift = E._log_derivatives(E._Model(spec, "drift", 1.0), x[: E._NUISANCE + 2])
+    assert np.abs(drift).max() > 5
+    np.testing.assert_allclose(vib[: E._NUISANCE + 2], drift, rtol=0, atol=1e-4)
 
 
 def test_the_mirror_image_is_the_conjugate_otf():

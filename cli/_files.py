@@ -7,6 +7,8 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+import click
+
 
 def atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     """Call ``write(tmp)`` on a temporary file beside ``path``, then rename it onto ``path``.
@@ -55,3 +57,18 @@ def save_figure(fig, path: Path, dpi: int = 110) -> None:
         atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=dpi, bbox_inches="tight"))
     finally:
         plt.close(fig)
+
+
+def check_out_dir(out_dir: Path) -> None:
+    """The output folder exists (made if need be) and takes a file: exit 2 before any work."""
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".dynmtf-write-check.")
+        os.close(fd)
+        os.unlink(probe)
+    except FileExistsError:
+        raise click.UsageError(f"-o {out_dir}: exists and is not a folder") from None
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out_dir) else ""
+        raise click.UsageError(f"-o {out_dir}: cannot write there: {why}{where}") from None

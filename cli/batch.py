@@ -122,6 +122,9 @@ def expand_inputs(
     for raw in inputs:
         s = str(raw)
         p = Path(s)
+        if not s.strip():  # Path("") is the current folder: an unset shell variable
+            errors.append(_failed(s, None, "an empty input name (an unset shell variable?)"))
+            continue
         if p.is_dir():
             pattern = "**/*" if recursive else "*"
             found = sorted(

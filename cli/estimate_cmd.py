@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import sys
 from pathlib import Path
 
 import click
 
-from ._files import atomic_write, unique_stem
+from ._files import atomic_write, check_out_dir, unique_stem
+from .options import finite_number
 
 COLUMNS = (
     "file",
@@ -32,34 +34,34 @@ COLUMNS = (
 )
 
 
+def _finite(figures: dict) -> dict:
+    """``figures`` with a value that is not finite as None (JSON has no NaN or infinity:
+    a standard error is infinite where the fit's information is singular)."""
+    return {k: v if v is None or math.isfinite(v) else None for k, v in figures.items()}
+
+
 def estimate_record(path: Path, est, exposure: float, scene_file: Path | None) -> dict:
     """One frame's estimate as a JSON-ready record (also for ``restore --estimate``)."""
     return {
         "file": str(path),
         "exposure_s": exposure,
         "kind": est.kind,
-        "parameters": est.parameters,
-        "sigma": est.sigma,
-        "support": est.support,
-        "dispersion": est.dispersion,
+        "parameters": _finite(est.parameters),
+        "sigma": _finite(est.sigma),
+        "support": _finite(est.support),
+        "dispersion": est.dispersion if math.isfinite(est.dispersion) else None,
         "notes": list(est.notes),
         "scene_file": None if scene_file is None else str(scene_file),
     }
 
 
 def frame_for_estimate(path: Path):
-    """The frame's pixels with a GeoTIFF's nodata value as NaN (missing, as restore has
-    it; the estimate also leaves out an integer frame's saturated pixels itself)."""
-    import numpy as np
-
+    """The frame's pixels, a GeoTIFF's nodata value and an integer file's saturated ones
+    (its type's maximum) as NaN: both missing to the estimate, as to restore (the file's
+    pixels are floats, so the estimate cannot tell the saturated ones itself)."""
     from ..io import read_frame
 
-    frame = read_frame(path)
-    pixels = frame.pixels
-    if frame.nodata is not None:
-        nodata = frame.nodata
-        pixels = np.where(pixels == nodata, np.nan, pixels.astype(np.float32))
-    return pixels
+    return read_frame(path).masked()
 
 
 @click.command()
@@ -67,6 +69,7 @@ def frame_for_estimate(path: Path):
 @click.option(
     "--exposure",
     type=click.FloatRange(min=0, min_open=True),
+    callback=finite_number,
     default=1.0,
     show_default=True,
     help="Exposure time, s: it turns the blur's length into a velocity (px/s) and a "
@@ -82,6 +85,7 @@ def frame_for_estimate(path: Path):
 @click.option(
     "--max-length",
     type=click.FloatRange(min=3.0),
+    callback=finite_number,
     help="The longest drift searched, px (default: a quarter of the frame's smaller side, "
     "at most 128).",
 )
@@ -135,7 +139,7 @@ def estimate(
     files, errors = batch.expand_inputs(frames)
     rows = [{"file": e["input"], "status": "failed", "error": e["error"]} for e in errors]
     records = []
-    output.mkdir(parents=True, exist_ok=True)
+    check_out_dir(output)
     stems: dict[str, Path] = {}
     for f in files:
         stem = unique_stem(f, stems)
@@ -189,7 +193,8 @@ def estimate(
                 w.writerow({c: "" if r.get(c) is None else r.get(c, "") for c in COLUMNS})
 
     atomic_write(table, write_csv)
-    atomic_write(doc, lambda tmp: tmp.write_text(json.dumps({"estimates": records}, indent=1)))
+    text = json.dumps({"estimates": records}, indent=1, allow_nan=False)
+    atomic_write(doc, lambda tmp: tmp.write_text(text))
     ok = [r for r in rows if r["status"] == "ok"]
     for r, rec in zip(ok, records, strict=True):
         if r["kind"] == "none":

@@ -133,7 +133,7 @@ EDGE_COLUMNS = (
 )
 
 
-def _finite(ctx, param, value):
+def finite_number(ctx, param, value):
     """click's FloatRange lets nan and inf through (``nan < 0`` is False)."""
     import math
 
@@ -147,13 +147,13 @@ def gsd_options(func):
     func = click.option(
         "--elevation",
         type=click.FloatRange(0, 90, min_open=True),
-        callback=_finite,
+        callback=finite_number,
         help="With --gsd: the sensor's elevation angle seen from the ground, degrees "
         "(default 90, nadir).",
     )(func)
     return click.option(
         "--gsd",
         type=click.FloatRange(min=0, min_open=True),
-        callback=_finite,
+        callback=finite_number,
         help="With --edges: the ground sample distance, m, for the GIQE-5 NIIRS.",
     )(func)

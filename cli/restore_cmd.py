@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import sys
@@ -12,6 +13,7 @@ from pathlib import Path
 
 import click
 
+from ._files import check_out_dir
 from .limits import MAX_PIXELS
 from .lock import FolderBusy, FolderLock
 from .options import gsd_options, scene_options
@@ -307,7 +309,7 @@ def restore(
     files, errors = batch.expand_inputs(inputs, recursive=recursive)
     if not files and not errors:
         raise click.UsageError("no input files")
-    _check_out_dir(out_dir)
+    check_out_dir(out_dir)
     lock = FolderLock(out_dir)
     try:
         lock.acquire()
@@ -358,23 +360,6 @@ def restore(
         lock.release()
 
 
-def _check_out_dir(out_dir: Path) -> None:
-    """The output folder exists (made if need be) and takes a file: exit 2 before any work."""
-    import tempfile
-
-    try:
-        out_dir.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(dir=out_dir, prefix=".dynmtf-write-check.")
-        os.close(fd)
-        os.unlink(probe)
-    except FileExistsError:
-        raise click.UsageError(f"-o {out_dir}: exists and is not a folder") from None
-    except OSError as exc:
-        why = exc.strerror or type(exc).__name__
-        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out_dir) else ""
-        raise click.UsageError(f"-o {out_dir}: cannot write there: {why}{where}") from None
-
-
 def _preview_names(files: list[Path], out_dir: Path) -> dict[Path, Path]:
     """``<stem>_before_after.png`` per input; inputs sharing a stem (x.tif, x.png) get
     ``<stem>_<ext>_before_after.png`` so that no preview replaces another."""
@@ -401,7 +386,13 @@ def _estimate_exposure(scene_source) -> float:
     if extra:
         names = ", ".join("--" + k.replace("_", "-") for k in extra)
         raise click.UsageError(f"--estimate replaces the scene's motion: give it without {names}")
-    return float(scene_source.options.get("exposure", 1.0))
+    exposure = float(scene_source.options.get("exposure", 1.0))
+    if not (math.isfinite(exposure) and exposure > 0):
+        raise click.BadParameter(
+            f"must be a positive, finite number of seconds, got {exposure:g}",
+            param_hint="--exposure",
+        )
+    return exposure
 
 
 def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, template):
@@ -461,7 +452,8 @@ def _estimated_scene(f: Path, out_dir: Path, exposure: float, stems: dict, templ
         desc = f"estimated blind by dynmtf restore --estimate from {f.name} ({est.kind})"
         atomic_write(path, lambda tmp: tmp.write_text(est.scene_toml(desc)))
         record = {**estimate_record(f, est, exposure, path), "input_identity": identity}
-        atomic_write(record_path, lambda tmp: tmp.write_text(json.dumps(record, indent=1)))
+        text = json.dumps(record, indent=1, allow_nan=False)
+        atomic_write(record_path, lambda tmp: tmp.write_text(text))
         model = est.motion
         p, s = est.parameters, est.sigma
         notes = [

@@ -528,3 +528,29 @@ def test_streaming_writer_refuses_existing_output(tmp_path):
     with StreamingWriter(out, (4, 4), overwrite=True) as w:
         w.write_rows(np.ones((4, 4), np.float32))
     np.testing.assert_array_equal(read_frame(out).pixels, 1.0)
+
+
+def test_a_float64_file_keeps_float64(tmp_path):
+    # float32 would overflow past 3.4e38 and round an offset of 1e6 to 0.06
+    p = tmp_path / "f64.tif"
+    values = np.array([[1e6 + 1e-3, 1e6], [1e300, -2.5e-310]])
+    tifffile.imwrite(p, values)  # float64 samples, written without OpenImageIO
+    f = rio.read_frame(p)
+    assert f.pixels.dtype == np.float64 and f.dtype == np.float64
+    np.testing.assert_array_equal(f.pixels, values)
+    np.testing.assert_array_equal(rio.read_region(p, 0, 1, 0, 2), values[:1])
+    for name, kw in (("zip.tif", {"compression": "zlib"}), ("rgb.tif", {"photometric": "rgb"})):
+        q = tmp_path / name
+        stack = np.dstack([values, -values, 2 * values]) if name == "rgb.tif" else values
+        tifffile.imwrite(q, stack, **kw)  # not mapped: compressed; three channels
+        np.testing.assert_array_equal(rio.read_region(q, 1, 2, 0, 2), stack[1:2])
+    p32 = tmp_path / "f32.tif"
+    tifffile.imwrite(p32, values[:1].astype(np.float32))
+    assert rio.read_frame(p32).pixels.dtype == np.float32
+
+
+def test_masked_pixels_are_the_nodata_and_the_saturated_ones():
+    f = rio.Frame(np.array([[0.0, 7.0], [65535.0, 9.0]], np.float32), np.dtype(np.uint16))
+    assert f.saturation == 65535.0
+    np.testing.assert_array_equal(np.isnan(f.masked()), [[False, False], [True, False]])
+    assert rio.Frame(np.zeros((2, 2), np.float32), np.dtype(np.float32)).saturation is None

@@ -7,9 +7,9 @@ Modules, one concern each: :mod:`~dynmtf.io.read` (probe, header, frame, region)
 
 Conventions
 -----------
-* Pixels are ``float32`` arrays of shape ``(H, W)`` (one channel) or
-  ``(H, W, C)``, **in the native scale of the source type**: 0..255 for
-  ``uint8``, 0..65535 for ``uint16``, the stored values for float files. (A
+* Pixels are ``float32`` arrays (``float64`` for a float64 file) of shape ``(H, W)``
+  (one channel) or ``(H, W, C)``, **in the native scale of the source type**: 0..255
+  for ``uint8``, 0..65535 for ``uint16``, the stored values for float files. (A
   ``uint32``/``int32`` file above 2**24 loses precision in float32.)
 * Pixels are returned as stored: the ``Orientation`` attribute is kept in the
   metadata and written back, never applied.

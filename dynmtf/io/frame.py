@@ -54,7 +54,7 @@ class Frame:
 
     Attributes
     ----------
-    pixels : ndarray of float32, (H, W) or (H, W, C)
+    pixels : ndarray of float32 (float64 for a float64 file), (H, W) or (H, W, C)
         In the native scale of ``dtype`` (e.g. 0..65535 for uint16).
     dtype : numpy.dtype
         Type of the source samples; :func:`write_frame` with ``like=frame``
@@ -109,6 +109,32 @@ class Frame:
     def nodata(self) -> float | None:
         """The fill value of missing pixels declared by the file (GDAL_NODATA), if any."""
         return _parse_nodata(self.geotiff.get(GDAL_NODATA_TAG))
+
+    @property
+    def saturation(self) -> float | None:
+        """The value of a clipped pixel: an integer type's maximum (None for a float type)."""
+        if np.issubdtype(self.dtype, np.integer):
+            return float(np.iinfo(self.dtype).max)
+        return None
+
+    def masked(self) -> np.ndarray:
+        """The pixels, those missing (the file's nodata value) or clipped (at
+        :attr:`saturation`) set to NaN: a copy, of the pixels' type.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> f = Frame(np.array([[0.0, 7.0], [255.0, 9.0]], np.float32), np.dtype(np.uint8))
+        >>> f.masked()
+        array([[ 0.,  7.],
+               [nan,  9.]], dtype=float32)
+        """
+        invalid = np.zeros(self.pixels.shape, bool)
+        if self.nodata is not None:
+            invalid |= self.pixels == self.nodata
+        if self.saturation is not None:
+            invalid |= self.pixels >= self.saturation
+        return np.where(invalid, np.nan, self.pixels).astype(self.pixels.dtype, copy=False)
 
 
 @dataclass(frozen=True)

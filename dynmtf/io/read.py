@@ -244,7 +244,7 @@ def read_frame(
     data = np.asarray(data)
     if data.ndim == 2:  # some readers return (H, W) for one channel
         data = data[..., None]
-    pixels = np.ascontiguousarray(_squeeze(data), dtype=np.float32)
+    pixels = np.ascontiguousarray(_squeeze(data), dtype=pixel_type(dtype))
     geotiff: dict[int, GeoTag] = {}
     if fmt == "tiff" and _is_tiff_file(path):
         tags = _read_tiff_tags(path, GEOTIFF_TAGS | {PROVENANCE_TAG})
@@ -308,6 +308,9 @@ def read_region(
     try:
         spec = inp.spec()
         _check_box(path, spec.height, spec.width, y0, y1, x0, x1)
+        if _spec_dtype(spec) == np.float64:
+            inp.close()
+            return _float64_region(path, (spec.height, spec.width), y0, y1, x0, x1)
         typ = _OIIO_TYPE[_spec_dtype(spec)]
         nch = spec.nchannels
         if spec.tile_width:
@@ -348,7 +351,35 @@ def read_region(
     finally:
         inp.close()
     data = _squeeze(data)
-    return np.ascontiguousarray(data, dtype=None if native else np.float32)
+    return np.ascontiguousarray(data, dtype=None if native else pixel_type(_spec_dtype(spec)))
+
+
+def _float64_region(path: Path, shape, y0: int, y1: int, x0: int, x1: int) -> np.ndarray:
+    """Rows ``y0:y1``, columns ``x0:x1`` of a float64 file. OpenImageIO 3.2 reads a float64
+    TIFF's scanlines and tiles wrong (uninitialised values; its whole-image read is right):
+    an uncompressed TIFF is mapped (tifffile), any other file read whole and sliced."""
+    import tifffile
+
+    try:
+        if _is_tiff_file(path):
+            try:
+                mapped = tifffile.memmap(path, mode="r")
+            except ValueError:  # compressed or not contiguous: no mapping
+                mapped = None
+            if mapped is not None and tuple(mapped.shape[:2]) == tuple(shape):
+                region = np.array(mapped[y0:y1, x0:x1], dtype=np.float64)
+                del mapped
+                return _squeeze(region)
+    except (OSError, tifffile.TiffFileError) as exc:
+        raise FrameIOError(path, f"cannot read rows {y0}:{y1}: {exc}") from None
+    return read_frame(path).pixels[y0:y1, x0:x1].copy()
+
+
+def pixel_type(sample: np.dtype) -> np.dtype:
+    """The type of the pixels read from samples of type ``sample``: float32, float64 for a
+    float64 file (float32 would overflow beyond 3.4e38, and round an offset of 1e6 to
+    0.06)."""
+    return np.dtype(np.float64 if sample == np.float64 else np.float32)
 
 
 def _check_box(path: Path, h: int, w: int, y0: int, y1: int, x0: int, x1: int) -> None:

@@ -5,13 +5,26 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
 import click
 
-from ._files import atomic_write, unique_stem
+from ._files import atomic_write, check_out_dir, unique_stem
+from .limits import MAX_PIXELS
 from .options import scene_options
+
+#: A ``--roi`` holding more pixels than this (2048 x 2048, about 0.8 GB to measure) is
+#: refused before any pixel is read unless ``--max-roi-pixels`` raises the limit: the
+#: measurement holds every pixel of the region many times over (an 8000 x 8000 region
+#: peaked at 10.7 GB), and the ESF uses only the pixels within 200 px of the edge.
+MAX_ROI_PIXELS = 2048 * 2048
+#: Peak memory of :func:`dynmtf.mtf.measure_edge` per pixel of its region, bytes
+#: (measured 167 on 8000 x 8000, 193 on 1024 x 1024).
+_ROI_BYTES_PER_PIXEL = 190
+#: The plots this command writes, ``<stem>_edge<k>.png``: never read as frames.
+_PLOT = re.compile(r".+_edge\d+\.png")
 
 COLUMNS = (
     "file",
@@ -47,6 +60,46 @@ def _roi(text: str) -> tuple[int, int, int, int]:
     if len(vals) != 4:
         raise click.BadParameter(f"{text!r}: give x0,y0,x1,y1 (integers)", param_hint="--roi")
     return vals  # type: ignore[return-value]
+
+
+def _check_roi_size(text: str, box: tuple[int, int, int, int], limit: int) -> None:
+    """A usage error, before any pixel is read, for a region of more than ``limit``
+    pixels (``--max-roi-pixels``)."""
+    x0, y0, x1, y1 = box
+    n = max(x1 - x0, 0) * max(y1 - y0, 0)
+    if n > limit:
+        raise click.BadParameter(
+            f"{text!r} holds {x1 - x0} x {y1 - y0} = {n:,} pixels, above the limit of "
+            f"{limit:,} (--max-roi-pixels; the measurement needs about "
+            f"{_ROI_BYTES_PER_PIXEL} bytes a pixel of the region, "
+            f"{n * _ROI_BYTES_PER_PIXEL / 1e9:.1f} GB here): the ESF uses only the pixels "
+            "within 200 px of the edge, so give a region about 400 px across the edge (or "
+            "several --roi along it), or raise --max-roi-pixels if the memory is there",
+            param_hint="--roi",
+        )
+
+
+def _json_ready(obj):
+    """``obj`` with every float that is not finite as None: JSON has no NaN (a parameter
+    the fit does not identify has no standard error)."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, float | np.floating):
+        return float(obj) if math.isfinite(obj) else None
+    return obj
+
+
+def _shown_parameter(name: str, value, sigma, identified: bool) -> str:
+    """One fitted parameter for the terminal: its value, its standard error or "no
+    standard error" where it has none (not identified), never "nan"."""
+    text = f"{name} {value:.4g}" if value is not None else f"{name} (none)"
+    if sigma is None:
+        return text + " (not identified: no standard error)"
+    return text + f" ± {sigma:.2g}" + ("" if identified else " (not identified)")
 
 
 def _plane(pixels, channel: int | None, name: str):
@@ -245,7 +298,7 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
     type=click.IntRange(16, 1024),
     default=64,
     show_default=True,
-    help="Without --roi: the side of the regions searched, px.",
+    help="Without --roi: the side of the regions searched, px (a smaller frame's own).",
 )
 @click.option("--channel", type=int, help="The channel of a multi-channel frame.")
 @click.option(
@@ -284,6 +337,21 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
     help="Folder for measure.json, measure.csv and a PNG per edge.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
+@click.option(
+    "--max-pixels",
+    type=click.IntRange(1, None),
+    default=MAX_PIXELS,
+    show_default=True,
+    help="Refuse frames declaring more pixels (a guard against decompression bombs).",
+)
+@click.option(
+    "--max-roi-pixels",
+    type=click.IntRange(1, None),
+    default=MAX_ROI_PIXELS,
+    show_default=True,
+    help=f"Refuse a --roi of more pixels (the measurement holds about "
+    f"{_ROI_BYTES_PER_PIXEL} bytes a pixel of its region).",
+)
 def measure(
     frames,
     rois,
@@ -296,14 +364,18 @@ def measure(
     scene_source,
     output: Path,
     overwrite: bool,
+    max_pixels: int,
+    max_roi_pixels: int,
 ) -> None:
     """The MTF measured from straight edges in FRAMES (ISO 12233 slanted-edge method):
     per edge its MTF and PTF along the normal, ESF, LSF, RER, overshoot, FWHM and noise.
     With a scene (--scene or the scene options) the model's MTF along each normal is
     drawn beside the measured one.
 
-    FRAMES may be files, folders and globs. Edges should be slanted 2 degrees or more
-    from the pixel grid and its diagonals.
+    FRAMES may be files, folders and globs (this command's own plots, <stem>_edgeN.png,
+    are passed over). Edges should be slanted 2 degrees or more from the pixel grid and
+    its diagonals. A GeoTIFF's nodata pixels and an integer file's saturated ones (its
+    type's maximum) are left out.
 
     \b
     Examples:
@@ -314,8 +386,8 @@ def measure(
     """
     import numpy as np
 
-    from ..io import FrameIOError, read_frame
-    from ..mtf.edge import find_edges, measure_edge
+    from ..io import FrameIOError, read_frame, read_header
+    from ..mtf.edge import _find_edges_info, _none_found, measure_edge
     from . import batch
 
     boxes = [_roi(r) for r in rois]
@@ -330,33 +402,65 @@ def measure(
             "--fit-free optics fits the scene's optics from its values: give a scene with "
             "[optics] (--scene)"
         )
-    table, doc = output / "measure.csv", output / "measure.json"
-    for p in (table, doc):
-        if p.exists() and not overwrite:
-            raise click.UsageError(f"{p} exists; pass --overwrite to replace it")
+    for text, box in zip(rois, boxes, strict=True):
+        _check_roi_size(text, box, max_roi_pixels)
     files, errors = batch.expand_inputs(frames)
+    plots = [f for f in files if _PLOT.fullmatch(f.name)]  # an earlier run's, in a folder
+    files = [f for f in files if not _PLOT.fullmatch(f.name)]
+    stems: dict[str, Path] = {}
+    stem_of = {f: unique_stem(f, stems) for f in files}  # a/x.tif, b/x.tif: x and x-2
+    # every output this run may write, checked before any work: a plot left by an earlier
+    # run would otherwise fail its edge (and a partial rerun mix two runs' figures)
+    table, doc = output / "measure.csv", output / "measure.json"
+    planned = [table, doc]
+    for stem in stem_of.values():
+        planned += [output / f"{stem}_edge{k}.png" for k in range(len(boxes) or n_edges)]
+        if do_fit:
+            planned.append(output / f"{stem}_fit.toml")
+    there = [p for p in planned if p.exists()]
+    if there and not overwrite:
+        more = f" (and {len(there) - 1} more of this run's outputs)" if len(there) > 1 else ""
+        raise click.UsageError(
+            f"{there[0]} exists{more}; pass --overwrite to replace " + ("them" if more else "it")
+        )
+    check_out_dir(output)  # -o under a file: exit 2 now, not a traceback
     rows = [
         {"file": e["input"], "edge": "", "status": "failed", "error": e["error"]} for e in errors
     ]
     curves, fits = [], []
-    output.mkdir(parents=True, exist_ok=True)
-    stems: dict[str, Path] = {}
     for f in files:
         measured, drawn = [], []
-        stem = unique_stem(f, stems)  # a/x.tif, b/x.tif: x and x-2, never each other's
+        stem = stem_of[f]
         try:
+            info = read_header(f).info
+            npix = math.prod(info.shape[:2])
+            if npix > max_pixels:
+                raise ValueError(
+                    f"{f}: declares {info.shape[1]} x {info.shape[0]} = {npix:.3g} pixels, "
+                    f"above the limit of {max_pixels:.3g} (--max-pixels); raise the limit if "
+                    "the file is genuine"
+                )
             frame = read_frame(f)
             plane = _plane(frame.pixels, channel, str(f))
+            if frame.nodata is not None:  # missing, as to estimate and restore
+                plane = np.where(plane == frame.nodata, np.float32(np.nan), plane)
+            # the file's pixels are floats: an integer file's saturation level is its
+            # type's maximum, given so that measure_edge leaves those pixels out (and says
+            # so, as it does for the integer array itself)
+            saturation = frame.saturation
             model = None if scene_source.is_default else scene_source.for_frame(str(f)).model
             if boxes:
                 todo = list(boxes)
             else:  # candidates beyond n_edges stand in for those that cannot be measured
-                todo = [c.roi for c in find_edges(plane, size=size, count=3 * n_edges)]
+                found, search = _find_edges_info(plane, size, 3 * n_edges, saturation)
+                todo = [c.roi for c in found]
                 if not todo:
-                    raise ValueError(
-                        f"no straight edge found in {f} (regions of {size} px); give one "
-                        "with --roi, or try another --size"
-                    )
+                    why = _none_found(search, str(f))
+                    if not search["near_axis"]:
+                        why += "; give one with --roi" + (
+                            ", or try another --size" if search["size"] >= 16 else ""
+                        )
+                    raise ValueError(why)
         except (FrameIOError, ValueError, OSError) as exc:
             rows.append({"file": str(f), "edge": "", "status": "failed", "error": str(exc)})
             continue
@@ -367,7 +471,7 @@ def measure(
             x0, y0, x1, y1 = box
             row = {"file": str(f), "edge": k, "x0": x0, "y0": y0, "x1": x1, "y1": y1}
             try:
-                m = measure_edge(plane, box, oversample=oversample)
+                m = measure_edge(plane, box, oversample=oversample, saturation=saturation)
             except ValueError as exc:
                 # a region found automatically that does not measure is passed over
                 row.update(status="skipped" if not boxes else "failed", error=str(exc))
@@ -376,10 +480,6 @@ def measure(
                 continue
             fig = m.figures()
             png = output / f"{stem}_edge{k}.png"
-            if png.exists() and not overwrite:
-                row.update(status="failed", error=f"{png} exists; pass --overwrite")
-                rows.append(row)
-                continue
             row.update(
                 {key: fig[key] for key in fig if key in COLUMNS},
                 status="ok",
@@ -424,9 +524,13 @@ def measure(
                 w.writerow({c: r.get(c, "") for c in COLUMNS})
 
     atomic_write(table, write_csv)
+    # JSON has no NaN: a figure that is not finite (the standard error of a parameter the
+    # fit does not identify) is null, and allow_nan=False makes a missed one an error
     fits = [x for x in fits if x is not None]
-    body = {"edges": curves, **({"fits": fits} if do_fit else {})}
-    atomic_write(doc, lambda tmp: tmp.write_text(json.dumps(body, indent=1)))
+    body = _json_ready({"edges": curves, **({"fits": fits} if do_fit else {})})
+    fits = body.get("fits", [])
+    text = json.dumps(body, indent=1, allow_nan=False)
+    atomic_write(doc, lambda tmp: tmp.write_text(text))
     ok = [r for r in rows if r["status"] == "ok"]
     for r in ok:
         click.echo(
@@ -446,12 +550,12 @@ def measure(
             click.echo(f"{r['status']}: {r['file']}{where}{box}: {r['error']}", err=True)
     for fit in fits:
         shown = ", ".join(
-            f"{k} {v:.4g} ± {fit['sigma'][k]:.2g}"
-            + ("" if fit["identifiable"][k] else " (not identified)")
+            _shown_parameter(k, v, fit["sigma"].get(k), fit["identifiable"].get(k, False))
             for k, v in fit["parameters"].items()
         )
         click.echo(f"fit {fit['file']}: {fit['kind']}: {shown}; wrote {fit['scene_file']}")
         for note in fit["notes"]:
             click.echo(f"  note: {note}")
-    click.echo(f"{len(ok)} edge(s) measured; wrote {table}, {doc}")
+    ignored = f"; {len(plots)} ignored (plots of dynmtf measure)" if plots else ""
+    click.echo(f"{len(ok)} edge(s) measured{ignored}; wrote {table}, {doc}")
     sys.exit(1 if any(r["status"] == "failed" for r in rows) or not ok else 0)

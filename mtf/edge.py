@@ -289,10 +289,14 @@ def _as_plane(image, name: str = "image") -> np.ndarray:
 
 def _check_roi(roi, shape: tuple[int, int]) -> tuple[int, int, int, int]:
     try:
-        x0, y0, x1, y1 = (int(v) for v in roi)
-        if any(int(v) != v for v in roi):
+        vals = tuple(roi)
+        # True is 1 to int(): a flag where a coordinate belongs is a mistake, not a pixel
+        if len(vals) != 4 or any(isinstance(v, bool | np.bool_) for v in vals):
             raise TypeError
-    except (TypeError, ValueError):
+        x0, y0, x1, y1 = (int(v) for v in vals)
+        if any(int(v) != v for v in vals):
+            raise TypeError
+    except (TypeError, ValueError, OverflowError):  # OverflowError: int(inf)
         raise ValueError(f"roi must be four integers (x0, y0, x1, y1), got {roi!r}") from None
     h, w = shape
     if not (0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h):
@@ -308,6 +312,8 @@ def _check_roi(roi, shape: tuple[int, int]) -> tuple[int, int, int, int]:
 def _saturation_of(a: np.ndarray, saturation) -> float:
     if saturation is None:
         return float(np.iinfo(a.dtype).max) if np.issubdtype(a.dtype, np.integer) else math.inf
+    if isinstance(saturation, bool | np.bool_):  # True would be a level of 1
+        raise ValueError(f"saturation must be a number or None, got {saturation!r}")
     try:
         s = float(saturation)
     except (TypeError, ValueError):
@@ -631,11 +637,10 @@ def _measure_edge(image, roi, oversample, frequency, saturation) -> EdgeMeasurem
             )
     sat = _saturation_of(a, saturation)
     if roi is None:
-        found = find_edges(a, saturation=saturation, count=5)
+        found, info = _search_edges(a, 64, 5, sat)
         if not found:
-            raise ValueError(
-                "no straight edge found in the frame (find_edges): give the region with roi"
-            )
+            why = _none_found(info, "the frame (find_edges)")
+            raise ValueError(why if info["near_axis"] else f"{why}: give the region with roi")
         errors = []
         for cand in found:
             try:
@@ -898,13 +903,16 @@ def find_edges(
     for corners, texture and noise) squared, times the step's height over the frame's
     noise. Regions whose edge is within 1.5 degrees of the pixel grid (too few phases
     for the ESF's bins) or of its diagonal, off the region's centre, or with over 10 %
-    invalid pixels are skipped; overlapping regions keep the best.
+    invalid pixels are skipped; overlapping regions keep the best. The gradients are
+    taken in units of the frame's noise, so the search is the same for a frame in any
+    units (``1e-300`` to ``1e300``).
 
     Parameters
     ----------
     image : array_like, (H, W)
     size : int
-        The regions' side, px (>= 16).
+        The regions' side, px (>= 16). A frame narrower than that (but 16 px or more)
+        is searched with regions of its smaller side.
     count : int
         At most this many regions, best first.
     saturation : float, optional
@@ -913,6 +921,8 @@ def find_edges(
     Returns
     -------
     list of EdgeCandidate
+        Empty when no region qualifies (:func:`measure_edge` without a ``roi`` then says
+        why, e.g. an edge found within 1.5 degrees of the grid).
 
     Examples
     --------
@@ -924,22 +934,44 @@ def find_edges(
     >>> round(float(np.degrees(best.normal)), 0), best.coherence > 0.9
     (6.0, True)
     """
+    return _find_edges_info(image, size, count, saturation)[0]
+
+
+def _find_edges_info(image, size, count, saturation) -> tuple[list[EdgeCandidate], dict]:
+    """:func:`find_edges`, and the ``info`` that :func:`_none_found` words when it finds
+    nothing (for ``dynmtf measure``)."""
     a = _as_plane(image)
+    return _search_edges(a, size, count, _saturation_of(a, saturation))
+
+
+#: :func:`find_edges` skips regions whose edge lies within this many degrees of the pixel
+#: grid or of its diagonal.
+_AXIS_DEG = 1.5
+
+
+def _search_edges(a: np.ndarray, size, count, sat: float) -> tuple[list[EdgeCandidate], dict]:
+    """:func:`find_edges` on the plane ``a``: ``(candidates, info)``, ``info`` holding the
+    region side searched (``"size"``), the number of regions that were a usable edge but
+    for their angle (``"near_axis"``) and the best of these one's angle from the grid and
+    from its diagonal, degrees (``"grid_deg"``, ``"diagonal_deg"``), for
+    :func:`_none_found`."""
     size, count = int(size), int(count)
     if size < 16:
         raise ValueError(f"size must be at least 16 px, got {size}")
     if count < 1:
         raise ValueError(f"count must be at least 1, got {count}")
     h, w = a.shape
-    if h < size or w < size:
-        return []
-    sat = _saturation_of(a, saturation)
+    size = min(size, h, w)  # a small frame: regions of its smaller side
+    info: dict = {"size": size, "near_axis": 0, "frame": (w, h)}
+    if size < 16:
+        return [], info
     # the frame is read in bands of rows, each converted and filled on its own (a 16k^2
     # frame in float64 would be 2 GiB, its nine integral images 18 GiB): every figure
     # below is the one the whole frame would give
     noise = _detail_noise(a, sat)
     half = size // 2
     out = []
+    best_axis = -math.inf
     xs = np.arange(w)[None, :]
     for y0 in range(0, h - size + 1, half):
         # the strip's filled values with a row of margin each side for the gradients
@@ -947,7 +979,9 @@ def find_edges(
         v, bad = _filled_rows(a, r0, r1, sat)
         gy, gx = np.gradient(v)
         inner = slice(y0 - r0, y0 - r0 + size)
-        gx, gy, bad = gx[inner], gy[inner], bad[inner]
+        # in units of the noise before any square: at most 1e12 (the noise is at least
+        # 1e-12 of the range), so that neither 1e300 overflows nor 1e-300 underflows
+        gx, gy, bad = gx[inner] / noise, gy[inner] / noise, bad[inner]
         g2 = gx * gx + gy * gy  # weights for where the edge lies (noise is spread evenly)
         ys = np.arange(y0, y0 + size)[:, None]
         # per column of the strip, the sums over its rows; a region's sum is then a
@@ -980,19 +1014,26 @@ def find_edges(
                 continue
             coh = math.sqrt((jxx - jyy) ** 2 + 4 * jxy**2) / tr
             theta = 0.5 * math.atan2(2 * jxy, jxx - jyy)
-            off_axis = min(abs(math.degrees(theta) - k * 45.0) for k in range(-4, 5))
-            # within 1.5 deg of the grid or its diagonal; NaN (squares overflowing) fails
-            if off_axis < 1.5 or not coh >= 0.5:
+            if not coh >= 0.5:  # NaN (a non-finite square) fails too
                 continue
             g = box("g2")
             cx, cy = box("sx") / g, box("sy") / g  # where the gradients are, on average
             if math.hypot(cx - (x0 + half - 0.5), cy - (y0 + half - 0.5)) > size / 4:
                 continue
-            # the step's height: the summed gradient (noise averages out) over the edge's
-            # length across the region
+            # the step's height in noise units: the summed gradient (noise averages out)
+            # over the edge's length across the region
             gsx, gsy = box("gx"), box("gy")
             contrast = math.hypot(gsx, gsy) / size
-            if contrast < 5 * noise:
+            if contrast < 5:
+                continue
+            score = coh * coh * contrast
+            deg = math.degrees(theta) % 90.0
+            grid, diagonal = min(deg, 90.0 - deg), abs(45.0 - deg)
+            if min(grid, diagonal) < _AXIS_DEG:  # an edge, but too few phases for the bins
+                info["near_axis"] += 1
+                if score > best_axis:
+                    best_axis = score
+                    info.update(grid_deg=grid, diagonal_deg=diagonal, roi=(x0, y0))
                 continue
             if gsx * math.cos(theta) + gsy * math.sin(theta) < 0:
                 theta += math.pi
@@ -1001,8 +1042,8 @@ def find_edges(
                     roi=(x0, y0, x0 + size, y0 + size),
                     normal=math.atan2(math.sin(theta), math.cos(theta)),
                     coherence=float(coh),
-                    contrast=contrast,
-                    score=float(coh * coh * contrast / noise),
+                    contrast=contrast * noise,
+                    score=float(score),
                 )
             )
     out.sort(key=lambda c: -c.score)
@@ -1016,4 +1057,22 @@ def find_edges(
             kept.append(cand)
         if len(kept) >= count:
             break
-    return kept
+    return kept, info
+
+
+def _none_found(info: dict, where: str) -> str:
+    """Why :func:`_search_edges` found no region in ``where`` (e.g. "the frame" or a file
+    name), from its ``info``."""
+    w, h = info["frame"]
+    if info["size"] < 16:
+        return f"{where} is {w} x {h} px: too small to search for an edge (16 px or more each way)"
+    if info["near_axis"]:
+        x0, y0 = info["roi"]
+        return (
+            f"an edge was found in {where} ({info['near_axis']} region(s) of {info['size']} "
+            f"px, the best at x0 {x0}, y0 {y0}) but it lies within {_AXIS_DEG} degrees of "
+            f"the pixel grid or its diagonal ({info['grid_deg']:.2f} degrees from the grid, "
+            f"{info['diagonal_deg']:.2f} from the diagonal), so its pixels fall in too few "
+            "phases for the ESF's bins; slant the edge by 2 degrees or more from both"
+        )
+    return f"no straight edge found in {where} (regions of {info['size']} px)"

@@ -312,3 +312,96 @@ def test_fit_free_fits_the_scene_s_lens(tmp_path):
     assert res.exit_code == 2 and "give it with --fit" in res.output
     res = run([*args, "--fit", "--fit-free", "optics", "-o", tmp_path / "u2"])
     assert res.exit_code == 2 and "[optics]" in res.output
+
+
+def _erf_file(path, shape=(128, 128), deg=5.7):
+    """A noise-free float32 erf edge of 1 px through the frame's centre (as the reviewer's
+    ``edge_f32.tif``)."""
+    from scipy.special import erf
+
+    h, w = shape
+    y, x = np.mgrid[0:h, 0:w].astype(float)
+    a = math.radians(deg)
+    d = (x - (w - 1) / 2) * math.cos(a) + (y - (h - 1) / 2) * math.sin(a)
+    write_frame(path, (0.5 * (1 + erf(d / math.sqrt(2.0)))).astype(np.float32))
+
+
+def test_an_output_folder_under_a_file_is_a_usage_error(tmp_path):
+    """``-o out/ofile/sub`` with ``out/ofile`` a file: a NotADirectoryError traceback at
+    the folder's mkdir; now restore's usage error."""
+    _erf_file(tmp_path / "e.tif")
+    (tmp_path / "ofile").write_text("")
+    res = CliRunner().invoke(
+        main, ["measure", str(tmp_path / "e.tif"), "-o", str(tmp_path / "ofile" / "sub")]
+    )
+    assert res.exit_code == 2, res.output
+    assert f"-o {tmp_path / 'ofile' / 'sub'}: cannot write there: Not a directory" in res.output
+
+
+def test_a_parameter_without_a_standard_error_is_null_in_the_json(tmp_path, monkeypatch):
+    """A fitted parameter whose standard error is NaN (not identified: one normal does not
+    give the drift's direction) was written as NaN (invalid JSON) and printed as "± nan";
+    it is null and "no standard error" now. (The fit is the one --fit gets on such a
+    frame, made here so that the test is fast.)"""
+    from dynmtf.mtf import Linear, Motion
+    from dynmtf.mtf import fit as fit_module
+
+    fitted = fit_module.MotionFit(
+        Motion(1.0, Linear(2.2, math.radians(5.7))),
+        "drift",
+        {"drift_px": 2.2, "drift_deg": 5.7},
+        {"drift_px": 0.09, "drift_deg": math.nan},
+        {"drift_px": True, "drift_deg": False},
+        {},
+        (),
+        0.5,
+    )
+    monkeypatch.setattr(fit_module, "fit_motion", lambda *args, **kwargs: fitted)
+    _erf_file(tmp_path / "e.tif")
+    out = tmp_path / "m"
+    res = run(["measure", tmp_path / "e.tif", "--edges", "1", "--fit", "-o", out])
+    assert res.exit_code == 0, res.output
+
+    def refuse(token):
+        raise AssertionError(f"{token} in measure.json")
+
+    doc = json.loads((out / "measure.json").read_text(), parse_constant=refuse)
+    assert doc["fits"][0]["sigma"] == {"drift_px": 0.09, "drift_deg": None}
+    assert "nan" not in res.output
+    assert "drift_px 2.2 ± 0.09, drift_deg 5.7 (not identified: no standard error)" in res.output
+
+
+def test_plots_of_an_earlier_run_are_refused_up_front(tmp_path):
+    """An earlier run's plots, its table and report deleted: both regions failed with
+    "edge0.png exists" (the counter never moved on) and the summary said no region held
+    a usable edge. Every output is now checked before any work."""
+    _erf_file(tmp_path / "e.tif", shape=(192, 128))  # two regions of 64 px apart
+    out = tmp_path / "m"
+    res = run(["measure", tmp_path / "e.tif", "--edges", "2", "-o", out])
+    assert res.exit_code == 0, res.output
+    (out / "measure.csv").unlink()
+    (out / "measure.json").unlink()
+    res = run(["measure", tmp_path / "e.tif", "--edges", "2", "-o", out])
+    assert res.exit_code == 2, res.output
+    assert f"{out / 'e_edge0.png'} exists" in res.output and "--overwrite" in res.output
+    assert not (out / "measure.csv").exists()
+    res = run(["measure", tmp_path / "e.tif", "--edges", "2", "-o", out, "--overwrite"])
+    assert res.exit_code == 0, res.output
+    rows = list(csv.DictReader((out / "measure.csv").open()))
+    assert [r["edge"] for r in rows if r["status"] == "ok"] == ["0", "1"]
+
+
+def test_found_edges_on_the_grid_and_small_frames(tmp_path):
+    """Without --roi: an edge at 0 degrees was "no straight edge found ... try another
+    --size"; it is named as an edge too near the pixel grid. A 48 px frame (smaller than
+    the 64 px regions) was "no straight edge found"; it is searched whole."""
+    _erf_file(tmp_path / "flat.tif", deg=0.0)
+    res = run(["measure", tmp_path / "flat.tif", "-o", tmp_path / "a"])
+    assert res.exit_code == 1
+    assert "an edge was found" in res.output
+    assert "within 1.5 degrees of the pixel grid or its diagonal" in res.output
+    assert "--size" not in res.output
+    _erf_file(tmp_path / "small.tif", shape=(48, 48))
+    res = run(["measure", tmp_path / "small.tif", "-o", tmp_path / "b"])
+    assert res.exit_code == 0, res.output
+    assert "small.tif edge 0 (0,0,48,48)" in res.output

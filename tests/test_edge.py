@@ -285,3 +285,75 @@ def test_the_noise_floor_of_a_noise_free_frame_spans_every_row():
     best = find_edges(frame, size=32)[0]
     noise = 1e-12 * (frame.max() - frame.min())
     assert best.score == pytest.approx(best.coherence**2 * best.contrast / noise, rel=1e-9)
+
+
+def _erf_edge(n, deg, blur=1.0):
+    """An erf step of ``blur`` px through the centre of an ``n`` x ``n`` frame, its normal
+    at ``deg`` degrees (the frames of the reviewer's probes)."""
+    y, x = np.mgrid[0:n, 0:n].astype(float)
+    a = math.radians(deg)
+    d = (x - (n - 1) / 2) * math.cos(a) + (y - (n - 1) / 2) * math.sin(a)
+    return 0.5 * (1 + erf(d / (math.sqrt(2.0) * blur)))
+
+
+@pytest.mark.parametrize(
+    "roi",
+    [(0, 0, float("inf"), 50), (0, 0, 1e400, 50), (True, 0, 50, 50), (0, np.True_, 50, 50)],
+)
+def test_a_roi_of_infinities_or_flags_is_the_usual_error(roi):
+    # int(inf) raised OverflowError, and True was taken for pixel 1
+    with pytest.raises(ValueError, match=r"roi must be four integers \(x0, y0, x1, y1\)"):
+        measure_edge(_erf_edge(96, 5.7), roi)
+
+
+@pytest.mark.parametrize("saturation", [True, False, np.True_])
+def test_a_flag_for_the_saturation_is_refused(saturation):
+    with pytest.raises(ValueError, match="saturation must be a number or None"):
+        measure_edge(_erf_edge(96, 5.7), (0, 0, 96, 96), saturation=saturation)
+    with pytest.raises(ValueError, match="saturation must be a number or None"):
+        find_edges(_erf_edge(96, 5.7), saturation=saturation)
+
+
+@pytest.mark.parametrize("scale", [1e300, 1e-300])
+def test_the_search_for_edges_is_the_same_in_any_units(scale):
+    """The squared gradients of a frame in units of 1e300 overflowed (1e-300: underflowed)
+    and the search found nothing; it now works in units of the frame's noise."""
+    import warnings
+
+    frame = _erf_edge(96, 5.7) + np.random.default_rng(3).normal(0.0, 0.01, (96, 96))
+    ref = find_edges(frame)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no overflow or underflow warning either
+        got = find_edges(frame * scale)
+        m = measure_edge(frame * scale)
+    assert [c.roi for c in got] == [c.roi for c in ref] and got
+    for a, b in zip(got, ref, strict=True):
+        assert a.normal == pytest.approx(b.normal, abs=1e-9)
+        assert a.coherence == pytest.approx(b.coherence, rel=1e-9)
+        assert a.score == pytest.approx(b.score, rel=1e-6)
+        assert a.contrast == pytest.approx(b.contrast * scale, rel=1e-6)
+    assert m.mtf_nyquist == pytest.approx(measure_edge(frame).mtf_nyquist, abs=1e-9)
+
+
+@pytest.mark.parametrize("deg", [0.0, 45.0, 90.0])
+def test_an_edge_on_the_grid_or_its_diagonal_is_named_as_such(deg):
+    """The search skips such edges (too few phases for the ESF's bins); without a roi the
+    error said "no straight edge found", as for a frame of noise."""
+    with pytest.raises(ValueError, match=r"within 1\.5 degrees of the pixel grid or its diagonal"):
+        measure_edge(_erf_edge(128, deg))
+    with pytest.raises(ValueError, match="no straight edge found"):  # noise stays as it was
+        measure_edge(np.random.default_rng(1).normal(size=(128, 128)))
+
+
+@pytest.mark.parametrize("n", [40, 63])
+def test_a_frame_smaller_than_the_regions_is_searched_whole(n):
+    """A 40-63 px frame holding a clear edge: the search's 64 px regions did not fit and it
+    found nothing while the roi measured it; it now searches regions of the frame's side."""
+    frame = _erf_edge(n, 5.7)
+    found = find_edges(frame)
+    assert [c.roi for c in found] == [(0, 0, n, n)]
+    m = measure_edge(frame)
+    assert m.roi == (0, 0, n, n)
+    assert m.mtf_nyquist == pytest.approx(measure_edge(frame, (0, 0, n, n)).mtf_nyquist)
+    with pytest.raises(ValueError, match="too small to search"):
+        measure_edge(_erf_edge(15, 5.7))

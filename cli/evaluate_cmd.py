@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import glob
 import io
 import json
 import math
@@ -30,7 +31,26 @@ COLUMNS = (
     "reference",
     "blurred",
     "error",
+    "note",
 )
+
+#: The smallest frame evaluated, rows and columns: one 2 x 2 block of the noise estimate
+#: (:func:`dynmtf.restore.estimate_noise`).
+MIN_SIDE = 2
+
+
+def _check_frame(pixels, name: str) -> None:
+    """A ``ValueError`` naming ``name`` when the frame is too small to evaluate or has no
+    finite pixel (no figure could be computed from it)."""
+    import numpy as np
+
+    h, w = (*pixels.shape, 1, 1)[:2]
+    if min(h, w) < MIN_SIDE:
+        raise ValueError(
+            f"{name} is {h} x {w} pixels, too small to evaluate (at least {MIN_SIDE} x {MIN_SIDE})"
+        )
+    if not np.isfinite(pixels).any():
+        raise ValueError(f"{name} has no finite pixels")
 
 
 def _match(restored: Path, where: Path | None) -> Path | None:
@@ -49,27 +69,43 @@ def _match(restored: Path, where: Path | None) -> Path | None:
         f"{stem.removesuffix('_blurred')}_sharp",
     ]
     for c in cands:
-        hits = sorted(q for q in where.glob(f"{c}.*") if q.is_file() and q != restored)
+        pattern = f"{glob.escape(c)}.*"  # frame[1].tif: a name, not a character class
+        hits = sorted(q for q in where.glob(pattern) if q.is_file() and q != restored)
         if hits:
             return hits[0]
     return None
 
 
 def _model_of(scene_source, prov: dict, path: Path):
-    """The model of the scene given on the command line, else of the one the restoration
-    recorded in the file's provenance (its ``scene_table``), else the default scene's.
+    """``(model, note)``: the model of the scene given on the command line, else of the
+    one the restoration recorded in the file's provenance (its ``scene_table``); note "".
 
-    None when the recorded scene cannot be rebuilt (e.g. its trajectory file is gone): the
-    model's figures are then left out rather than computed for another motion."""
-    table = (prov.get("scene") or {}).get("scene_table")
-    if scene_source.is_default and isinstance(table, dict):
-        from ..mtf.scene import SceneError, scene_from_table
+    ``(None, why)`` when neither gives one (no scene option, no recorded scene) or the
+    recorded scene cannot be rebuilt (e.g. its trajectory file is gone): the model's
+    figures are then left out rather than computed for another motion (the default
+    scene's)."""
+    if not scene_source.is_default:
+        return scene_source.for_frame(prov.get("input") or str(path)).model, ""
+    scene = prov.get("scene")
+    table = scene.get("scene_table") if isinstance(scene, dict) else None
+    if not isinstance(table, dict):
+        return None, (
+            "MTF at Nyquist left out: no scene option was given and the file's provenance "
+            "records no scene"
+        )
+    from ..mtf.scene import SceneError, scene_from_table
 
-        try:
-            return scene_from_table(table, source=f"{path} (provenance)").model
-        except SceneError:
-            return None
-    return scene_source.for_frame(prov.get("input") or str(path)).model
+    try:
+        return scene_from_table(table, source=f"{path} (provenance)").model, ""
+    except SceneError as exc:
+        return None, f"MTF at Nyquist left out: the recorded scene cannot be rebuilt: {exc}"
+
+
+def _finite_or_none(row: dict) -> dict:
+    """``row`` with any NaN or infinite float figure as None (JSON has neither; the
+    figures' own functions give +-1e300 for an infinite PSNR and None where undefined, so
+    this only guards what they do not)."""
+    return {k: None if isinstance(v, float) and not math.isfinite(v) else v for k, v in row.items()}
 
 
 @click.command()
@@ -114,11 +150,14 @@ def evaluate(
 ) -> None:
     """Quality of restored frames: PSNR, SSIM, ISNR against references, or without one
     the noise estimate, edge overshoot and the MTF at Nyquist from the scene's model (the
-    scene options, else the scene and prior recorded in each file's provenance). With
-    --edges, the MTF at Nyquist, RER, overshoot and SNR measured on straight edges of
-    the frame before and after (and the GIQE-5 NIIRS with --gsd).
+    scene options, else the scene and prior recorded in each file's provenance; with
+    neither, the MTF is left out and the row's note says so). With --edges, the MTF at
+    Nyquist, RER, overshoot and SNR measured on straight edges of the frame before and
+    after (and the GIQE-5 NIIRS with --gsd).
 
-    RESTORED may be files, folders and globs. ISNR needs the blurred input too.
+    RESTORED may be files, folders and globs, of at least 2 x 2 pixels. ISNR needs the
+    blurred input too (none when it equals the reference: the row's note says so). A file
+    that fails (its reference included) keeps no figures in the table or the output.
 
     \b
     Examples:
@@ -143,6 +182,9 @@ def evaluate(
             raise click.BadParameter("use a .json or .csv file", param_hint="--output")
         if output.exists() and not overwrite:
             raise click.UsageError(f"{output} exists; pass --overwrite to replace it")
+        from ._files import check_out_dir
+
+        check_out_dir(output.parent)  # exit 2 now, not a traceback after all the work
     files, errors = batch.expand_inputs(restored)
     files = [f for f in files if not f.name.endswith("_before_after.png")]
     if reference is not None and reference.is_file() and len(files) > 1:
@@ -152,20 +194,26 @@ def evaluate(
     rows = [{"file": e["input"], "status": "failed", "error": e["error"]} for e in errors]
     for f in files:
         row: dict = {"file": str(f), "status": "ok", "error": ""}
+        notes: list[str] = []
         try:
             img = read_frame(f)
+            _check_frame(img.pixels, str(f))
             prov = img.provenance or {}
             bpath = _match(f, blurred)
             if bpath is None and prov.get("input") and Path(prov["input"]).is_file():
                 bpath = Path(prov["input"])
             rpath = _match(f, reference)
+            row["blurred"] = str(bpath) if bpath else ""
             blur = read_frame(bpath).pixels if bpath is not None else None
             if blur is not None and blur.shape != img.pixels.shape:
                 raise ValueError(
                     f"blurred {bpath} has shape {blur.shape}, the restored frame {img.pixels.shape}"
                 )
-            row["blurred"] = str(bpath) if bpath else ""
-            model = _model_of(scene_source, prov, f)
+            if blur is not None:
+                _check_frame(blur, f"blurred {bpath}")
+            model, why = _model_of(scene_source, prov, f)
+            if why:
+                notes.append(why)
             info = None
             params = prov.get("parameters") or {}
             if isinstance(params, dict) and params.get("reg"):
@@ -194,14 +242,28 @@ def evaluate(
                     edge_quality(blur, img.pixels, gsd=gsd, elevation=math.radians(elevation))
                 )
             if rpath is not None:
-                ref = read_frame(rpath).pixels
                 row["reference"] = str(rpath)
-                row.update(with_reference(ref, img.pixels, blur))
+                ref = read_frame(rpath).pixels
+                names = (f"reference {rpath}", f"restored frame {f}", f"blurred {bpath}")
+                row.update(with_reference(ref, img.pixels, blur, names=names))
+                if blur is not None and row["isnr"] is None:
+                    notes.append(
+                        f"ISNR undefined: the blurred input {bpath} equals the reference "
+                        f"{rpath} (no error to improve on)"
+                    )
             elif reference is not None:
                 raise ValueError(f"no reference for {f.name} in {reference}")
         except (FrameIOError, ValueError, OSError) as exc:
-            row.update(status="failed", error=str(exc))
-        rows.append(row)
+            # a failed file keeps no figures: none of them stands for the file
+            row = {
+                "file": str(f),
+                "status": "failed",
+                "error": str(exc),
+                **{k: row[k] for k in ("blurred", "reference") if k in row},
+            }
+        else:
+            row["note"] = "; ".join(notes)
+        rows.append(_finite_or_none(row))
 
     def fmt(v):
         if v is None or v == "":
@@ -216,7 +278,7 @@ def evaluate(
     shown = [
         c
         for c in COLUMNS
-        if c not in ("error", "reference", "blurred")
+        if c not in ("error", "reference", "blurred", "note")
         and any(r.get(c) not in (None, "") for r in rows)
     ]
     table = Table(*shown, title="dynmtf evaluate")
@@ -226,13 +288,20 @@ def evaluate(
     for r in rows:
         if r["status"] == "failed":
             click.echo(f"failed: {r['file']}: {r['error']}", err=True)
+        elif r.get("note"):
+            click.echo(f"note: {r['file']}: {r['note']}", err=True)
     if output is not None:
         from ._files import atomic_text
 
         if output.suffix.lower() == ".json":
             atomic_text(
                 output,
-                json.dumps({"tool": "dynmtf evaluate", "files": rows}, indent=1, default=str)
+                json.dumps(
+                    {"tool": "dynmtf evaluate", "files": rows},
+                    indent=1,
+                    default=str,
+                    allow_nan=False,
+                )
                 + "\n",
             )
         else:

@@ -149,6 +149,8 @@ def isnr(ref, blurred, restored) -> float:
     -------
     float
         dB; positive when the restoration is closer to ``ref`` than the blurred frame.
+        When ``blurred`` equals ``ref`` the ratio's numerator is 0: ``-inf`` if
+        ``restored`` differs from ``ref``, ``nan`` (0 / 0, undefined) if it does not.
 
     Examples
     --------
@@ -156,12 +158,16 @@ def isnr(ref, blurred, restored) -> float:
     >>> ref = np.zeros((2, 2))
     >>> round(isnr(ref, ref + 1.0, ref + 0.1), 6)
     20.0
+    >>> isnr(ref, ref, ref + 0.1), isnr(ref, ref, ref)
+    (-inf, nan)
     """
     ref, blurred = _pair(ref, blurred, "blurred")
     _, restored = _pair(ref, restored, "restored")
-    return 10.0 * math.log10(
-        float(np.sum((ref - blurred) ** 2)) / max(float(np.sum((ref - restored) ** 2)), 1e-300)
-    )
+    before = float(np.sum((ref - blurred) ** 2))
+    after = float(np.sum((ref - restored) ** 2))
+    if before == 0:  # log10(0): the blurred frame is the reference
+        return math.nan if after == 0 else -math.inf
+    return 10.0 * math.log10(before / max(after, 1e-300))
 
 
 def border_interior_psnr(ref, img, width, *, data_range: float | None = None):
@@ -404,6 +410,11 @@ def no_reference(
     -------
     dict of str to float or None
 
+    Raises
+    ------
+    ValueError
+        When ``before`` or ``after`` has no finite pixel (no figure can be computed).
+
     Examples
     --------
     >>> import numpy as np
@@ -414,6 +425,9 @@ def no_reference(
     """
     b = np.asarray(before, dtype=np.float32)
     a = np.asarray(after, dtype=np.float32)
+    for arr, name in ((b, "input"), (a, "restored frame")):
+        if not np.isfinite(arr).any():
+            raise ValueError(f"the {name} has no finite pixels (shape {arr.shape})")
     nb, na = _noise(b), _noise(a)
     fb, fa = b[np.isfinite(b)], a[np.isfinite(a)]
     lo, hi = np.percentile(fb, [0.1, 99.9])
@@ -430,21 +444,46 @@ def no_reference(
     return out
 
 
+def _nonfinite(a: np.ndarray) -> str:
+    """``"3 NaN and 2 infinite pixels"`` for the non-finite pixels of ``a``; "" if none."""
+    n_nan = int(np.count_nonzero(np.isnan(a)))
+    n_inf = int(np.count_nonzero(np.isinf(a)))
+    parts = [f"{n} {what}" for n, what in ((n_nan, "NaN"), (n_inf, "infinite")) if n]
+    return f"{' and '.join(parts)} pixel{'s' if n_nan + n_inf > 1 else ''}" if parts else ""
+
+
 def with_reference(
-    reference: np.ndarray, restored: np.ndarray, blurred: np.ndarray | None = None
+    reference: np.ndarray,
+    restored: np.ndarray,
+    blurred: np.ndarray | None = None,
+    *,
+    names: tuple[str, str, str] = ("reference", "restored frame", "blurred input"),
 ) -> dict[str, float | None]:
     """PSNR, SSIM against ``reference`` (its own range), and ISNR if ``blurred`` is given.
 
     Parameters
     ----------
     reference, restored : array_like, equal shapes
+        Finite throughout (a figure over part of the frame would not compare with
+        another's); the reference not constant (its ``max - min`` is PSNR's range).
     blurred : array_like, optional
+        Finite throughout, as the others.
+    names : (str, str, str)
+        What the error messages call the reference, the restored frame and the blurred
+        input (e.g. ``"reference sharp/x.tif"``).
 
     Returns
     -------
     dict
-        ``psnr``, ``ssim``, ``isnr`` (None without ``blurred``) and ``psnr_blurred``;
-        an infinite PSNR is written as +-1e300 (JSON has no infinity).
+        ``psnr``, ``ssim`` (None for a frame smaller than its 11 x 11 window), ``isnr``
+        (None without ``blurred``, and when ``blurred`` equals ``reference``: the ISNR is
+        then infinite or undefined, see :func:`isnr`) and, given ``blurred``,
+        ``psnr_blurred``; an infinite PSNR is written as +-1e300 (JSON has no infinity).
+
+    Raises
+    ------
+    ValueError
+        Shapes that differ, a non-finite pixel in any frame, or a constant reference.
 
     Examples
     --------
@@ -453,22 +492,40 @@ def with_reference(
     >>> r = with_reference(ref, ref + 0.1, ref + 0.2)
     >>> round(r["psnr"], 3), round(r["isnr"], 3)
     (20.0, 6.021)
+    >>> with_reference(ref, ref + 0.1, ref)["isnr"] is None  # the blurred frame is ref
+    True
     """
+    ref_name, img_name, bl_name = names
     ref = np.asarray(reference, dtype=np.float64)
     img = np.asarray(restored, dtype=np.float64)
     if ref.shape != img.shape:
-        raise ValueError(f"restored shape {img.shape} differs from the reference's {ref.shape}")
+        raise ValueError(f"{img_name} has shape {img.shape}, the {ref_name} {ref.shape}")
+    if ref.size == 0:
+        raise ValueError(f"{ref_name} is empty (shape {ref.shape})")
+    bl = None
+    if blurred is not None:
+        bl = np.asarray(blurred, dtype=np.float64)
+        if bl.shape != ref.shape:
+            raise ValueError(f"{bl_name} has shape {bl.shape}, the {ref_name} {ref.shape}")
+    for a, name in ((ref, ref_name), (img, img_name), (bl, bl_name)):
+        bad = _nonfinite(a) if a is not None else ""
+        if bad:
+            raise ValueError(
+                f"{name} has {bad} (of {a.size}): PSNR, SSIM and ISNR need finite frames"
+            )
+    lo, hi = float(ref.min()), float(ref.max())
+    if not (hi - lo > 0 and math.isfinite(hi - lo)):
+        what = f"is constant ({lo:g})" if hi == lo else f"has a range too wide ({lo:g} to {hi:g})"
+        raise ValueError(f"{ref_name} {what}: PSNR and SSIM need a finite range max - min > 0")
     small = min(ref.shape[:2]) < _SSIM_WINDOW  # no SSIM for a frame smaller than its window
     out: dict[str, float | None] = {
         "psnr": psnr(ref, img),
         "ssim": None if small else ssim(ref, img),
     }
     out["isnr"] = None
-    if blurred is not None:
-        bl = np.asarray(blurred, dtype=np.float64)
-        if bl.shape != ref.shape:
-            raise ValueError(f"blurred shape {bl.shape} differs from the reference's {ref.shape}")
-        out["isnr"] = isnr(ref, bl, img)
+    if bl is not None:
+        gain = isnr(ref, bl, img)
+        out["isnr"] = gain if math.isfinite(gain) else None
         out["psnr_blurred"] = psnr(ref, bl)
     for k, v in out.items():
         if isinstance(v, float) and math.isinf(v):

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..io import RAW_EXTENSIONS
 from ._files import atomic_text
-from .limits import MAX_PIXELS
+from .limits import MAX_PIXELS, too_many_pixels
 from .options import EDGE_COLUMNS
 from .screen import degenerate_output, outlier_limits, screen_input
 
@@ -362,20 +362,9 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
             what = "a before/after preview" if prov.get("preview") else "a restored output"
             out.append((job, _record(job, "ignored", f"{what} of dynmtf restore, not an input")))
             continue
-        npix = math.prod(info.shape[:2])
-        if job.max_pixels is not None and npix > job.max_pixels:
-            out.append(
-                (
-                    job,
-                    _failed(
-                        job.input,
-                        job.output,
-                        f"{job.input}: declares {info.shape[1]} x {info.shape[0]} = {npix:.3g} "
-                        f"pixels, above the limit of {job.max_pixels:.3g} (--max-pixels); "
-                        "raise the limit if the file is genuine",
-                    ),
-                )
-            )
+        refused = too_many_pixels(job.input, info.shape, job.max_pixels)
+        if refused:
+            out.append((job, _failed(job.input, job.output, refused)))
             continue
         try:
             check_blur_fits(job.model, info.shape[:2])
@@ -386,7 +375,7 @@ def plan_jobs(jobs: Sequence[Job]) -> list[tuple[Job, dict[str, Any] | None]]:
             job.notes.append(
                 f"the file holds {info.subimages} pages (subimages); only the first is restored"
             )
-        nbytes = npix * 4 * (math.prod(info.shape[2:]) or 1)
+        nbytes = math.prod(info.shape[:2]) * 4 * (math.prod(info.shape[2:]) or 1)
         job.tiled = job.tile not in (0,) and (job.tile is not None or nbytes > AUTO_TILE_BYTES)
         outp = Path(job.output)
         if outp.exists() and not job.overwrite:

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from ._files import atomic_write, check_out_dir, unique_stem
-from .limits import MAX_PIXELS
+from .limits import max_pixels_option, too_many_pixels
 from .options import scene_options
 
 #: A ``--roi`` holding more pixels than this (2048 x 2048, about 0.8 GB to measure) is
@@ -337,13 +337,7 @@ def _fit(f: Path, stem: str, measured, scene_source, output: Path, overwrite: bo
     help="Folder for measure.json, measure.csv and a PNG per edge.",
 )
 @click.option("--overwrite", is_flag=True, help="Replace existing outputs.")
-@click.option(
-    "--max-pixels",
-    type=click.IntRange(1, None),
-    default=MAX_PIXELS,
-    show_default=True,
-    help="Refuse frames declaring more pixels (a guard against decompression bombs).",
-)
+@max_pixels_option
 @click.option(
     "--max-roi-pixels",
     type=click.IntRange(1, None),
@@ -432,14 +426,9 @@ def measure(
         measured, drawn = [], []
         stem = stem_of[f]
         try:
-            info = read_header(f).info
-            npix = math.prod(info.shape[:2])
-            if npix > max_pixels:
-                raise ValueError(
-                    f"{f}: declares {info.shape[1]} x {info.shape[0]} = {npix:.3g} pixels, "
-                    f"above the limit of {max_pixels:.3g} (--max-pixels); raise the limit if "
-                    "the file is genuine"
-                )
+            refused = too_many_pixels(f, read_header(f).info.shape, max_pixels)
+            if refused:
+                raise ValueError(refused)
             frame = read_frame(f)
             plane = _plane(frame.pixels, channel, str(f))
             if frame.nodata is not None:  # missing, as to estimate and restore

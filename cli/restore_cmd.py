@@ -14,7 +14,7 @@ from pathlib import Path
 import click
 
 from ._files import check_out_dir
-from .limits import MAX_PIXELS
+from .limits import max_pixels_option
 from .lock import FolderBusy, FolderLock
 from .options import gsd_options, scene_options
 
@@ -183,13 +183,7 @@ def _interrupt(signum, frame):  # SIGTERM -> KeyboardInterrupt: atomic writers c
     help="Restore with the model as given. Default: drop what the frame's noise cannot "
     "resolve (at most 0.05 dB; the report says what was dropped and why).",
 )
-@click.option(
-    "--max-pixels",
-    type=click.IntRange(1, None),
-    default=MAX_PIXELS,
-    show_default=True,
-    help="Refuse frames declaring more pixels (a guard against decompression bombs).",
-)
+@max_pixels_option
 def restore(
     inputs,
     scene_source,

@@ -5,6 +5,7 @@ cepstral method alone.
     python benchmarks/bench_estimate.py --quick    # 256 px, 1 % noise, 4 drifts (~20 s)
     python benchmarks/bench_estimate.py --vibration  # 16 frames, vibration=True (~10 min)
     python benchmarks/bench_estimate.py --beyond     # 6 motions the search was not sized on
+    python benchmarks/bench_estimate.py --clipped    # bright patches invalid (~2 min)
 
 The frames are scikit-image's camera and astronaut (grey), blurred by
 ``dynmtf.restore.simulate`` (the scene averaged along the path on a fine canvas and binned;
@@ -36,6 +37,10 @@ after sub-pixel registration, a 16 px border left out) and the time.
 vibrations of 6 px and of 5-6 cycles in the exposure (the search's grid reaches 5 px and 4
 cycles; the polish that follows is not bounded there), and two vibrations at once (it
 estimates one).
+
+``--clipped``: 4 drifts on the tests' 256 px frames (1 % noise) with their brightest 2, 4,
+10 and 20 % of pixels invalid (NaN: a sensor that clips), estimated with the patches
+avoided (the default) and, for the peer, filled like isolated pixels.
 """
 
 from __future__ import annotations
@@ -167,14 +172,60 @@ def vibration_table(motions=None):
     print(f"\n{inside} of {len(losses)} frames restore within 1 dB of the true motion")
 
 
+CLIPPED = [
+    (12.0, 33.0, "camera"),
+    (6.0, 10.0, "camera"),
+    (9.0, 150.0, "astronaut"),
+    (20.0, -60.0, "astronaut"),
+]
+
+
+def clipped_table():
+    """Drifts with their brightest pixels invalid: the estimate with the patches avoided and
+    with them filled (``_HOLE`` out of reach), length error %, angle error deg."""
+    print(
+        f"{'frame':<22} {'clipped':>7} | {'avoided dL%':>11} {'d deg':>6} | {'filled dL%':>10} "
+        f"{'d deg':>6}"
+    )
+    found = {"avoided": 0, "filled": 0}
+    for length, angle, name in CLIPPED:
+        m = mtf.Motion(1.0, mtf.Linear(length, math.radians(angle)))
+        sim = restore.simulate(_scene(name), m, oversample=2, photons=None, read_noise=0.01, seed=1)
+        g = sim.blurred
+        for q in (0.02, 0.04, 0.10, 0.20):
+            frame = np.where(g >= np.quantile(g, 1 - q), np.nan, g)
+            cells = []
+            for how, hole in (("avoided", E._HOLE), ("filled", 10**12)):
+                saved, E._HOLE = E._HOLE, hole
+                try:
+                    est = E.estimate_motion(frame)
+                finally:
+                    E._HOLE = saved
+                w = 11 if how == "avoided" else 10
+                if est.kind == "none":
+                    cells.append(f"{'none':>{w}} {'':>6}")
+                    continue
+                found[how] += 1
+                dl = 100 * (est.parameters["drift_px"] / length - 1)
+                da = _axis_err(est.parameters["drift_deg"], angle)
+                cells.append(f"{dl:{w}.2f} {da:6.2f}")
+            print(f"{name + f' {length:g}px@{angle:g}':<22} {q:7.0%} | {cells[0]} | {cells[1]}")
+    n = 4 * len(CLIPPED)
+    print(f"\ndrift found: avoided {found['avoided']} of {n}, filled {found['filled']} of {n}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--vibration", action="store_true", help="the vibration search's table")
     ap.add_argument("--beyond", action="store_true", help="motions beyond the search's model")
+    ap.add_argument("--clipped", action="store_true", help="bright patches invalid")
     args = ap.parse_args(argv)
     if args.vibration:
         vibration_table()
+        return
+    if args.clipped:
+        clipped_table()
         return
     if args.beyond:
         vibration_table(_motions(BEYOND))

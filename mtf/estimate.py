@@ -302,6 +302,45 @@ def _filled(t: np.ndarray, ok: np.ndarray) -> np.ndarray:
     return np.where(ok, t, fill)
 
 
+#: An invalid patch of this many pixels or more (a clipped bright roof, a cloud's
+#: saturated core, a nodata hole) is a hole, avoided by the tiles: filled, its edges are
+#: sharp where the frame's are blurred, and they fill the blur's zeros. (The camera, 12 px,
+#: its brightest 4 % clipped: no blur found with the hole filled, 11.9 px with it avoided.)
+_HOLE = 64
+
+
+def _holes(valid: np.ndarray) -> np.ndarray:
+    """The invalid pixels that belong to holes (connected patches of :data:`_HOLE` pixels or
+    more); isolated ones are filled (:func:`_filled`)."""
+    if valid.all():
+        return np.zeros(valid.shape, bool)
+    from scipy import ndimage
+
+    labels, n = ndimage.label(~valid)
+    sizes = np.bincount(labels.ravel(), minlength=n + 1)
+    big = sizes >= _HOLE
+    big[0] = False
+    return big[labels]
+
+
+def _clean_window(holes: np.ndarray, th: int, tw: int) -> tuple[int, int, int, int] | None:
+    """``(y0, x0, h, w)``: the largest window of ``holes``'s frame, of the shape ``th x tw``
+    scaled (sides down to 64 px), that holds no hole pixel, the one nearest the centre;
+    None when none does."""
+    area = np.pad(np.cumsum(np.cumsum(holes, 0, dtype=np.int64), 1), ((1, 0), (1, 0)))
+    H, W = holes.shape
+    k = 1.0
+    while min(th, tw) * k >= 64:
+        wh, ww = int(th * k), int(tw * k)
+        count = area[wh:, ww:] - area[:-wh, ww:] - area[wh:, :-ww] + area[:-wh, :-ww]
+        ys, xs = np.nonzero(count == 0)
+        if ys.size:
+            i = np.argmin(np.hypot(ys - (H - wh) / 2, xs - (W - ww) / 2))
+            return int(ys[i]), int(xs[i]), wh, ww
+        k *= 0.9
+    return None
+
+
 def _tiles(frame, tile: int = TILE):
     """The frame's tiles (at most 16 of ``tile`` px) as float64 luminance scaled to unit
     standard deviation, with invalid pixels filled: ``(tiles, scale, notes)``. Only the
@@ -340,15 +379,21 @@ def _tiles(frame, tile: int = TILE):
             + ("; with more than 5 % filled the estimate is less sure" if frac < 0.95 else "")
         )
     th, tw = min(h, tile), min(w, tile)
+    boxes = [
+        (rs.start + y0, cs.start + x0, th, tw)
+        for y0 in _tile_starts(h, th)
+        for x0 in _tile_starts(w, tw)
+    ]
+    boxes, note = _hole_free(boxes, valid, rs, cs)
+    if note:
+        notes.append(note)
     tiles = []
-    for y0 in _tile_starts(h, th):
-        for x0 in _tile_starts(w, tw):
-            ys = slice(rs.start + y0, rs.start + y0 + th)
-            xs = slice(cs.start + x0, cs.start + x0 + tw)
-            t = np.asarray(a[ys, xs], dtype=np.float64)
-            if colour:
-                t = t[..., :colour].mean(axis=-1)
-            tiles.append(_filled(t, valid[ys, xs]))
+    for y0, x0, bh, bw in boxes:
+        ys, xs = slice(y0, y0 + bh), slice(x0, x0 + bw)
+        t = np.asarray(a[ys, xs], dtype=np.float64)
+        if colour:
+            t = t[..., :colour].mean(axis=-1)
+        tiles.append(_filled(t, valid[ys, xs]))
     # scaled by the largest value first: the deviation of values near 1e300 (or 1e-300)
     # would overflow (underflow) in float64
     big = max(float(np.max(np.abs(t))) for t in tiles)
@@ -360,6 +405,46 @@ def _tiles(frame, tile: int = TILE):
     tiles = [t / dev for t in tiles]
     scale = big * dev
     return tiles, scale, notes
+
+
+#: The largest frame (pixels) searched for a window free of holes when every tile holds one
+#: (its labels and summed-area table take 12 bytes a pixel).
+_WINDOW_SEARCH_PIXELS = 2048 * 2048
+
+
+def _hole_free(boxes, valid: np.ndarray, rs: slice, cs: slice):
+    """``(boxes, note)``: the tiles ``(y0, x0, h, w)`` without the holes (:func:`_holes`):
+    those of ``boxes`` that hold none, or, when every one does, the largest window of
+    the trimmed frame ``valid[rs, cs]`` that holds none (one tile: a frame of one tile, or
+    all of them holed); ``boxes`` as they are when no window of 64 px is free."""
+    holed = [_holes(valid[y0 : y0 + h, x0 : x0 + w]).any() for y0, x0, h, w in boxes]
+    if not any(holed):
+        return boxes, None
+    if not all(holed):
+        kept = [b for b, bad in zip(boxes, holed, strict=True) if not bad]
+        return kept, (
+            f"{len(boxes) - len(kept)} of {len(boxes)} tiles were left out: they hold patches "
+            f"of {_HOLE} or more invalid pixels (saturated or missing)"
+        )
+    th, tw = boxes[0][2], boxes[0][3]
+    if (rs.stop - rs.start) * (cs.stop - cs.start) > _WINDOW_SEARCH_PIXELS:
+        return boxes, (
+            "every tile holds patches of invalid pixels (saturated or missing): they were "
+            "filled, and the blur's zeros are shallower for it"
+        )
+    holes = _holes(valid[rs, cs])
+    window = _clean_window(holes, th, tw)
+    if window is None:
+        return boxes, (
+            "the frame holds patches of invalid pixels (saturated or missing) everywhere: "
+            "they were filled, and the blur's zeros are shallower for it"
+        )
+    y0, x0, h, w = window
+    return [(rs.start + y0, cs.start + x0, h, w)], (
+        f"patches of {_HOLE} or more invalid pixels (saturated or missing) were avoided: the "
+        f"spectrum was measured on the {h} x {w} window at row {rs.start + y0}, column "
+        f"{cs.start + x0}"
+    )
 
 
 def _tukey(n: int, alpha: float) -> np.ndarray:
@@ -894,7 +979,10 @@ _GRID_PHASE = tuple(k * math.pi / 4 for k in range(5))
 _GRID_ANGLE = tuple(k * math.pi / 4 for k in range(4))
 #: Grid points polished by the joint fit (all parameters), best profile likelihood first.
 _POLISHED = 4
-#: L-BFGS iterations of a grid point's scene (from the drift's: a few suffice to rank).
+#: L-BFGS iterations of a grid point's scene (from the drift's: a few suffice to rank; on
+#: 96 grid points the ranking was that of the converged fits, each within 8.7 of its
+#: likelihood). Fisher scoring to convergence (within 1.3) ranked them alike and changed
+#: none of the 16 vibration frames, but cost as much (17 iterations, each a solve).
 _HELD_ITERATIONS = 20
 
 
@@ -1088,10 +1176,11 @@ def estimate_motion(
         The blurred frame, at least 64 x 64 pixels, any real dtype and scale; 1-4
         channels last are averaged (an alpha channel left out). NaN and inf pixels, and
         an integer frame's saturated ones (its type's maximum), are invalid: rows and
-        columns less than half valid are trimmed from the borders, the rest filled from
-        their neighbours (at least half must be valid). Frames over 512 pixels are
-        measured in up to 16 tiles of 512 (only those are converted to float64), whose
-        periodograms are averaged.
+        columns less than half valid are trimmed from the borders, patches of 64 or more
+        avoided (the tiles that hold one left out, or the largest window that holds none
+        used), the rest filled from their neighbours (at least half must be valid).
+        Frames over 512 pixels are measured in up to 16 tiles of 512 (only those are
+        converted to float64), whose periodograms are averaged.
     exposure : float
         The exposure time, s (> 0): it scales the velocity and the vibration's frequency,
         not the blur.
@@ -1153,6 +1242,11 @@ def _estimate_motion(frame, exposure, vibration, max_length) -> MotionEstimate:
     te = _number("exposure", exposure)
     if not (math.isfinite(te) and te > 0):
         raise ValueError(f"exposure must be a positive number of seconds, got {exposure!r}")
+    if not math.isfinite(_MAX_CYCLES_SPEED / te):
+        raise ValueError(
+            f"exposure {te:g} s is too short: the motion's velocity (px/s) and frequency (Hz) "
+            "would overflow"
+        )
     if not isinstance(vibration, (bool, np.bool_)):
         raise ValueError(f"vibration must be True or False, got {vibration!r}")
     tiles, scale, notes = _tiles(frame)
@@ -1255,7 +1349,14 @@ def _tapered_polish(tiles, spec: _Spectrum, model: _Model, x, max_length: float)
     return polish, x
 
 
+#: The largest drift (px) or vibration cycles over an exposure that the estimate can reach,
+#: with a margin: an exposure must leave ``this / exposure`` finite.
+_MAX_CYCLES_SPEED = 1e6
+
+
 def _number(name: str, value) -> float:
+    if isinstance(value, (bool, np.bool_, str, bytes)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
     try:
         return float(value)
     except (TypeError, ValueError):

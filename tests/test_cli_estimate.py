@@ -65,6 +65,48 @@ def test_estimate_refuses_what_it_cannot_read(tmp_path):
     assert res.exit_code == 1 and "channel" in res.output
 
 
+def test_estimate_leaves_out_an_integer_files_saturated_pixels(frames, tmp_path):
+    # the file's pixels are read as floats: the estimate sees the clipped ones only through
+    # the file's type, as NaN; the patch is avoided and the drift still measured
+    from dynmtf.io import read_frame
+
+    pixels = read_frame(frames / "blur.tif").pixels.astype(np.uint16)
+    pixels[100:140, 90:150] = 65535  # a clipped patch (inside: no border to trim)
+    write_frame(tmp_path / "clipped.tif", pixels, dtype="uint16")
+    res = run(["estimate", tmp_path / "clipped.tif", "-o", tmp_path / "e"])
+    assert res.exit_code == 0, res.output
+    record = json.loads((tmp_path / "e" / "estimate.json").read_text())["estimates"][0]
+    assert any("were avoided" in n for n in record["notes"]), record["notes"]
+    assert record["parameters"]["drift_px"] == pytest.approx(12.0, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    "option,value", [("--exposure", "inf"), ("--exposure", "nan"), ("--max-length", "nan")]
+)
+def test_estimate_refuses_a_number_that_is_not_finite_before_any_work(frames, option, value):
+    res = run(["estimate", frames / "blur.tif", option, value, "-o", "never-written"])
+    assert res.exit_code == 2 and "finite" in res.output, res.output
+
+
+def test_estimate_refuses_an_output_folder_under_a_file(frames, tmp_path):
+    (tmp_path / "file").write_text("")
+    res = run(["estimate", frames / "blur.tif", "-o", tmp_path / "file" / "sub"])
+    assert res.exit_code == 2 and "cannot write there" in res.output, res.output
+
+
+@pytest.mark.parametrize("value", ["0", "nan"])
+def test_restore_estimate_refuses_a_bad_exposure_before_any_work(frames, tmp_path, value):
+    res = run(["restore", frames / "blur.tif", "--estimate", "--exposure", value, "-o", tmp_path])
+    assert res.exit_code == 2 and "--exposure" in res.output, res.output
+
+
+def test_an_empty_input_name_is_not_the_current_folder(frames, tmp_path, monkeypatch):
+    monkeypatch.chdir(frames)  # it holds two frames, which "" must not name
+    res = run(["estimate", "", "-o", tmp_path / "e"])
+    assert res.exit_code == 1 and "empty input name" in res.output, res.output
+    assert not (tmp_path / "e" / "blur_estimate.toml").exists()
+
+
 def test_restore_estimate_restores_reports_and_resumes(frames, tmp_path):
     out = tmp_path / "r"
     res = run(["restore", frames / "blur.tif", frames / "sharp.tif", "--estimate", "-o", out])

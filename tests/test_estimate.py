@@ -292,6 +292,30 @@ def test_nan_pixels_are_filled_and_said():
     assert est.parameters["noise"] == pytest.approx(0.01, rel=0.1)  # measured 0.0106 at 5 %
 
 
+@pytest.mark.parametrize("clipped", [0.04, 0.20])
+def test_saturated_patches_are_avoided(clipped):
+    # the brightest pixels clipped (NaN: saturated), in patches: filled, their sharp edges
+    # filled the drift's zeros and no blur was found; avoided, the drift is measured on a
+    # 146 x 144 window (measured: 11.98 px at 32.7 deg, both fractions)
+    m = mtf.Motion(1.0, mtf.Linear(12.0, math.radians(33)))
+    g = _frame(m).blurred
+    g = np.where(g >= np.quantile(g, 1 - clipped), np.nan, g)
+    est = estimate_motion(g)
+    assert est.kind == "drift"
+    assert abs(est.parameters["drift_px"] / 12 - 1) < 0.025
+    assert _axis_error_deg(est.parameters["drift_deg"], 33) < 2.0
+    assert any("were avoided" in n for n in est.notes), est.notes
+
+
+def test_a_tile_with_a_hole_is_left_out():
+    rng = np.random.default_rng(3)
+    g = ndimage.uniform_filter1d(rng.normal(size=(600, 1100)), 9, axis=1)  # a 9 px drift
+    g[40:60, 30:60] = np.nan  # a hole in the first tile only
+    est = estimate_motion(g)
+    assert any("tiles were left out" in n for n in est.notes), est.notes
+    assert abs(est.parameters["drift_px"] / 9 - 1) < 0.05
+
+
 def test_big_frames_are_measured_in_tiles():
     img = np.tile(_scene("camera"), (1, 2))  # a 512 x 1024 scene: a 256 x 512 frame
     m = mtf.Motion(1.0, mtf.Linear(10.0, 1.0))
@@ -465,6 +489,9 @@ def test_the_true_motion_restores_sparser_than_a_wrong_phase_or_its_mirror(case)
             {"max_length": "x"},
             "max_length must be a number",
         ),
+        (np.random.default_rng(0).random((80, 80)), {"exposure": 1e-310}, "too short"),
+        (np.random.default_rng(0).random((80, 80)), {"exposure": True}, "must be a number"),
+        (np.random.default_rng(0).random((80, 80)), {"exposure": "1"}, "must be a number"),
     ],
 )
 def test_bad_input_is_refused_clearly(frame, kwargs, match):

@@ -164,8 +164,8 @@ class MotionEstimate:
         seen; with a vibration: its direction in ``[0, 360)``, as the mirror test chose),
         ``vibration_px``, ``vibration_hz``, ``vibration_phase_deg``, ``vibration_deg``;
         ``noise`` (the frame's noise, its units) and ``beta`` (the scene's spectral slope).
-        ``sigma`` is the likelihood's own error (on frames of the model's own scene, the
-        spread over noise to 5-45 %) and leaves out the bias of the scene's model: on
+        ``sigma`` is the likelihood's own error (on frames of the model's own scene, within
+        4-45 % of the spread over noise) and leaves out the bias of the scene's model: on
         natural frames the angle's error was up to 5.5 sigma (1.2 deg at 6 px), the
         length's up to 7 sigma (``docs/estimate.md``).
     support : dict

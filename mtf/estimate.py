@@ -416,24 +416,34 @@ def _hole_free(boxes, valid: np.ndarray, rs: slice, cs: slice):
     """``(boxes, note)``: the tiles ``(y0, x0, h, w)`` without the holes (:func:`_holes`):
     those of ``boxes`` that hold none, or, when every one does, the largest window of
     the trimmed frame ``valid[rs, cs]`` that holds none (one tile: a frame of one tile, or
-    all of them holed); ``boxes`` as they are when no window of 64 px is free."""
-    holed = [_holes(valid[y0 : y0 + h, x0 : x0 + w]).any() for y0, x0, h, w in boxes]
-    if not any(holed):
+    all of them holed); ``boxes`` as they are when no window of 64 px is free. The holes are
+    found once over the trimmed frame (a patch across two tiles is one patch), over each
+    tile alone in a frame beyond :data:`_WINDOW_SEARCH_PIXELS`."""
+    whole = (rs.stop - rs.start) * (cs.stop - cs.start) <= _WINDOW_SEARCH_PIXELS
+    holes = _holes(valid[rs, cs]) if whole else None
+
+    def holed(y0, x0, h, w) -> bool:
+        if holes is None:
+            return bool(_holes(valid[y0 : y0 + h, x0 : x0 + w]).any())
+        return bool(
+            holes[y0 - rs.start : y0 - rs.start + h, x0 - cs.start : x0 - cs.start + w].any()
+        )
+
+    bad = [holed(*b) for b in boxes]
+    if not any(bad):
         return boxes, None
-    if not all(holed):
-        kept = [b for b, bad in zip(boxes, holed, strict=True) if not bad]
+    if not all(bad):
+        kept = [b for b, out in zip(boxes, bad, strict=True) if not out]
         return kept, (
             f"{len(boxes) - len(kept)} of {len(boxes)} tiles were left out: they hold patches "
             f"of {_HOLE} or more invalid pixels (saturated or missing)"
         )
-    th, tw = boxes[0][2], boxes[0][3]
-    if (rs.stop - rs.start) * (cs.stop - cs.start) > _WINDOW_SEARCH_PIXELS:
+    if holes is None:
         return boxes, (
             "every tile holds patches of invalid pixels (saturated or missing): they were "
             "filled, and the blur's zeros are shallower for it"
         )
-    holes = _holes(valid[rs, cs])
-    window = _clean_window(holes, th, tw)
+    window = _clean_window(holes, boxes[0][2], boxes[0][3])
     if window is None:
         return boxes, (
             "the frame holds patches of invalid pixels (saturated or missing) everywhere: "

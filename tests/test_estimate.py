@@ -316,6 +316,30 @@ def test_a_tile_with_a_hole_is_left_out():
     assert abs(est.parameters["drift_px"] / 9 - 1) < 0.05
 
 
+def test_a_hole_across_two_tiles_is_one_hole():
+    # 8 x 14 px across the first tile's right side (column 512; the tiles start at columns
+    # 0, 294, 588 and rows 0, 88): 56 px in the first tile, under 64 alone, yet one patch of
+    # 112, so the first tile is left out with the second
+    rng = np.random.default_rng(3)
+    g = ndimage.uniform_filter1d(rng.normal(size=(600, 1100)), 9, axis=1)
+    g[40:48, 505:519] = np.nan
+    assert E._tile_starts(1100, 512) == [0, 294, 588] and E._tile_starts(600, 512) == [0, 88]
+    est = estimate_motion(g)
+    assert any("2 of 6 tiles were left out" in n for n in est.notes), est.notes
+
+
+def test_a_frame_past_the_window_search_with_every_tile_holed_is_filled_and_said():
+    # a 2100 x 2100 frame (beyond the window search's 2048^2), a 10 x 10 hole every 128 px
+    rng = np.random.default_rng(4)
+    g = ndimage.uniform_filter1d(rng.normal(size=(2100, 2100)).astype(np.float32), 9, axis=1)
+    for y in range(60, 2100, 128):
+        for x in range(60, 2100, 128):
+            g[y : y + 10, x : x + 10] = np.nan
+    est = estimate_motion(g)
+    assert any("every tile holds patches" in n for n in est.notes), est.notes
+    assert abs(est.parameters["drift_px"] / 9 - 1) < 0.05, est.parameters
+
+
 def test_big_frames_are_measured_in_tiles():
     img = np.tile(_scene("camera"), (1, 2))  # a 512 x 1024 scene: a 256 x 512 frame
     m = mtf.Motion(1.0, mtf.Linear(10.0, 1.0))
